@@ -1,0 +1,180 @@
+"""The in-memory data model every command shares: frames, scene metadata, profiles, fits.
+
+Units are granflow's dimensionless units throughout: mass m (one flowing particle), length σ
+(its diameter), time τ = sqrt(σ/g). Unit strings below use those symbols.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: Known profile fields: name -> (units, long_name). A field outside this table must bring its own.
+FIELD_SPECS: dict[str, tuple[str, str]] = {
+    "n": ("sigma^-2", "number density per unit area"),
+    "area_fraction": ("1", "area fraction"),
+    "u": ("sigma/tau", "mean down-slope velocity u_x"),
+    "v": ("sigma/tau", "mean slope-normal velocity u_y"),
+    "omega": ("1/tau", "mean spin about z"),
+    "T": ("m*sigma^2/tau^2", "2D granular temperature m<|dv|^2>/2"),
+    "T_xx": ("m*sigma^2/tau^2", "granular temperature component m<dv_x^2>"),
+    "T_yy": ("m*sigma^2/tau^2", "granular temperature component m<dv_y^2>"),
+    "T_rot": ("m*sigma^2/tau^2", "rotational temperature I<d omega^2>"),
+    "spin_deviation": ("1/tau", "half vorticity minus spin, (curl v)_z/2 - omega"),
+    "kinetic_stress_xx": ("m/tau^2", "kinetic stress xx"),
+    "kinetic_stress_xy": ("m/tau^2", "kinetic stress xy"),
+    "kinetic_stress_yy": ("m/tau^2", "kinetic stress yy"),
+    "contact_stress_xx": ("m/tau^2", "contact stress xx"),
+    "contact_stress_xy": ("m/tau^2", "contact stress xy"),
+    "contact_stress_yx": ("m/tau^2", "contact stress yx"),
+    "contact_stress_yy": ("m/tau^2", "contact stress yy"),
+}
+
+#: The CSV exchange format's columns, in order (the *_err columns are optional on input).
+CSV_FIELDS = ("n", "u", "omega", "T")
+
+
+@dataclass
+class Box:
+    """Simulation box in the slope frame: x down the slope, y normal to it."""
+
+    lo: np.ndarray  # (2,)
+    hi: np.ndarray  # (2,); hi[1] may be +inf (free surface, no lid)
+    periodic: tuple[bool, bool] = (True, False)
+
+    @property
+    def length(self) -> np.ndarray:
+        return np.asarray(self.hi, float) - np.asarray(self.lo, float)
+
+
+@dataclass
+class Frame:
+    """One snapshot. Arrays are per particle, flowing and fixed particles together.
+
+    ``omega`` is None when the source has no spins; ``contact_stress`` (N, 2, 2), the
+    per-particle contact virial sum_c r_c (x) f_c / 2, is None when contact forces are unknown.
+    """
+
+    step: int
+    time: float
+    position: np.ndarray  # (N, 2)
+    velocity: np.ndarray  # (N, 2)
+    diameter: np.ndarray  # (N,)
+    mass: np.ndarray  # (N,)
+    fixed: np.ndarray  # (N,) bool: base / wall particles that are not part of the flow
+    box: Box
+    omega: np.ndarray | None = None  # (N,)
+    ids: np.ndarray | None = None  # (N,) int, stable across frames where the source has them
+    contact_stress: np.ndarray | None = None  # (N, 2, 2)
+
+    @property
+    def n_particles(self) -> int:
+        return int(self.position.shape[0])
+
+
+@dataclass
+class SceneMeta:
+    """What a fit needs to know of the scene. Defaults are granflow's units."""
+
+    sin_theta: float
+    g: float = 1.0
+    diameter: float = 1.0
+    mass: float = 1.0
+
+    @property
+    def cos_theta(self) -> float:
+        return float(np.sqrt(1.0 - self.sin_theta**2))
+
+
+@dataclass
+class Field:
+    """One profile field: mean, standard error and effective sample count per layer.
+
+    Empty layers have ``count == 0`` and NaN mean/stderr; consumers must mask them
+    (:meth:`ProfileSet.valid`), never let them poison a whole profile.
+    """
+
+    mean: np.ndarray
+    stderr: np.ndarray
+    count: np.ndarray
+    units: str = ""
+    long_name: str = ""
+
+    @classmethod
+    def known(cls, name: str, mean, stderr=None, count=None) -> Field:
+        units, long_name = FIELD_SPECS[name]
+        mean = np.asarray(mean, float)
+        stderr = np.full_like(mean, np.nan) if stderr is None else np.asarray(stderr, float)
+        count = np.zeros_like(mean) if count is None else np.asarray(count, float)
+        return cls(mean, stderr, count, units, long_name)
+
+
+@dataclass
+class FitResult:
+    """A fitted model. ``parameters`` maps name -> (value, stderr); ``curves`` are the model's
+    fields evaluated on the profile's ``y`` grid."""
+
+    model: str
+    parameters: dict[str, tuple[float, float]]
+    covariance: np.ndarray  # over the free parameters, in ``free`` order
+    free: tuple[str, ...]  # names of the parameters that were fitted (others were fixed/derived)
+    chi2: float
+    dof: int
+    curves: dict[str, np.ndarray] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    info: dict[str, Any] = field(default_factory=dict)  # solver, reason, n_evaluations, ...
+
+    @property
+    def chi2_dof(self) -> float:
+        return self.chi2 / self.dof if self.dof > 0 else float("nan")
+
+    @property
+    def correlation(self) -> np.ndarray:
+        cov = np.asarray(self.covariance, float)
+        if cov.size == 0:
+            return cov
+        d = np.sqrt(np.abs(np.diag(cov)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return cov / np.outer(d, d)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``granflow fit --json`` object."""
+
+        def num(x: float) -> float | None:
+            return float(x) if np.isfinite(x) else None
+
+        return {
+            "model": self.model,
+            "parameters": {
+                k: {"value": num(v), "stderr": num(e)} for k, (v, e) in self.parameters.items()
+            },
+            "chi2_dof": num(self.chi2_dof),
+            "dof": self.dof,
+            "warnings": list(self.warnings),
+        }
+
+
+@dataclass
+class ProfileSet:
+    """Layer profiles: what ``profile`` writes and ``fit``/``compare-models`` read."""
+
+    y: np.ndarray  # layer centres, sigma
+    fields: dict[str, Field]
+    scene: SceneMeta
+    layer_width: float = 1.0
+    origin: str = "y = 0 one diameter above the tops of the base particles"
+    t_start: float = float("nan")
+    t_end: float = float("nan")
+    n_frames: int = 0
+    source: dict[str, Any] = field(default_factory=dict)  # kind, name, inputs, ...
+    fits: dict[str, FitResult] = field(default_factory=dict)
+    provenance: dict[str, Any] = field(default_factory=dict)
+    attrs: dict[str, Any] = field(default_factory=dict)  # extra scalars, e.g. steadiness checks
+
+    def valid(self, name: str) -> np.ndarray:
+        """Mask of layers where ``name`` has data (finite mean, count not zero)."""
+        f = self.fields[name]
+        # count NaN means "unknown" (CSV input without counts), which still counts as data
+        return np.isfinite(f.mean) & ~(f.count == 0)
