@@ -190,7 +190,7 @@ def get(kind: str, name: str) -> type[Plugin]:
     except KeyError:
         installed = ", ".join(sorted(plugins)) or "none"
         broken = [i.name for i in _load_group(kind)[1] if i.error and i.name == name]
-        hint = f" (a plugin of that name is installed but failed to load)" if broken else ""
+        hint = " (a plugin of that name is installed but failed to load)" if broken else ""
         raise PluginNotFoundError(
             f"no {kind} plugin named {name!r}{hint}; installed {kind} plugins: {installed}. "
             "Run 'granflow plugins' for details."

@@ -1,0 +1,42 @@
+# The two commands of the README: `make demo` and `make test`. Both create .venv when missing.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+# Re-install when the packaging or the set of plugin packages changes (an editable install maps
+# top-level packages when it is made).
+STAMP := $(VENV)/.granflow-installed
+PLUGIN_PACKAGES := $(wildcard plugins/*/__init__.py)
+
+.PHONY: install demo test test-slow lint format bench clean
+
+$(STAMP): pyproject.toml $(PLUGIN_PACKAGES)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test]"
+	@touch $@
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce --quick -o results
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples
+	$(PY) -m pytest
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -m slow
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples
+	$(VENV)/bin/ruff format --check granflow plugins tests benchmarks examples
+
+format: $(STAMP)
+	$(VENV)/bin/ruff format granflow plugins tests benchmarks examples
+	$(VENV)/bin/ruff check --fix granflow plugins tests benchmarks examples
+
+bench: $(STAMP)
+	$(VENV)/bin/granflow bench -o results/bench
+
+clean:
+	rm -rf build dist *.egg-info .pytest_cache .ruff_cache

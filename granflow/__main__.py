@@ -1,0 +1,3 @@
+from granflow.cli import main
+
+main()

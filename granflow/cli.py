@@ -1,0 +1,60 @@
+"""The ``granflow`` command line. Commands live in :mod:`granflow.commands`, one module each."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import click
+
+from granflow import __version__
+from granflow.commands import (
+    bench,
+    compare,
+    fit,
+    plugins_cmd,
+    profile,
+    reproduce,
+    simulate,
+)
+from granflow.errors import GranflowError
+
+
+class GranflowGroup(click.Group):
+    """Turns every :class:`GranflowError` into a one-line message and its exit code."""
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except GranflowError as exc:
+            from granflow.commands._common import console
+
+            console.print(f"[bold red]error:[/bold red] {exc}", markup=True, highlight=False)
+            ctx.exit(exc.exit_code)
+
+
+@click.group(cls=GranflowGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "--version", prog_name="granflow")
+@click.option("-v", "--verbose", "verbose", count=True, help="More detail (repeatable).")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors and results; no progress bars.")
+@click.pass_context
+def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
+    """granflow: granular-flow simulations to layer profiles to fitted continuum models.
+
+    Units throughout are the particle mass m, diameter σ and τ = sqrt(σ/g).
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["verbosity"] = -1 if quiet else verbose
+    logging.basicConfig(
+        level=logging.WARNING if quiet else (logging.DEBUG if verbose > 1 else logging.INFO),
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+
+
+for _module in (simulate, profile, fit, compare, reproduce, bench, plugins_cmd):
+    main.add_command(_module.command)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

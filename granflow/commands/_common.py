@@ -1,0 +1,109 @@
+"""What every command shares: config options, dry runs, progress bars, the console."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import click
+from rich.console import Console
+
+from granflow.config import to_toml
+from granflow.progress import ProgressCallback, ProgressEvent
+
+console = Console(stderr=True, highlight=False)  # messages and progress go to stderr
+stdout = Console(highlight=False, soft_wrap=True)  # results (tables, JSON, TOML) go to stdout
+
+
+def verbosity() -> int:
+    """-1 quiet, 0 normal, 1 verbose (set by the ``granflow`` group)."""
+    ctx = click.get_current_context(silent=True)
+    while ctx is not None:
+        if isinstance(ctx.obj, dict) and "verbosity" in ctx.obj:
+            return ctx.obj["verbosity"]
+        ctx = ctx.parent
+    return 0
+
+
+def config_options(func: Callable) -> Callable:
+    """Add ``--set KEY=VALUE`` (repeatable) and ``--dry-run`` to a config-driven command."""
+    func = click.option(
+        "--dry-run",
+        is_flag=True,
+        help="Print the fully resolved config as TOML and the plan, then exit.",
+    )(func)
+    func = click.option(
+        "--set",
+        "overrides",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help="Override a config value, e.g. --set engine.contact.e_n=0.8 (repeatable; values "
+        "are TOML literals).",
+    )(func)
+    return func
+
+
+def dry_run_exit(resolved: dict[str, Any], plan: list[str]) -> None:
+    """Print the resolved config (stdout, valid TOML) and the plan (as TOML comments), exit 0."""
+    click.echo(to_toml(resolved), nl=False)
+    click.echo("")
+    click.echo("# plan:")
+    for line in plan:
+        click.echo(f"#   {line}")
+    raise SystemExit(0)
+
+
+@contextlib.contextmanager
+def progress_bar(task: str) -> Iterator[ProgressCallback]:
+    """A rich progress bar driven by the core's progress callback (silent with --quiet)."""
+    if verbosity() < 0:
+        yield lambda event: None
+        return
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TaskProgressColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        TextColumn("{task.fields[info]}"),
+        console=console,
+        transient=False,
+    ) as bar:
+        tasks: dict[str, Any] = {}
+        last = [0.0]
+
+        def callback(event: ProgressEvent) -> None:
+            if event.task not in tasks:
+                tasks[event.task] = bar.add_task(event.task, total=event.total, info="")
+            now = time.monotonic()
+            finished = event.total is not None and event.completed >= event.total
+            if now - last[0] < 0.1 and not finished:  # redraw at most ten times a second
+                return
+            last[0] = now
+            info = "  ".join(
+                f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
+                for k, v in event.info.items()
+            )
+            bar.update(tasks[event.task], completed=event.completed, total=event.total, info=info)
+
+        yield callback
+
+
+def not_landed(command: str, issue: int) -> None:
+    from granflow.errors import NotLandedError
+
+    raise NotLandedError(
+        f"'granflow {command}' has not landed yet (tracked in issue {issue}); "
+        "it produces no output rather than fake output"
+    )

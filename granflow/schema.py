@@ -1,0 +1,517 @@
+"""The common profile schema (v1) in HDF5, and the CSV exchange format.
+
+Layout, relative to a *profile root* (``/`` of a profile file, ``/profiles`` of a run file)::
+
+    <root>                     attrs schema="granflow.profiles", schema_version="1.<minor>"
+    <root>/layers              attrs layer_width, layer_width_units, origin, t_start, t_end,
+                               time_units, n_frames
+    <root>/layers/y            dimension scale: layer centres (units, long_name)
+    <root>/layers/<field>/     attrs units, long_name
+        mean, stderr, count    (L,) each, attached to y; units and long_name on each
+    <root>/layers/diagnostics  attrs: extra scalars (steadiness checks, ...), JSON-encoded
+    <root>/scene/{sin_theta,g,diameter,mass}   scalar datasets with units and long_name
+    <root>/source              attrs: where the profiles came from (JSON-encoded values)
+    <root>/fits/<model>        attrs model, chi2, dof, chi2_dof, warnings, info (JSON)
+        parameter_names, value, stderr         (P,) every reported parameter
+        free, covariance                       (F,), (F, F) the fitted ones
+        curves/<field>                         (L,) the model on the layer grid
+    <root>/provenance          attrs: versions, command line, resolved config, seed, time
+
+``docs/schema.md`` documents this; ``tests/core/test_schema_doc.py`` checks the two agree.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from granflow.atomic import atomic_output
+from granflow.data import CSV_FIELDS, FIELD_SPECS, Field, FitResult, ProfileSet, SceneMeta
+from granflow.errors import InputFileError, SchemaVersionError
+
+SCHEMA_NAME = "granflow.profiles"
+SCHEMA_VERSION = "1.0"
+SUPPORTED_MAJOR = 1
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+#: scene metadata: name -> (units, long_name)
+SCENE_SPECS: dict[str, tuple[str, str]] = {
+    "sin_theta": ("1", "sine of the inclination angle"),
+    "g": ("sigma/tau^2", "gravitational acceleration"),
+    "diameter": ("sigma", "particle diameter"),
+    "mass": ("m", "particle mass"),
+}
+Y_SPEC = ("sigma", "layer centre, distance from the profile origin normal to the slope")
+COUNT_SPEC = ("1", "effective number of independent samples")
+
+#: CSV comment keys: name -> type
+CSV_META: dict[str, type] = {
+    "sin_theta": float,
+    "g": float,
+    "diameter": float,
+    "mass": float,
+    "layer_width": float,
+    "t_start": float,
+    "t_end": float,
+    "n_frames": int,
+    "origin": str,
+}
+
+
+# ----------------------------------------------------------------------------- HDF5 writing
+def _h5py():
+    import h5py
+
+    return h5py
+
+
+def _str_attr(value: Any) -> str:
+    return value if isinstance(value, str) else json.dumps(value, default=_json_default)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _dataset(group, name: str, data, units: str, long_name: str):
+    ds = group.create_dataset(name, data=data)
+    ds.attrs["units"] = units
+    ds.attrs["long_name"] = long_name
+    return ds
+
+
+def write_provenance(group, provenance: dict[str, Any]) -> None:
+    """Write ``provenance`` as attributes of ``group`` (non-strings JSON-encoded)."""
+    for key, value in provenance.items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            group.attrs[key] = value
+        else:
+            group.attrs[key] = _str_attr(value)
+
+
+def _write_fit(fits_group, fit: FitResult, y_scale) -> None:
+    if fit.model in fits_group:
+        del fits_group[fit.model]
+    g = fits_group.create_group(fit.model)
+    g.attrs["model"] = fit.model
+    g.attrs["chi2"] = float(fit.chi2)
+    g.attrs["dof"] = int(fit.dof)
+    g.attrs["chi2_dof"] = float(fit.chi2_dof)
+    g.attrs["warnings"] = json.dumps(list(fit.warnings))
+    g.attrs["info"] = json.dumps(fit.info, default=_json_default)
+    names = list(fit.parameters)
+    g.create_dataset(
+        "parameter_names", data=np.array(names, dtype=object), dtype=_h5py().string_dtype()
+    )
+    _dataset(
+        g,
+        "value",
+        np.array([fit.parameters[n][0] for n in names], float),
+        "various",
+        "parameter values, units per docs/models.md",
+    )
+    _dataset(
+        g,
+        "stderr",
+        np.array([fit.parameters[n][1] for n in names], float),
+        "various",
+        "standard errors of the parameters",
+    )
+    g.create_dataset(
+        "free", data=np.array(list(fit.free), dtype=object), dtype=_h5py().string_dtype()
+    )
+    _dataset(
+        g,
+        "covariance",
+        np.asarray(fit.covariance, float).reshape(len(fit.free), len(fit.free)),
+        "various",
+        "covariance of the free parameters, in 'free' order",
+    )
+    curves = g.create_group("curves")
+    for name, values in fit.curves.items():
+        units, long_name = FIELD_SPECS.get(name, ("", name))
+        ds = _dataset(curves, name, np.asarray(values, float), units, f"model: {long_name}")
+        if y_scale is not None and ds.shape == y_scale.shape:
+            ds.dims[0].attach_scale(y_scale)
+
+
+def write_profile_root(root, profiles: ProfileSet) -> None:
+    """Write ``profiles`` into the (empty) h5py group ``root``."""
+    from granflow import __version__
+
+    root.attrs["schema"] = SCHEMA_NAME
+    root.attrs["schema_version"] = SCHEMA_VERSION
+    root.attrs["granflow_version"] = __version__
+
+    layers = root.create_group("layers")
+    layers.attrs["layer_width"] = float(profiles.layer_width)
+    layers.attrs["layer_width_units"] = "sigma"
+    layers.attrs["origin"] = profiles.origin
+    layers.attrs["t_start"] = float(profiles.t_start)
+    layers.attrs["t_end"] = float(profiles.t_end)
+    layers.attrs["time_units"] = "tau"
+    layers.attrs["n_frames"] = int(profiles.n_frames)
+    y = _dataset(layers, "y", np.asarray(profiles.y, float), *Y_SPEC)
+    y.make_scale("y")
+    n_layers = y.shape[0]
+    for name, f in profiles.fields.items():
+        if name in ("y", "diagnostics") or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            raise ValueError(f"invalid profile field name {name!r}")
+        g = layers.create_group(name)
+        g.attrs["units"] = f.units
+        g.attrs["long_name"] = f.long_name
+        for part, data, (units, long_name) in (
+            ("mean", f.mean, (f.units, f.long_name)),
+            ("stderr", f.stderr, (f.units, f"standard error of the {f.long_name}")),
+            ("count", f.count, COUNT_SPEC),
+        ):
+            arr = np.asarray(data, float)
+            if arr.shape != (n_layers,):
+                raise ValueError(
+                    f"field {name}.{part} has shape {arr.shape}, expected ({n_layers},)"
+                )
+            ds = _dataset(g, part, arr, units, long_name)
+            ds.dims[0].attach_scale(y)
+    diag = layers.create_group("diagnostics")
+    for key, value in profiles.attrs.items():
+        diag.attrs[key] = json.dumps(value, default=_json_default)
+
+    scene = root.create_group("scene")
+    for name, (units, long_name) in SCENE_SPECS.items():
+        _dataset(scene, name, float(getattr(profiles.scene, name)), units, long_name)
+
+    source = root.create_group("source")
+    for key, value in profiles.source.items():
+        source.attrs[key] = _str_attr(value)
+
+    fits = root.create_group("fits")
+    for fit in profiles.fits.values():
+        _write_fit(fits, fit, y)
+
+    prov = root.create_group("provenance")
+    write_provenance(prov, profiles.provenance)
+
+
+def write_profiles(target, profiles: ProfileSet) -> None:
+    """Write a profile set to a new file ``target`` (atomically) or into an h5py group."""
+    h5py = _h5py()
+    if isinstance(target, h5py.Group):
+        write_profile_root(target, profiles)
+        return
+    with atomic_output(target) as tmp, h5py.File(tmp, "w") as f:
+        write_profile_root(f, profiles)
+
+
+# ----------------------------------------------------------------------------- HDF5 reading
+def is_hdf5(path: str | Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(8) == HDF5_SIGNATURE
+    except OSError:
+        return False
+
+
+def check_version(version: Any, path: str | Path) -> None:
+    """Refuse an unknown major version (minor versions only add)."""
+    text = version.decode() if isinstance(version, bytes) else str(version)
+    m = re.fullmatch(r"(\d+)\.(\d+)", text)
+    if not m:
+        raise SchemaVersionError(path, f"malformed schema_version {text!r}, expected 'MAJOR.MINOR'")
+    if int(m.group(1)) != SUPPORTED_MAJOR:
+        raise SchemaVersionError(
+            path,
+            f"profile schema version {text} is not supported: this granflow reads "
+            f"{SUPPORTED_MAJOR}.x (upgrade granflow to read newer files)",
+        )
+
+
+def find_profile_root(f, path: str | Path):
+    """The group holding a profile set: the file root, or ``/profiles`` of a run file."""
+    for candidate in (f, f.get("profiles")):
+        if candidate is not None and candidate.attrs.get("schema") == SCHEMA_NAME:
+            check_version(candidate.attrs.get("schema_version", ""), path)
+            return candidate
+    raise InputFileError(
+        path,
+        "no granflow profile set in this HDF5 file (expected attribute "
+        f"schema={SCHEMA_NAME!r} on / or /profiles); make one with 'granflow profile'",
+    )
+
+
+def _attr_json(value: Any) -> Any:
+    if isinstance(value, bytes):
+        value = value.decode()
+    if isinstance(value, str):
+        try:
+            return json.loads(value)
+        except json.JSONDecodeError:
+            return value
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _read_strings(ds) -> list[str]:
+    return [s.decode() if isinstance(s, bytes) else str(s) for s in ds[()]]
+
+
+def _read_fit(g) -> FitResult:
+    names = _read_strings(g["parameter_names"])
+    values, errs = g["value"][()], g["stderr"][()]
+    return FitResult(
+        model=str(g.attrs["model"]),
+        parameters={n: (float(v), float(e)) for n, v, e in zip(names, values, errs, strict=True)},
+        covariance=g["covariance"][()],
+        free=tuple(_read_strings(g["free"])),
+        chi2=float(g.attrs["chi2"]),
+        dof=int(g.attrs["dof"]),
+        curves={k: ds[()] for k, ds in g["curves"].items()},
+        warnings=list(_attr_json(g.attrs["warnings"])),
+        info=dict(_attr_json(g.attrs["info"])),
+    )
+
+
+def read_profile_root(root, path: str | Path) -> ProfileSet:
+    try:
+        layers = root["layers"]
+        y = layers["y"][()]
+        fields = {}
+        for name, g in layers.items():
+            if name in ("y", "diagnostics"):
+                continue
+            fields[name] = Field(
+                mean=g["mean"][()],
+                stderr=g["stderr"][()],
+                count=g["count"][()],
+                units=str(g.attrs.get("units", "")),
+                long_name=str(g.attrs.get("long_name", "")),
+            )
+        scene_g = root["scene"]
+        scene = SceneMeta(**{k: float(scene_g[k][()]) for k in SCENE_SPECS})
+        diag = layers["diagnostics"].attrs if "diagnostics" in layers else {}
+        return ProfileSet(
+            y=y,
+            fields=fields,
+            scene=scene,
+            layer_width=float(layers.attrs["layer_width"]),
+            origin=str(layers.attrs["origin"]),
+            t_start=float(layers.attrs["t_start"]),
+            t_end=float(layers.attrs["t_end"]),
+            n_frames=int(layers.attrs["n_frames"]),
+            source={k: _attr_json(v) for k, v in root["source"].attrs.items()},
+            fits={k: _read_fit(g) for k, g in root["fits"].items()},
+            provenance={k: _attr_json(v) for k, v in root["provenance"].attrs.items()},
+            attrs={k: _attr_json(v) for k, v in diag.items()},
+        )
+    except KeyError as exc:
+        raise InputFileError(path, f"incomplete profile set: missing {exc}") from None
+
+
+def read_profiles(path: str | Path, scene_overrides: dict[str, float] | None = None) -> ProfileSet:
+    """Read a profile set from an HDF5 profile file, a run file with /profiles, or a CSV file."""
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(p, "file not found")
+    if not is_hdf5(p):
+        return read_profiles_csv(p, scene_overrides=scene_overrides)
+    h5py = _h5py()
+    try:
+        f = h5py.File(p, "r")
+    except OSError as exc:
+        raise InputFileError(p, f"cannot open as HDF5 ({exc})") from None
+    with f:
+        profiles = read_profile_root(find_profile_root(f, p), p)
+    for key, value in (scene_overrides or {}).items():
+        if value is not None:
+            setattr(profiles.scene, key, float(value))
+    return profiles
+
+
+def add_fit(path: str | Path, fit: FitResult) -> None:
+    """Add (or replace) ``fit`` in the profile file at ``path``: copy, modify, rename, so an
+    interrupted write never damages the original."""
+    h5py = _h5py()
+    p = Path(path)
+    with atomic_output(p) as tmp:
+        shutil.copyfile(p, tmp)
+        with h5py.File(tmp, "r+") as f:
+            root = find_profile_root(f, p)
+            fits = root.require_group("fits")
+            _write_fit(fits, fit, root["layers"]["y"])
+
+
+# ----------------------------------------------------------------------------- CSV
+def _fmt(x: float) -> str:
+    # repr round-trips every float64 exactly; empty cells are empty layers
+    return "" if not math.isfinite(x) else repr(float(x))
+
+
+def profiles_to_csv_text(profiles: ProfileSet) -> str:
+    out = io.StringIO()
+    s = profiles.scene
+    meta = {
+        "sin_theta": s.sin_theta,
+        "g": s.g,
+        "diameter": s.diameter,
+        "mass": s.mass,
+        "layer_width": profiles.layer_width,
+        "t_start": profiles.t_start,
+        "t_end": profiles.t_end,
+        "n_frames": profiles.n_frames,
+    }
+    out.write(f"# granflow profiles, schema {SCHEMA_VERSION}; units: m, sigma, tau\n")
+    for key, value in meta.items():
+        text = repr(float(value)) if isinstance(value, float) else str(value)
+        out.write(f"# {key} = {text}\n")
+    out.write(f"# origin = {profiles.origin}\n")
+    present = [name for name in CSV_FIELDS if name in profiles.fields]
+    header = ["y"] + [c for name in present for c in (name, f"{name}_err")]
+    out.write(",".join(header) + "\n")
+    for i, y in enumerate(profiles.y):
+        row = [_fmt(y)]
+        for name in present:
+            f = profiles.fields[name]
+            row += [_fmt(f.mean[i]), _fmt(f.stderr[i])]
+        out.write(",".join(row) + "\n")
+    return out.getvalue()
+
+
+def write_profiles_csv(path: str | Path, profiles: ProfileSet) -> None:
+    """Write the CSV exchange format (``docs/schema.md``): metadata comments, then columns."""
+    text = profiles_to_csv_text(profiles)
+    with atomic_output(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+_META_LINE = re.compile(r"#\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
+
+
+def read_profiles_csv(
+    path: str | Path, scene_overrides: dict[str, float] | None = None
+) -> ProfileSet:
+    """Read the CSV exchange format. Options in ``scene_overrides`` beat the file's comments."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputFileError(p, "neither HDF5 nor UTF-8 CSV text") from None
+    meta: dict[str, Any] = {}
+    rows: list[tuple[int, list[str]]] = []
+    header: list[str] | None = None
+    header_line = 0
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            m = _META_LINE.fullmatch(stripped)
+            if m and header is None:
+                key, raw = m.group(1), m.group(2)
+                if key not in CSV_META:
+                    raise InputFileError(
+                        p,
+                        f"unknown metadata key {key!r}; known keys: {', '.join(CSV_META)}",
+                        line=lineno,
+                    )
+                try:
+                    meta[key] = CSV_META[key](raw)
+                except ValueError:
+                    raise InputFileError(
+                        p, f"{key} = {raw!r} is not a valid {CSV_META[key].__name__}", line=lineno
+                    ) from None
+            continue
+        cells = next(csv.reader([stripped]))
+        if header is None:
+            header, header_line = [c.strip() for c in cells], lineno
+            continue
+        rows.append((lineno, cells))
+    if header is None:
+        raise InputFileError(
+            p, "no header line; expected y,n,n_err,u,u_err,omega,omega_err,T,T_err"
+        )
+    allowed = {"y"} | {c for n in CSV_FIELDS for c in (n, f"{n}_err")}
+    unknown = [c for c in header if c not in allowed]
+    if unknown or "y" not in header or len(set(header)) != len(header):
+        problem = (
+            f"unknown column(s) {', '.join(map(repr, unknown))}"
+            if unknown
+            else ("no 'y' column" if "y" not in header else "duplicate columns")
+        )
+        raise InputFileError(
+            p,
+            f"{problem}; the header is y,n,n_err,u,u_err,omega,omega_err,T,T_err "
+            "(the *_err columns optional, fields in any order)",
+            line=header_line,
+        )
+    orphans = [c for c in header if c.endswith("_err") and c[:-4] not in header]
+    if orphans:
+        raise InputFileError(p, f"{orphans[0]!r} without its value column", line=header_line)
+    data = np.full((len(rows), len(header)), np.nan)
+    for i, (lineno, cells) in enumerate(rows):
+        if len(cells) != len(header):
+            raise InputFileError(
+                p,
+                f"{len(cells)} values, expected {len(header)} (one per header column)",
+                line=lineno,
+            )
+        for j, cell in enumerate(cells):
+            cell = cell.strip()
+            if cell == "":
+                continue
+            try:
+                data[i, j] = float(cell)
+            except ValueError:
+                raise InputFileError(
+                    p, f"column {header[j]!r}: {cell!r} is not a number", line=lineno
+                ) from None
+    col = {name: data[:, j] for j, name in enumerate(header)}
+    if not np.all(np.isfinite(col["y"])):
+        raise InputFileError(p, "every row needs a finite y")
+    if len(rows) > 1 and np.any(np.diff(col["y"]) <= 0):
+        raise InputFileError(p, "y must increase strictly from row to row")
+    fields = {}
+    for name in CSV_FIELDS:
+        if name in col:
+            err = col.get(f"{name}_err")
+            fields[name] = Field.known(
+                name,
+                col[name],
+                stderr=err,
+                count=np.where(np.isfinite(col[name]), np.nan, 0.0),  # NaN: count unknown
+            )
+    scene_values = {k: meta[k] for k in SCENE_SPECS if k in meta}
+    for key, value in (scene_overrides or {}).items():
+        if value is not None:
+            scene_values[key] = float(value)
+    if "sin_theta" not in scene_values:
+        raise InputFileError(
+            p, "no inclination: add a comment line '# sin_theta = 0.45' or pass --sin-theta"
+        )
+    layer_width = meta.get("layer_width")
+    if layer_width is None:
+        layer_width = float(np.median(np.diff(col["y"]))) if len(rows) > 1 else 1.0
+    return ProfileSet(
+        y=col["y"],
+        fields=fields,
+        scene=SceneMeta(**scene_values),
+        layer_width=layer_width,
+        origin=meta.get("origin", "as given in the CSV file"),
+        t_start=meta.get("t_start", float("nan")),
+        t_end=meta.get("t_end", float("nan")),
+        n_frames=meta.get("n_frames", 0),
+        source={"kind": "csv", "inputs": [str(p)]},
+    )
