@@ -56,7 +56,7 @@ class Engine(Plugin):
         progress: ProgressCallback | None = None,
         provenance: dict[str, Any] | None = None,
     ) -> dict[str, Any]:
-        """Run the scene in ``config``, write ``output``; return a summary (steps, wall time, ...)."""
+        """Run the scene in ``config``, write ``output``; return a summary (steps, time, ...)."""
         raise NotImplementedError
 
     def plan(self, config: PluginConfig) -> list[str]:

@@ -1,4 +1,4 @@
-"""Progress reporting: the core calls a callback, the CLI draws it (with rich). The core never prints.
+"""Progress reporting: the core calls a callback, the CLI draws it with rich; the core never prints.
 
 A long-running core function takes ``progress: ProgressCallback | None``. It calls
 ``progress(ProgressEvent(...))`` now and then; ``None`` means nobody is listening.

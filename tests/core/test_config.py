@@ -1,4 +1,4 @@
-"""Config loading: every bad input gets a message naming file, key path, value and what is allowed."""
+"""Config loading: each bad input gets a message naming file, key path, value, what is allowed."""
 
 import tomllib
 

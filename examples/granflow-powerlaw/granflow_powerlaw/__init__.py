@@ -60,7 +60,9 @@ class PowerLawModel(Model):
         if not np.all(np.isfinite(err) & (err > 0)):
             cov = cov * chi2 / dof  # unknown errors: scale by the residual variance
         stderr = np.sqrt(np.abs(np.diag(cov)))
-        params = {n: (float(v), float(e)) for n, v, e in zip(self.parameters, res.x, stderr)}
+        params = {
+            n: (float(v), float(e)) for n, v, e in zip(self.parameters, res.x, stderr, strict=True)
+        }
         params["y_s"] = (y_s, 0.0)
         curve = np.full_like(profiles.y, np.nan, dtype=float)
         below = profiles.y < y_s

@@ -1,0 +1,105 @@
+"""`pip install .` installs the core and every built-in plugin; a third-party plugin shows up.
+
+These tests build real wheels and install them into scratch directories, then run granflow in a
+fresh interpreter that sees only those directories plus the dependencies: the plugins must be
+found through the installed entry points, not through the source tree.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "granflow-powerlaw"
+BUILTIN_PACKAGES = {
+    "granflow_dem",
+    "granflow_reader_h5md",
+    "granflow_reader_lammps",
+    "granflow_reader_mercury",
+    "granflow_model_density",
+    "granflow_model_ns",
+    "granflow_model_micropolar",
+}
+
+
+def pip_install(target: Path, source: Path, tmp: Path) -> None:
+    """Build a wheel of ``source`` and install it (no dependencies) into ``target``."""
+    wheels = tmp / f"wheels-{source.name}"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+         "-w", str(wheels), str(source)],
+        check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    (wheel,) = wheels.glob("*.whl")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target),
+         str(wheel)],
+        check=True, capture_output=True, text=True,
+    )  # fmt: skip
+
+
+def run_isolated(target: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """Run ``python -S -m granflow ARGS`` seeing ``target`` and the dependencies only.
+
+    ``-S`` skips site-packages processing, so the editable install's path hooks and the source
+    tree are invisible; the dependencies come from a plain path entry (whose .pth files are not
+    processed either)."""
+    deps = sysconfig.get_paths()["purelib"]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), deps])}
+    env.pop("PYTHONHOME", None)
+    return subprocess.run(
+        [sys.executable, "-S", "-m", "granflow", *args],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("wheel")
+    target = tmp / "site"
+    pip_install(target, ROOT, tmp)
+    return tmp, target
+
+
+def test_wheel_contains_core_and_every_builtin_plugin(installed):
+    _, target = installed
+    packages = {p.name for p in target.iterdir() if (p / "__init__.py").exists()}
+    assert {"granflow"} | BUILTIN_PACKAGES <= packages
+    (dist_info,) = target.glob("granflow-*.dist-info")
+    eps = (dist_info / "entry_points.txt").read_text()
+    assert "[granflow.engines]" in eps and "[granflow.models]" in eps
+    assert "granflow = granflow.cli:main" in eps
+
+
+def test_installed_wheel_finds_builtins_through_entry_points(installed):
+    tmp, target = installed
+    result = run_isolated(target, "plugins", "--json", cwd=tmp)
+    assert result.returncode == 0, result.stderr
+    plugins = {p["name"]: p for p in json.loads(result.stdout)}
+    for name in ("dem", "granflow", "h5md", "lammps-dump", "mercurydpm", "density",
+                 "navier-stokes", "micropolar"):  # fmt: skip
+        assert plugins[name]["error"] is None, plugins[name]
+    probe = subprocess.run(
+        [sys.executable, "-S", "-c", "import granflow, granflow_model_ns; "
+         "print(granflow.__file__); print(granflow_model_ns.__file__)"],
+        cwd=tmp, capture_output=True, text=True,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join(
+            [str(target), sysconfig.get_paths()["purelib"]])},
+    )  # fmt: skip
+    files = probe.stdout.split()
+    assert files and all(f.startswith(str(target)) for f in files), probe.stdout + probe.stderr
+
+
+def test_third_party_plugin_installs_and_appears(installed):
+    tmp, target = installed
+    pip_install(target, EXAMPLE, tmp)
+    result = run_isolated(target, "plugins", "--json", "--kind", "model", cwd=tmp)
+    assert result.returncode == 0, result.stderr
+    plugins = {p["name"]: p for p in json.loads(result.stdout)}
+    assert plugins["power-law"]["package"] == "granflow-powerlaw"
+    assert plugins["power-law"]["error"] is None
