@@ -260,3 +260,31 @@ def resolve_seed(seed: int | None) -> int:
 
     # 63 bits keeps the value a TOML integer (signed 64-bit)
     return int(np.random.SeedSequence().entropy) % (2**63)
+
+
+def load_config(
+    path: str | Path | None,
+    model: type[M],
+    overrides: Iterable[str] = (),
+    *,
+    defaults: Mapping[str, Any] | None = None,
+) -> tuple[M, dict[str, Any]]:
+    """The whole first stage for a command: read ``path`` (or start from ``defaults``), apply
+    ``--set`` overrides, validate against ``model``. Returns the model and the merged raw data
+    (for plugin sections that a second stage validates)."""
+    source = str(path) if path is not None else "<built-in defaults>"
+    data: dict[str, Any] = _deep_copy(defaults or {})
+    if path is not None:
+        data = _merge(data, load_toml(path))
+    data = apply_overrides(data, overrides, source=f"{source} (--set)")
+    return validate(model, data, source=source), data
+
+
+def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    out = _deep_copy(base)
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = _deep_copy(value) if isinstance(value, Mapping) else value
+    return out

@@ -147,3 +147,22 @@ def test_seed_drawn_from_entropy_when_unset():
     assert resolve_seed(7) == 7
     with pytest.raises(ConfigError, match="non-negative integer"):
         resolve_seed(-1)
+
+
+def test_load_config_merges_defaults_file_and_overrides(tmp_path):
+    from granflow.config import load_config
+
+    p = tmp_path / "c.toml"
+    p.write_text("[contact]\nk_n = 1e4\n")
+    cfg, raw = load_config(p, Top, ["n_c=80"], defaults={"contact": {"e_n": 0.5}})
+    assert cfg.contact.e_n == 0.5 and cfg.contact.k_n == 1e4 and cfg.n_c == 80
+    assert raw == {"contact": {"e_n": 0.5, "k_n": 1e4}, "n_c": 80}
+
+
+def test_load_config_error_names_the_file(tmp_path):
+    from granflow.config import load_config
+
+    p = tmp_path / "c.toml"
+    p.write_text("n_c = -3\n")
+    with pytest.raises(ConfigError, match=r"c\.toml: n_c: .*greater than or equal to 1"):
+        load_config(p, Top)
