@@ -1,0 +1,811 @@
+"""Layer profiles from frames: binning parallel to the slope, time averages, block-averaged errors.
+
+:class:`LayerAccumulator` takes frames one at a time (``granflow profile`` feeds it from a
+reader, the DEM engine feeds it on the fly and checkpoints :meth:`LayerAccumulator.state`).
+Per frame it reduces the flowing particles to per-layer sums (count, mass, momentum, scatter
+about the frame's layer mean, spin, ...) with ``numpy.bincount``; the sums of consecutive frames
+are kept as a time series of bins so that :mod:`granflow.blocking` can measure their
+autocorrelation and attach honest error bars. Memory stays bounded: when the series reaches
+``max_bins`` bins, neighbouring bins are merged pairwise (sums add; scatters combine exactly
+with Chan's parallel formula), halving the time resolution of the error analysis only.
+
+Conventions (see ``docs/profiles.md``):
+- Layers are ``layer_width`` wide, parallel to the slope; their edges are ``y_min + k w``
+  measured from the profile origin. A particle belongs to the layer holding its centre (or,
+  with ``cg_width``, to every grid point through a Gaussian kernel, as MercuryCG does).
+- The default origin is the paper's: y = 0 one flowing-particle diameter above the highest
+  top of the fixed base particles, ``max(y_base + d_base/2) + d_flow``.
+- Means are mass-weighted (number-weighted for equal masses); the temperature is the 2D
+  T = m<|dv|^2>/2 with dv the velocity minus the layer's time-averaged mean velocity.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Iterable
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field as PydanticField
+from pydantic import model_validator
+
+from granflow.blocking import ratio_estimate
+from granflow.data import Field, Frame, ProfileSet, SceneMeta
+from granflow.errors import GranflowError
+from granflow.plugin import PluginConfig
+from granflow.progress import ProgressCallback, report
+
+#: Gaussian coarse-graining kernels are cut at this many standard deviations (MercuryCG's choice)
+CG_CUTOFF = 3.0
+
+#: bump when the layout of :meth:`LayerAccumulator.state` changes
+STATE_VERSION = 1
+
+
+class ProfilingError(GranflowError):
+    """Frames that cannot be profiled as asked (no frames in the window, no base, ...)."""
+
+    exit_code = 2
+
+
+class ProfileWarning(UserWarning):
+    """Something the user should look at: unsteady flow, too few blocks for error bars."""
+
+
+class ProfileSettings(PluginConfig):
+    """How frames become layer profiles (the ``[profile]`` section of ``granflow profile``)."""
+
+    layer_width: float = PydanticField(1.0, gt=0, description="layer width, sigma")
+    origin: Literal["base"] | float = PydanticField(
+        "base",
+        description="'base': y = 0 one diameter above the tops of the fixed base particles "
+        "(the paper's convention); a number: the lab-frame y of the profile origin",
+    )
+    y_min: float | None = PydanticField(
+        None,
+        description="lower edge of the first layer, relative to the origin; default: the "
+        "layer edge at or below the tops of the base (-ceil(d/w) w)",
+    )
+    y_max: float | None = PydanticField(
+        None, description="upper edge of the last layer; default: grow up to the highest particle"
+    )
+    n_layers: int | None = PydanticField(None, gt=0, description="number of layers (or y_max)")
+    max_layers: int = PydanticField(4096, gt=0, description="refuse to grow beyond this")
+    t_start: float | None = PydanticField(None, description="first time included, tau")
+    t_end: float | None = PydanticField(None, description="end of the window (excluded), tau")
+    cg_width: float | None = PydanticField(
+        None, gt=0, description="Gaussian coarse-graining standard deviation, sigma (off: bins)"
+    )
+    block_factor: float = PydanticField(
+        5.0, ge=1, description="block length = 1 + ceil(block_factor (2 tau_int - 1)) bins"
+    )
+    min_samples: int = PydanticField(
+        10,
+        ge=1,
+        description="layers with fewer particle samples in the window report only n and the "
+        "area fraction (velocities and temperatures of a handful of particles have no honest "
+        "error bar)",
+    )
+    min_blocks: int = PydanticField(8, ge=2, description="warn when fewer blocks than this")
+    max_bins: int = PydanticField(
+        4096, ge=16, description="time bins kept for the error analysis (memory bound)"
+    )
+    steadiness_p: float = PydanticField(
+        1e-3, gt=0, lt=1, description="warn when the first/second-half drift has p below this"
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> ProfileSettings:
+        if isinstance(self.origin, float) and not math.isfinite(self.origin):
+            raise ValueError(f"origin must be 'base' or a finite number (got {self.origin})")
+        if self.y_max is not None and self.n_layers is not None:
+            raise ValueError("give y_max or n_layers, not both")
+        if self.t_start is not None and self.t_end is not None and self.t_end <= self.t_start:
+            raise ValueError(f"t_end ({self.t_end}) must be greater than t_start ({self.t_start})")
+        if self.y_min is not None and self.y_max is not None and self.y_max <= self.y_min:
+            raise ValueError(f"y_max ({self.y_max}) must be greater than y_min ({self.y_min})")
+        if self.cg_width is not None and self.cg_width < 0.5 * self.layer_width:
+            raise ValueError(
+                f"cg_width ({self.cg_width}) must be at least half the layer width "
+                f"({self.layer_width}): the grid has to resolve the kernel"
+            )
+        if self.max_bins % 2:
+            raise ValueError(f"max_bins must be even (got {self.max_bins})")
+        return self
+
+
+# Per-layer sums kept for every time bin (w is the particle's weight in the layer: 1 for bins,
+# the kernel for coarse graining; I = m d^2 / 8 is a disk's moment of inertia).
+Q_N, Q_M, Q_A = 0, 1, 2  # Σw, Σwm, Σw·(disk area)
+Q_PX, Q_PY = 3, 4  # Σwm v_x, Σwm v_y
+Q_WXX, Q_WYY, Q_WXY = 5, 6, 7  # Σwm (v - u_bin)(v - u_bin): scatter about the bin's mean
+Q_OM = 8  # Σwm ω
+Q_I, Q_IO, Q_WR = 9, 10, 11  # Σw I, Σw I ω, Σw I (ω - ω̄_bin)²
+Q_CXX, Q_CXY, Q_CYX, Q_CYY = 12, 13, 14, 15  # Σw contact virial
+NQ = 16
+
+
+def combine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Sums of two sets of samples (``(..., L, NQ)`` arrays): plain sums add, scatters about
+    each set's own mean combine with Chan et al.'s exact parallel formula."""
+    c = a + b
+    for weight, first, scatter_terms in (
+        (Q_M, (Q_PX, Q_PY), ((Q_WXX, 0, 0), (Q_WYY, 1, 1), (Q_WXY, 0, 1))),
+        (Q_I, (Q_IO,), ((Q_WR, 0, 0),)),
+    ):
+        wa, wb = a[..., weight], b[..., weight]
+        both = (wa > 0) & (wb > 0)
+        factor = np.divide(wa * wb, wa + wb, out=np.zeros_like(wa), where=both)
+        diffs = [
+            np.divide(a[..., q], wa, out=np.zeros_like(wa), where=both)
+            - np.divide(b[..., q], wb, out=np.zeros_like(wb), where=both)
+            for q in first
+        ]
+        for q, i, j in scatter_terms:
+            c[..., q] += factor * diffs[i] * diffs[j]
+    return c
+
+
+class LayerAccumulator:
+    """Accumulates frames into per-layer time series; :meth:`result` makes the profiles."""
+
+    def __init__(self, settings: ProfileSettings, scene: SceneMeta):
+        self.settings = settings
+        self.scene = scene
+        self._origin_lab: float | None = None  # lab-frame y of profile y = 0
+        self._y_lo: float | None = None  # lab-frame y of the first layer's lower edge
+        self._fixed_layers = False
+        self._n_layers = 0
+        self._has_omega: bool | None = None
+        self._has_contact: bool | None = None
+        self._series = np.zeros((0, 0, NQ))  # (bins, layers, NQ) completed bins
+        self._capacity = self._series  # the buffer _series is a view of
+        self._bin_frames = np.zeros(0)  # frames per completed bin
+        self._bin_area = np.zeros(0)  # Σ over frames of L_x · w (layer area), per bin
+        self._bin_time = np.zeros(0)  # mean time of the frames in each bin
+        self._pending = np.zeros((0, NQ))
+        self._pending_frames = 0
+        self._pending_area = 0.0
+        self._pending_time = 0.0
+        self._bin_size = 1
+        self._n_frames = 0
+        self._n_skipped = 0
+        self._t_first = math.nan
+        self._t_last = math.nan
+        self._samples_below = 0.0  # flowing-particle samples under the first layer (not binned)
+        self._samples = 0.0
+        self._samples_above = 0.0  # ... and above the last layer (with a fixed y_max)
+        self._t_seen = (math.inf, -math.inf)  # time span of every frame offered, in or out
+
+    # ------------------------------------------------------------------ adding frames
+    def _in_window(self, t: float) -> bool:
+        s = self.settings
+        if s.t_start is None and s.t_end is None:
+            return True
+        if not math.isfinite(t):
+            raise ProfilingError(
+                "a time window (t_start/t_end) is set but the frames carry no time; give the "
+                "reader the timestep (e.g. --set reader.dt=1e-4) or drop the window"
+            )
+        if s.t_start is not None and t < s.t_start:
+            return False
+        return not (s.t_end is not None and t >= s.t_end)
+
+    def _setup(self, frame: Frame) -> None:
+        """Fix the origin and the layer grid from the first frame in the window."""
+        s = self.settings
+        d_flow = float(self.scene.diameter)
+        fixed = np.asarray(frame.fixed, bool)
+        if s.origin == "base":
+            if not fixed.any():
+                raise ProfilingError(
+                    "origin = 'base' (the paper's convention: one diameter above the tops of the "
+                    "base) needs fixed base particles, but the first frame has none; tell the "
+                    "reader which particles are the base (e.g. --set reader.base_types=[2]) or "
+                    "set the origin's lab-frame y (--set profile.origin=1.5)"
+                )
+            tops = frame.position[fixed, 1] + 0.5 * frame.diameter[fixed]
+            self._origin_lab = float(np.max(tops)) + d_flow
+        else:
+            self._origin_lab = float(s.origin)
+        w = s.layer_width
+        y_min = s.y_min if s.y_min is not None else -w * math.ceil(d_flow / w - 1e-9)
+        self._y_lo = self._origin_lab + y_min
+        top = s.y_max if s.y_max is not None else None
+        if s.n_layers is not None:
+            self._n_layers, self._fixed_layers = s.n_layers, True
+        elif top is not None:
+            self._n_layers, self._fixed_layers = max(1, math.ceil((top - y_min) / w - 1e-9)), True
+        if self._n_layers > s.max_layers:
+            raise ProfilingError(f"{self._n_layers} layers exceed max_layers = {s.max_layers}")
+        self._series = np.zeros((0, self._n_layers, NQ))
+        self._capacity = self._series
+        self._pending = np.zeros((self._n_layers, NQ))
+        self._has_omega = frame.omega is not None
+        self._has_contact = frame.contact_stress is not None
+
+    def _grow(self, n_layers: int) -> None:
+        if n_layers > self.settings.max_layers:
+            raise ProfilingError(
+                f"a particle sits {n_layers} layers above the first layer, beyond max_layers = "
+                f"{self.settings.max_layers}; set profile.y_max (or n_layers) to cut the profile, "
+                "or raise profile.max_layers"
+            )
+        extra = n_layers - self._n_layers
+        self._series = np.concatenate(
+            [self._series, np.zeros((self._series.shape[0], extra, NQ))], axis=1
+        )
+        self._capacity = self._series
+        self._pending = np.concatenate([self._pending, np.zeros((extra, NQ))], axis=0)
+        self._n_layers = n_layers
+
+    def _weights(self, y_rel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(particle index, layer index, weight) triples for the flowing particles."""
+        w = self.settings.layer_width
+        if self.settings.cg_width is None:
+            k = np.floor(y_rel / w).astype(np.int64)
+            inside = k >= 0
+            self._samples_below += float(np.count_nonzero(~inside))
+            idx = np.flatnonzero(inside)
+            k = k[idx]
+            if self._fixed_layers:
+                keep = k < self._n_layers
+                self._samples_above += float(np.count_nonzero(~keep))
+                idx, k = idx[keep], k[keep]
+            elif k.size and int(k.max()) >= self._n_layers:
+                self._grow(int(k.max()) + 1)
+            return idx, k, np.ones(k.size)
+        # Gaussian kernel evaluated at the grid points (layer centres) within CG_CUTOFF sd,
+        # normalised so that each particle's weights over its whole support sum to 1 (the
+        # discrete profile conserves particles exactly); Σ weights / (L_x w) is a number density.
+        sd = self.settings.cg_width
+        reach = CG_CUTOFF * sd
+        lo = np.ceil((y_rel - reach) / w - 0.5).astype(np.int64)
+        hi = np.floor((y_rel + reach) / w - 0.5).astype(np.int64)
+        self._samples_below += float(np.count_nonzero(hi < 0))
+        top = int(hi.max()) if hi.size else -1
+        if not self._fixed_layers and top >= self._n_layers:
+            self._grow(top + 1)
+        span = np.maximum(hi - lo + 1, 0)
+        idx = np.repeat(np.arange(y_rel.size), span)
+        offsets = np.arange(idx.size) - np.repeat(np.cumsum(span) - span, span)
+        k = lo[idx] + offsets
+        z = ((k + 0.5) * w - y_rel[idx]) / sd
+        kernel = np.exp(-0.5 * z * z)
+        total = np.bincount(idx, weights=kernel, minlength=y_rel.size)
+        weight = kernel / total[idx]
+        keep = (k >= 0) & (k < self._n_layers)
+        if self._fixed_layers:
+            self._samples_above += float(np.count_nonzero(lo >= self._n_layers))
+        return idx[keep], k[keep], weight[keep]
+
+    def _frame_sums(self, frame: Frame) -> np.ndarray:
+        flow = ~np.asarray(frame.fixed, bool)
+        pos = np.asarray(frame.position, float)[flow]
+        vel = np.asarray(frame.velocity, float)[flow]
+        diam = np.asarray(frame.diameter, float)[flow]
+        mass = np.asarray(frame.mass, float)[flow]
+        self._samples += float(pos.shape[0])
+        idx, k, wt = self._weights(pos[:, 1] - self._y_lo)
+        L = self._n_layers
+        out = np.zeros((L, NQ))
+
+        def bins(values: np.ndarray) -> np.ndarray:
+            return np.bincount(k, weights=values, minlength=L)
+
+        m = mass[idx] * wt
+        vx, vy = vel[idx, 0], vel[idx, 1]
+        out[:, Q_N] = bins(wt)
+        out[:, Q_M] = bins(m)
+        out[:, Q_A] = bins(wt * (0.25 * math.pi) * diam[idx] ** 2)
+        out[:, Q_PX] = bins(m * vx)
+        out[:, Q_PY] = bins(m * vy)
+        has = out[:, Q_M] > 0
+        # two passes: scatter about this frame's own layer mean, so no cancellation of
+        # Σ m v² against (Σ m v)² / Σ m when the mean flow is much faster than its fluctuations
+        ux = np.divide(out[:, Q_PX], out[:, Q_M], out=np.zeros(L), where=has)[k]
+        uy = np.divide(out[:, Q_PY], out[:, Q_M], out=np.zeros(L), where=has)[k]
+        dx, dy = vx - ux, vy - uy
+        out[:, Q_WXX] = bins(m * dx * dx)
+        out[:, Q_WYY] = bins(m * dy * dy)
+        out[:, Q_WXY] = bins(m * dx * dy)
+        if self._has_omega:
+            om = np.asarray(frame.omega, float)[flow][idx]
+            inertia = wt * mass[idx] * diam[idx] ** 2 / 8.0
+            out[:, Q_OM] = bins(m * om)
+            out[:, Q_I] = bins(inertia)
+            out[:, Q_IO] = bins(inertia * om)
+            hasi = out[:, Q_I] > 0
+            wbar = np.divide(out[:, Q_IO], out[:, Q_I], out=np.zeros(L), where=hasi)[k]
+            out[:, Q_WR] = bins(inertia * (om - wbar) ** 2)
+        if self._has_contact:
+            cs = np.asarray(frame.contact_stress, float)[flow][idx]
+            out[:, Q_CXX] = bins(wt * cs[:, 0, 0])
+            out[:, Q_CXY] = bins(wt * cs[:, 0, 1])
+            out[:, Q_CYX] = bins(wt * cs[:, 1, 0])
+            out[:, Q_CYY] = bins(wt * cs[:, 1, 1])
+        return out
+
+    def _check_frame(self, frame: Frame) -> None:
+        n = frame.n_particles
+        for name, arr, shape in (
+            ("position", frame.position, (n, 2)),
+            ("velocity", frame.velocity, (n, 2)),
+            ("diameter", frame.diameter, (n,)),
+            ("mass", frame.mass, (n,)),
+            ("fixed", frame.fixed, (n,)),
+        ):
+            if np.shape(arr) != shape:
+                raise ProfilingError(
+                    f"frame at step {frame.step}: {name} has shape {np.shape(arr)}, "
+                    f"expected {shape}"
+                )
+        flow = ~np.asarray(frame.fixed, bool)
+        for name, arr in (("position", frame.position), ("velocity", frame.velocity)):
+            if np.isfinite(arr).all():  # the common case, without indexing copies
+                continue
+            bad = ~np.isfinite(np.asarray(arr)[flow]).all(axis=-1)
+            if bad.any():
+                i = int(np.flatnonzero(flow)[np.flatnonzero(bad)[0]])
+                raise ProfilingError(
+                    f"frame at step {frame.step} (t = {frame.time}): particle {i} has a "
+                    f"non-finite {name}; the simulation may have blown up"
+                )
+        if (frame.omega is not None) != self._has_omega:
+            state = "present" if frame.omega is not None else "missing"
+            raise ProfilingError(
+                f"frame at step {frame.step}: spins are {state} unlike in the first frame; "
+                "every frame must carry the same data"
+            )
+        if (frame.contact_stress is not None) != self._has_contact:
+            raise ProfilingError(
+                f"frame at step {frame.step}: contact stresses appear or disappear between frames"
+            )
+        lx = float(frame.box.length[0])
+        if not (math.isfinite(lx) and lx > 0):
+            raise ProfilingError(
+                f"frame at step {frame.step}: the box length along x is {lx}; densities need a "
+                "finite box length"
+            )
+
+    def add(self, frame: Frame) -> bool:
+        """Add one frame; frames outside [t_start, t_end) are skipped (returns False)."""
+        t = float(frame.time)
+        if math.isfinite(t):
+            self._t_seen = (min(self._t_seen[0], t), max(self._t_seen[1], t))
+        if not self._in_window(t):
+            self._n_skipped += 1
+            return False
+        if self._origin_lab is None:
+            self._setup(frame)
+        self._check_frame(frame)
+        sums = self._frame_sums(frame)
+        area = float(frame.box.length[0]) * self.settings.layer_width
+        if self._pending_frames == 0:
+            self._pending = sums
+        else:
+            self._pending = combine(self._pending, sums)
+        self._pending_time += float(frame.time)
+        self._pending_frames += 1
+        self._pending_area += area
+        if self._n_frames == 0:
+            self._t_first = float(frame.time)
+        self._t_last = float(frame.time)
+        self._n_frames += 1
+        if self._pending_frames == self._bin_size:
+            self._flush_pending()
+        return True
+
+    def _flush_pending(self) -> None:
+        n = self._series.shape[0]
+        if n == self._capacity.shape[0]:  # amortised growth: never copy the series per frame
+            size = min(max(16, 2 * n), self.settings.max_bins)
+            grown = np.zeros((size, self._n_layers, NQ))
+            grown[:n] = self._series
+            self._capacity = grown
+        self._capacity[n] = self._pending
+        self._series = self._capacity[: n + 1]
+        self._bin_frames = np.append(self._bin_frames, self._pending_frames)
+        self._bin_area = np.append(self._bin_area, self._pending_area)
+        self._bin_time = np.append(self._bin_time, self._pending_time / self._pending_frames)
+        self._pending = np.zeros_like(self._pending)
+        self._pending_frames, self._pending_area, self._pending_time = 0, 0.0, 0.0
+        if self._series.shape[0] >= self.settings.max_bins:
+            # halve the time resolution: merge neighbouring bins
+            s = self._series
+            self._capacity = combine(s[0::2], s[1::2])
+            self._series = self._capacity
+            f = self._bin_frames
+            self._bin_time = (self._bin_time[0::2] * f[0::2] + self._bin_time[1::2] * f[1::2]) / (
+                f[0::2] + f[1::2]
+            )
+            self._bin_frames = f[0::2] + f[1::2]
+            self._bin_area = self._bin_area[0::2] + self._bin_area[1::2]
+            self._bin_size *= 2
+
+    @property
+    def n_frames(self) -> int:
+        return self._n_frames
+
+    # ------------------------------------------------------------------ checkpointing
+    def _settings_json(self) -> str:
+        return json.dumps(self.settings.model_dump(mode="json"), sort_keys=True)
+
+    def state(self) -> dict[str, Any]:
+        """Everything needed to continue exactly where this accumulator is (arrays, scalars)."""
+        nan = math.nan
+        return {
+            "state_version": STATE_VERSION,
+            "settings_json": self._settings_json(),
+            "origin_lab": nan if self._origin_lab is None else self._origin_lab,
+            "y_lo": nan if self._y_lo is None else self._y_lo,
+            "fixed_layers": int(self._fixed_layers),
+            "n_layers": self._n_layers,
+            "has_omega": -1 if self._has_omega is None else int(self._has_omega),
+            "has_contact": -1 if self._has_contact is None else int(self._has_contact),
+            "series": self._series.copy(),
+            "bin_frames": self._bin_frames.copy(),
+            "bin_area": self._bin_area.copy(),
+            "bin_time": self._bin_time.copy(),
+            "pending": self._pending.copy(),
+            "pending_frames": self._pending_frames,
+            "pending_area": self._pending_area,
+            "pending_time": self._pending_time,
+            "bin_size": self._bin_size,
+            "n_frames": self._n_frames,
+            "n_skipped": self._n_skipped,
+            "t_first": self._t_first,
+            "t_last": self._t_last,
+            "samples_below": self._samples_below,
+            "samples": self._samples,
+            "samples_above": self._samples_above,
+            "t_seen": np.array(self._t_seen),
+        }
+
+    @classmethod
+    def from_state(
+        cls, state: dict[str, Any], settings: ProfileSettings, scene: SceneMeta
+    ) -> LayerAccumulator:
+        """Rebuild an accumulator from :meth:`state` (e.g. read back from a checkpoint)."""
+        acc = cls(settings, scene)
+        try:
+            version = int(np.asarray(state["state_version"]))
+            if version != STATE_VERSION:
+                raise ProfilingError(
+                    f"profile accumulator state version {version} is not supported (this "
+                    f"granflow writes and reads version {STATE_VERSION})"
+                )
+            saved = str(np.asarray(state["settings_json"]).astype(str))
+            if json.loads(saved) != json.loads(acc._settings_json()):
+                raise ProfilingError(
+                    "the profile settings differ from those the checkpoint was made with "
+                    f"(checkpoint: {saved}); resume with the same [profile] settings"
+                )
+
+            def scalar(key: str) -> float:
+                return float(np.asarray(state[key]))
+
+            origin = scalar("origin_lab")
+            acc._origin_lab = None if math.isnan(origin) else origin
+            y_lo = scalar("y_lo")
+            acc._y_lo = None if math.isnan(y_lo) else y_lo
+            acc._fixed_layers = bool(int(scalar("fixed_layers")))
+            acc._n_layers = int(scalar("n_layers"))
+            flags = {k: int(scalar(k)) for k in ("has_omega", "has_contact")}
+            acc._has_omega = None if flags["has_omega"] < 0 else bool(flags["has_omega"])
+            acc._has_contact = None if flags["has_contact"] < 0 else bool(flags["has_contact"])
+            acc._series = np.array(state["series"], float).reshape(-1, acc._n_layers, NQ)
+            acc._capacity = acc._series
+            acc._bin_frames = np.array(state["bin_frames"], float).reshape(-1)
+            acc._bin_area = np.array(state["bin_area"], float).reshape(-1)
+            acc._bin_time = np.array(state["bin_time"], float).reshape(-1)
+            acc._pending = np.array(state["pending"], float).reshape(acc._n_layers, NQ)
+            acc._pending_frames = int(scalar("pending_frames"))
+            acc._pending_area = scalar("pending_area")
+            acc._pending_time = scalar("pending_time")
+            acc._bin_size = int(scalar("bin_size"))
+            acc._n_frames = int(scalar("n_frames"))
+            acc._n_skipped = int(scalar("n_skipped"))
+            acc._t_first = scalar("t_first")
+            acc._t_last = scalar("t_last")
+            acc._samples_below = scalar("samples_below")
+            acc._samples = scalar("samples")
+            acc._samples_above = scalar("samples_above")
+            t_seen = np.asarray(state["t_seen"], float).reshape(2)
+            acc._t_seen = (float(t_seen[0]), float(t_seen[1]))
+        except KeyError as exc:
+            raise ProfilingError(f"profile accumulator state lacks {exc}") from None
+        n_bins = acc._series.shape[0]
+        if not (acc._bin_frames.size == acc._bin_area.size == acc._bin_time.size == n_bins):
+            raise ProfilingError("profile accumulator state is inconsistent (bin arrays differ)")
+        return acc
+
+    # ------------------------------------------------------------------ results
+    def _all_bins(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        series, frames, area = self._series, self._bin_frames, self._bin_area
+        if self._pending_frames:
+            series = np.concatenate([series, self._pending[None]], axis=0)
+            frames = np.append(frames, self._pending_frames)
+            area = np.append(area, self._pending_area)
+        return series, frames, area
+
+    def result(self, source: dict[str, Any] | None = None) -> ProfileSet:
+        """The profiles of every frame added so far."""
+        s = self.settings
+        if self._n_frames == 0:
+            window = (
+                f"[{s.t_start if s.t_start is not None else '-inf'}, "
+                f"{s.t_end if s.t_end is not None else 'inf'})"
+            )
+            seen = self._n_skipped
+            raise ProfilingError(
+                f"no frames to profile: none of the {seen} frames read lies in the time window "
+                f"{window}"
+                + (
+                    f" (the frames span t = {self._t_seen[0]:g} ... {self._t_seen[1]:g})"
+                    if math.isfinite(self._t_seen[0])
+                    else ""
+                )
+                + "; widen profile.t_start/t_end"
+            )
+        series, frames, area = self._all_bins()
+        fields, diag = _profile_fields(series, area, s, self._has_omega, self._has_contact)
+        w = s.layer_width
+        y = self._y_lo - self._origin_lab + (np.arange(self._n_layers) + 0.5) * w
+        messages: list[str] = []
+        steady = _steadiness(series, area, s, messages)
+        diag.update(steady)
+        n_blocks = diag.pop("_n_blocks")
+        diag.pop("_stats")
+        if n_blocks < 2:
+            messages.append(
+                f"only {self._n_frames} frame(s) in {series.shape[0]} time bin(s): no error bars "
+                "(stderr NaN); profile more frames"
+            )
+        elif n_blocks < s.min_blocks:
+            messages.append(
+                f"error bars rest on only {n_blocks} blocks (fewer than min_blocks = "
+                f"{s.min_blocks}): the frames are strongly correlated or few; error bars are rough"
+            )
+        if self._samples > 0 and self._samples_below / self._samples > 0.01:
+            messages.append(
+                f"{100 * self._samples_below / self._samples:.1f}% of the flowing-particle "
+                "samples lie below the first layer and are not profiled (check y_min / origin)"
+            )
+        for msg in messages:
+            warnings.warn(msg, ProfileWarning, stacklevel=2)
+        origin_text = (
+            "y = 0 one diameter above the tops of the base particles"
+            if s.origin == "base"
+            else "y = 0 at the lab-frame y given by profile.origin"
+        )
+        diag.update(
+            {
+                "origin_lab_y": self._origin_lab,
+                "frames_skipped": self._n_skipped,
+                "frames_per_bin": self._bin_size,
+                "t_first_frame": self._t_first,
+                "t_last_frame": self._t_last,
+                "fraction_below_first_layer": (
+                    self._samples_below / self._samples if self._samples else 0.0
+                ),
+                "fraction_above_last_layer": (
+                    self._samples_above / self._samples if self._samples else 0.0
+                ),
+                "coarse_graining": (
+                    f"gaussian sd={s.cg_width} cut at {CG_CUTOFF} sd" if s.cg_width else "bins"
+                ),
+                "warnings": messages,
+            }
+        )
+        return ProfileSet(
+            y=y,
+            fields=fields,
+            scene=self.scene,
+            layer_width=w,
+            origin=f"{origin_text} (lab y = {self._origin_lab!r})",
+            t_start=s.t_start if s.t_start is not None else self._t_first,
+            t_end=s.t_end if s.t_end is not None else self._t_last,
+            n_frames=self._n_frames,
+            source=dict(source or {}),
+            attrs=diag,
+        )
+
+
+def _profile_fields(
+    series: np.ndarray,
+    area: np.ndarray,
+    s: ProfileSettings,
+    has_omega: bool,
+    has_contact: bool,
+) -> tuple[dict[str, Field], dict[str, Any]]:
+    """Ratio estimators of every field from the bin series (B, L, NQ) and bin areas (B,)."""
+    q = series
+    frame_area = area[:, None]
+    mass = q[..., Q_M]
+    has = mass > 0
+    bf = s.block_factor
+
+    def est(num, den):
+        return ratio_estimate(num, den, bf)
+
+    stats = {}
+    stats["n"] = est(q[..., Q_N], frame_area)
+    stats["area_fraction"] = est(q[..., Q_A], frame_area)
+    stats["u"] = est(q[..., Q_PX], mass)
+    stats["v"] = est(q[..., Q_PY], mass)
+    u = np.nan_to_num(stats["u"].mean)
+    v = np.nan_to_num(stats["v"].mean)
+    # each bin's scatter about the *time-averaged* layer mean: its own scatter plus the
+    # offset of its mean (exact, the parallel-axis theorem)
+    ub = np.divide(q[..., Q_PX], mass, out=np.zeros_like(mass), where=has) - u
+    vb = np.divide(q[..., Q_PY], mass, out=np.zeros_like(mass), where=has) - v
+    sxx = q[..., Q_WXX] + mass * ub * ub
+    syy = q[..., Q_WYY] + mass * vb * vb
+    sxy = q[..., Q_WXY] + mass * ub * vb
+    number = q[..., Q_N]
+    stats["T_xx"] = est(sxx, number)
+    stats["T_yy"] = est(syy, number)
+    stats["T"] = est(0.5 * (sxx + syy), number)
+    stats["kinetic_stress_xx"] = est(sxx, frame_area)
+    stats["kinetic_stress_xy"] = est(sxy, frame_area)
+    stats["kinetic_stress_yy"] = est(syy, frame_area)
+    if has_omega:
+        stats["omega"] = est(q[..., Q_OM], mass)
+        inertia = q[..., Q_I]
+        wbar_all = np.divide(
+            q[..., Q_IO].sum(0), inertia.sum(0), out=np.zeros(q.shape[1]), where=inertia.sum(0) > 0
+        )
+        wb = np.divide(q[..., Q_IO], inertia, out=np.zeros_like(inertia), where=inertia > 0)
+        srot = q[..., Q_WR] + inertia * (wb - wbar_all) ** 2
+        stats["T_rot"] = est(srot, number)
+    if has_contact:
+        for name, qi in (("xx", Q_CXX), ("xy", Q_CXY), ("yx", Q_CYX), ("yy", Q_CYY)):
+            stats[f"contact_stress_{name}"] = est(q[..., qi], frame_area)
+
+    fields = {name: Field.known(name, st.mean, st.stderr, st.count) for name, st in stats.items()}
+    samples = number.sum(axis=0)
+    for name, f in fields.items():  # empty layers: NaN mean and stderr, count 0
+        f.count[samples <= 0] = 0.0
+        if name not in ("n", "area_fraction"):
+            f.count[samples < s.min_samples] = 0.0
+        empty = f.count == 0
+        f.mean[empty] = np.nan
+        f.stderr[empty] = np.nan
+    if has_omega:
+        fields["spin_deviation"] = spin_deviation(fields["u"], fields["omega"], s.layer_width)
+    n_blocks = int(np.max(stats["n"].n_blocks)) if stats["n"].n_blocks.size else 0
+    tau = stats["u"].tau[np.isfinite(stats["u"].mean)]
+    diag = {
+        "_n_blocks": n_blocks,
+        "_stats": stats,
+        "n_time_bins": int(series.shape[0]),
+        "tau_int_u_max_bins": float(tau.max()) if tau.size else 0.5,
+        "block_factor": bf,
+        "mean_weighting": "mass",
+    }
+    return fields, diag
+
+
+def velocity_gradient(u: Field, width: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """du/dy on the layer grid with its standard error and the smallest count involved.
+
+    Second-order finite differences over each run of consecutive non-empty layers:
+    central (u[k+1] − u[k−1]) / 2w inside a run, one-sided (∓3u[k] ± 4u[k±1] ∓ u[k±2]) / 2w at its
+    ends; a run of two layers gets the first-order difference, a lone layer NaN. Errors assume
+    independent layers.
+    """
+    mean, err, cnt = u.mean, np.nan_to_num(u.stderr, nan=np.inf), u.count
+    L = mean.size
+    grad = np.full(L, np.nan)
+    gerr = np.full(L, np.nan)
+    gcnt = np.zeros(L)
+    valid = np.isfinite(mean) & (cnt != 0)
+    k = 0
+    while k < L:
+        if not valid[k]:
+            k += 1
+            continue
+        end = k
+        while end + 1 < L and valid[end + 1]:
+            end += 1
+        idx = np.arange(k, end + 1)
+        if idx.size >= 2:
+            for j in idx:
+                if idx.size >= 3 and j == idx[0]:
+                    stencil = {j: -3.0, j + 1: 4.0, j + 2: -1.0}
+                elif idx.size >= 3 and j == idx[-1]:
+                    stencil = {j: 3.0, j - 1: -4.0, j - 2: 1.0}
+                elif idx.size >= 3:
+                    stencil = {j + 1: 1.0, j - 1: -1.0}
+                else:
+                    stencil = {idx[1]: 2.0, idx[0]: -2.0}
+                keys = np.array(list(stencil))
+                coef = np.array(list(stencil.values())) / (2.0 * width)
+                grad[j] = float(coef @ mean[keys])
+                var = float(np.sum((coef * err[keys]) ** 2))
+                gerr[j] = math.sqrt(var) if math.isfinite(var) else math.nan
+                gcnt[j] = float(np.min(cnt[keys]))
+        k = end + 1
+    return grad, gerr, gcnt
+
+
+def spin_deviation(u: Field, omega: Field, width: float) -> Field:
+    """The paper's Fig. 1(b) quantity ½(∇×v)_z − ω = −½ du/dy − ω per layer."""
+    grad, gerr, gcnt = velocity_gradient(u, width)
+    mean = -0.5 * grad - omega.mean
+    err = np.sqrt(0.25 * gerr**2 + omega.stderr**2)
+    count = np.minimum(gcnt, omega.count)
+    empty = ~np.isfinite(mean) | (count == 0)
+    mean[empty], err[empty], count[empty] = np.nan, np.nan, 0.0
+    return Field.known("spin_deviation", mean, err, count)
+
+
+def _steadiness(
+    series: np.ndarray, area: np.ndarray, s: ProfileSettings, messages: list[str]
+) -> dict[str, Any]:
+    """Drift of u and T between the first and second half of the window.
+
+    Per layer, the difference of the two halves' means over its standard error is a Student
+    t statistic (its error comes from the halves' blocks, ν = n_B,1 + n_B,2 − 2 degrees of
+    freedom); the smallest two-sided p-value over layers, Bonferroni-corrected for the number of
+    layers, is the reported p (valid however correlated the layers are: a flow-wide surge moves
+    them together). Also stored: the largest |t|.
+    """
+    from scipy.special import stdtr  # Student t CDF (scipy.stats is slow to import)
+
+    n = series.shape[0]
+    out: dict[str, Any] = {}
+    if n < 8:
+        out["steadiness"] = f"not checked: {n} time bins (need 8)"
+        return out
+    halves = (slice(0, n // 2), slice(n // 2, n))
+    parts = [_profile_fields(series[h], area[h], s, False, False) for h in halves]
+    unsteady = []
+    for name in ("u", "T"):
+        (fa, da), (fb, db) = ((f[name], d["_stats"][name]) for f, d in parts)
+        sd = np.sqrt(fa.stderr**2 + fb.stderr**2)
+        dof = da.n_blocks + db.n_blocks - 2
+        ok = np.isfinite(fa.mean) & np.isfinite(fb.mean) & np.isfinite(sd) & (sd > 0)
+        ok &= (da.n_blocks >= 4) & (db.n_blocks >= 4)
+        t = np.where(ok, (fb.mean - fa.mean) / np.where(ok, sd, 1.0), 0.0)
+        layers = int(ok.sum())
+        if layers:
+            p_layer = 2.0 * stdtr(np.maximum(dof[ok], 1).astype(float), -np.abs(t[ok]))
+            p = float(min(1.0, layers * np.min(p_layer)))
+            worst = int(np.flatnonzero(ok)[np.argmin(p_layer)])
+        else:
+            p, worst = 1.0, -1
+        out[f"steadiness_{name}_p"] = p
+        out[f"steadiness_{name}_max_abs_t"] = float(np.max(np.abs(t[ok]))) if layers else 0.0
+        out[f"steadiness_{name}_layers"] = layers
+        if layers and p < s.steadiness_p:
+            unsteady.append(
+                f"{name} (p = {p:.2g}; worst: layer {worst} from the bottom, t = {t[worst]:+.1f})"
+            )
+    out["steady"] = not unsteady
+    if unsteady:
+        messages.append(
+            "the flow is not steady over the time window: the first and second halves differ in "
+            + ", ".join(unsteady)
+            + "; choose a later or shorter window"
+        )
+    return out
+
+
+def profile_frames(
+    frames: Iterable[Frame],
+    settings: ProfileSettings,
+    scene: SceneMeta,
+    progress: ProgressCallback | None = None,
+    source: dict[str, Any] | None = None,
+) -> ProfileSet:
+    """Profile a stream of frames (bounded memory: frames are not kept)."""
+    acc = LayerAccumulator(settings, scene)
+    for seen, frame in enumerate(frames, 1):
+        acc.add(frame)
+        info = {"t": float(frame.time), "used": acc.n_frames}
+        report(progress, "profile", seen, None, unit="frames", info=info)
+    return acc.result(source)
