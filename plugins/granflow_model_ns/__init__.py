@@ -1,0 +1,147 @@
+"""Model ``navier-stokes``: the Newtonian solution on the slope, spin slaved to the vorticity.
+
+With ρ = ρ₀e^{−y/h} and μ uniform, the down-slope momentum balance and a stress-free surface
+give ũ = −e^{−Y} + A₀, i.e. u = u0 + u_s (1 − e^{−y/h}) with u_s = g h² sinθ/(μ/ρ₀), and a
+Newtonian fluid's particles spin with half the vorticity, ω = ½(∇×v)_z = −½ du/dy =
+−(u_s/2h) e^{−y/h}. Free parameters: μ/ρ₀ and u0 (A₀ = 1 + u0/u_s is reported); h is fixed by
+the density fit that runs first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any, ClassVar
+
+import numpy as np
+
+from granflow.data import FitResult, ProfileSet
+from granflow.plugin import Model, PluginConfig
+from granflow_model_ns.flow import FlowConfig, Scales, collect, density_parameters, shear_start
+
+
+class NavierStokesConfig(FlowConfig):
+    pass
+
+
+def ns_fields(profiles: ProfileSet, h: float, mu_over_rho0: float, u0: float, y) -> dict:
+    """Dimensional and scaled Navier–Stokes fields at ``y``."""
+    sc = Scales.of(profiles, h, mu_over_rho0)
+    y = np.asarray(y, float)
+    Y = y / h
+    e = np.exp(-Y)
+    u = u0 + sc.u_s * (1.0 - e)
+    omega = -0.5 * sc.omega_s * e
+    return {
+        "y": y,
+        "Y": Y,
+        "u": u,
+        "omega": omega,
+        "domega_dy": 0.5 * sc.omega_s / h * e,
+        "spin_deviation": np.zeros_like(y),  # ω = ½(∇×v)_z exactly
+        "u_scaled": u / sc.u_s,
+        "omega_scaled": -0.5 * e,
+        "spin_deviation_scaled": np.zeros_like(y),
+    }
+
+
+class NavierStokesModel(Model):
+    """Newtonian fluid: u = u0 + u_s (1 - exp(-y/h)), omega = -du/dy / 2."""
+
+    name: ClassVar[str] = "navier-stokes"
+    Config: ClassVar[type[PluginConfig]] = NavierStokesConfig
+    parameters: ClassVar[tuple[str, ...]] = ("mu_over_rho0", "u0", "A0", "h", "T")
+    description: ClassVar[str] = "Navier-Stokes on the slope: u = -exp(-Y) + A0, omega = -du/dy/2"
+
+    def fit(self, profiles: ProfileSet, config: PluginConfig) -> FitResult:
+        from granflow.fitting import (
+            Parameter,
+            fit,
+            goodness_of_fit_warnings,
+            include_fixed_uncertainty,
+            propagate,
+            runs_test,
+        )
+
+        data = collect(profiles, config)  # type: ignore[arg-type]
+        h = data.h
+        mu_start, u0_start = shear_start(profiles, data)
+        fit_u = "u" in data.fields
+
+        def model(x: np.ndarray, hv: float = h) -> dict[str, np.ndarray]:
+            mu, u0 = x[0], (x[1] if fit_u else 0.0)
+            return {
+                name: ns_fields(profiles, hv, mu, u0, d.y)[name] for name, d in data.fields.items()
+            }
+
+        params = [Parameter("mu_over_rho0", mu_start, True, mu_start * 1e-6, mu_start * 1e6)]
+        if fit_u:
+            params.append(Parameter("u0", u0_start))
+        res = fit(
+            lambda x: data.residuals(model(x)), params, data.n_data, errors_known=data.errors_known
+        )
+
+        def refit(hv: float) -> np.ndarray:
+            ps = [replace(p, start=float(v)) for p, v in zip(params, res.values, strict=False)]
+            return fit(
+                lambda x: data.residuals(model(x, hv)),
+                ps,
+                data.n_data,
+                errors_known=data.errors_known,
+            ).values
+
+        # h is held at the density fit's value: add its uncertainty (two-stage propagation)
+        res, with_h = include_fixed_uncertainty(res, h, data.density.parameters["h"][1], refit)
+        mu = res.value("mu_over_rho0")
+        u0 = res.value("u0") if fit_u else float("nan")
+        sc = Scales.of(profiles, h, mu)
+        parameters = {
+            name: (float(v), float(e))
+            for name, v, e in zip(res.names, res.values, res.stderr, strict=False)
+        }
+        g = profiles.scene.g * profiles.scene.sin_theta
+        if fit_u:
+            parameters["A0"] = propagate(lambda x: 1.0 + x[1] * x[0] / (g * x[-1] ** 2), with_h)
+        parameters["omega0"] = propagate(lambda x: -0.5 * g * x[-1] / x[0], with_h)
+        parameters["domega0"] = propagate(lambda x: 0.5 * g / x[0], with_h)
+        parameters.update(density_parameters(data.density))
+        curves = ns_fields(profiles, h, mu, 0.0 if not fit_u else u0, profiles.y)
+        runs = runs_test(data.residual_groups(res.residuals))
+        return FitResult(
+            model=self.name,
+            parameters=parameters,
+            covariance=res.covariance,
+            free=res.names,
+            chi2=res.chi2,
+            dof=res.dof,
+            curves={k: curves[k] for k in ("u", "omega", "spin_deviation")},
+            warnings=data.density.warnings
+            + goodness_of_fit_warnings(res.chi2, res.dof, data.errors_known, "Navier-Stokes")
+            + res.identifiability_warnings(),
+            info={
+                "fields": list(data.fields),
+                "n_data": data.n_data,
+                "weights": "stderr" if data.errors_known else "none",
+                "scales": {"u_s": sc.u_s, "omega_s": sc.omega_s, "h": h},
+                "density": {"chi2_dof": data.density.chi2_dof, **data.density.info},
+                "runs_test": {
+                    "runs": runs.runs,
+                    "expected": runs.expected,
+                    "z": runs.z,
+                    "p_value": runs.p_value,
+                },
+                "correlation": res.correlation.tolist(),
+                "n_evaluations": res.n_evaluations,
+                "h_fixed": "h is taken from the density fit and held in the flow fit; the errors "
+                "include its uncertainty",
+            },
+        )
+
+    def evaluate(
+        self, result: FitResult, y, profiles: ProfileSet, config: PluginConfig
+    ) -> dict[str, Any]:
+        p = result.parameters
+        u0 = p["u0"][0] if "u0" in p else 0.0
+        return ns_fields(profiles, p["h"][0], p["mu_over_rho0"][0], u0, y)
+
+
+__all__ = ["NavierStokesConfig", "NavierStokesModel", "ns_fields"]

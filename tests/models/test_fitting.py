@@ -1,0 +1,159 @@
+"""granflow.fitting against cases with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from granflow.fitting import (
+    FitError,
+    Parameter,
+    fit,
+    include_fixed_uncertainty,
+    information_criteria,
+    multi_start,
+    propagate,
+    runs_test,
+)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    a=st.floats(-5, 5),
+    b=st.floats(-5, 5),
+    n=st.integers(4, 30),
+    seed=st.integers(0, 2**31),
+)
+def test_straight_line_matches_the_closed_form(a, b, n, seed):
+    """Weighted linear regression: values and covariance (XᵀWX)⁻¹ are known exactly."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0, 1, n)
+    sigma = rng.uniform(0.1, 1.0, n)
+    y = a + b * x + rng.normal(size=n) * sigma
+    res = fit(
+        lambda p: (p[0] + p[1] * x - y) / sigma, [Parameter("a", 0.0), Parameter("b", 0.0)], n
+    )
+    X = np.column_stack([np.ones(n), x]) / sigma[:, None]
+    cov = np.linalg.inv(X.T @ X)
+    coef = cov @ X.T @ (y / sigma)
+    assert res.values == pytest.approx(coef, abs=1e-8 * (1 + np.abs(coef).max()))
+    assert res.covariance == pytest.approx(cov, rel=1e-5, abs=1e-12)
+    assert res.dof == n - 2
+
+
+def test_positive_parameter_stays_positive_and_errors_are_natural_units():
+    x = np.linspace(0, 3, 20)
+    y = 2.0 * np.exp(-x / 0.7)
+    res = fit(
+        lambda p: (p[0] * np.exp(-x / p[1]) - y) / 0.01,
+        [Parameter("A", 1.0, positive=True), Parameter("L", 5.0, positive=True)],
+        x.size,
+    )
+    assert res.value("A") == pytest.approx(2.0, rel=1e-9)
+    assert res.value("L") == pytest.approx(0.7, rel=1e-9)
+    # linearised error of L against a direct numerical Jacobian
+    J = np.column_stack([np.exp(-x / 0.7), 2.0 * x / 0.7**2 * np.exp(-x / 0.7)]) / 0.01
+    assert res.covariance == pytest.approx(np.linalg.inv(J.T @ J), rel=1e-4)
+
+
+def test_unweighted_fit_scales_errors_by_the_scatter():
+    rng = np.random.default_rng(1)
+    x = np.linspace(0, 1, 200)
+    y = 1 + 2 * x + rng.normal(size=x.size) * 0.3
+    res = fit(
+        lambda p: p[0] + p[1] * x - y,
+        [Parameter("a", 0), Parameter("b", 0)],
+        x.size,
+        errors_known=False,
+    )
+    X = np.column_stack([np.ones_like(x), x])
+    expected = np.sqrt(np.diag(np.linalg.inv(X.T @ X)) * 0.3**2)
+    assert res.stderr == pytest.approx(expected, rel=0.15)
+
+
+def test_too_few_data_and_dead_parameters_are_errors():
+    with pytest.raises(FitError, match="at least 3"):
+        fit(lambda p: np.zeros(2), [Parameter("a", 0), Parameter("b", 0)], 2)
+    x = np.linspace(0, 1, 10)
+    with pytest.raises(FitError, match="do not depend on b"):
+        fit(lambda p: p[0] - x, [Parameter("a", 0), Parameter("b", 1.0)], 10)
+
+
+def test_degenerate_pair_is_reported():
+    x = np.linspace(0, 1, 20)
+    # only a*b matters: the data cannot separate a from b
+    res = fit(
+        lambda p: (p[0] * p[1] * x - 2 * x) / 0.01,
+        [Parameter("a", 1.0, positive=True), Parameter("b", 1.5, positive=True)],
+        20,
+    )
+    text = " ".join(res.identifiability_warnings())
+    assert "ill-conditioned" in text or "correlated" in text
+
+
+def test_bound_is_reported_as_a_limit():
+    x = np.linspace(0, 1, 10)
+    res = fit(
+        lambda p: (p[0] - (-1.0 + 0 * x)) / 0.1,
+        [Parameter("a", 1.0, positive=True, lower=1e-6, upper=1e6)],
+        10,
+    )
+    assert res.at_bound == ("a",)
+    assert math.isinf(res.stderr[0])
+    assert any("ran to its bound" in w for w in res.identifiability_warnings())
+
+
+def test_solver_failure_at_trial_points_does_not_crash_or_give_nan():
+    from granflow.errors import NumericalError
+
+    x = np.linspace(0, 1, 10)
+
+    def model(p):
+        if p[0] > 3:
+            raise NumericalError("refused")
+        return (p[0] * x - 2.5 * x) / 0.1
+
+    res = fit(model, [Parameter("a", 1.0)], 10)
+    assert res.value("a") == pytest.approx(2.5, rel=1e-8)
+
+
+def test_multi_start_keeps_the_best_and_records_all():
+    x = np.linspace(-2, 2, 40)
+    y = np.cos(3 * x)  # local minima in the frequency
+
+    def resid(p):
+        return (np.cos(p[0] * x) - y) / 0.1
+
+    res = multi_start(resid, [[Parameter("w", s)] for s in (0.5, 1.5, 2.9)], x.size)
+    assert res.value("w") == pytest.approx(3.0, rel=1e-8)
+    assert len(res.starts) == 3
+
+
+def test_propagate_and_fixed_parameter_uncertainty():
+    x = np.linspace(0, 1, 50)
+    res = fit(
+        lambda p: (p[0] + p[1] * x - (1 + 2 * x)) / 0.1, [Parameter("a", 0), Parameter("b", 0)], 50
+    )
+    v, e = propagate(lambda p: p[0] + p[1], res)
+    c = res.covariance
+    assert v == pytest.approx(3.0) and e == pytest.approx(math.sqrt(c.sum()), rel=1e-6)
+    # a model y = a + b x + k with k fixed at 0.5 +- 0.2: a absorbs k, so var(a) grows by 0.04
+    res2, aug = include_fixed_uncertainty(res, 0.5, 0.2, lambda k: np.array([1.0 - (k - 0.5), 2.0]))
+    assert res2.covariance[0, 0] == pytest.approx(c[0, 0] + 0.04)
+    assert aug.covariance[0, 2] == pytest.approx(-0.04)
+
+
+def test_information_criteria_and_runs():
+    aic, bic = information_criteria(10.0, 3, 100)
+    assert aic == 16.0 and bic == pytest.approx(10 + 3 * math.log(100))
+    alternating = np.array([1, -1] * 10, float)
+    blocks = np.array([1] * 10 + [-1] * 10, float)
+    assert runs_test([alternating]).runs == 20
+    r = runs_test([blocks])
+    assert r.runs == 2 and r.expected == pytest.approx(11.0) and r.p_value < 1e-4
+    pooled = runs_test([blocks[:10], blocks[10:]])  # one-signed groups: no information
+    assert math.isnan(pooled.z)
