@@ -13,7 +13,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from granflow.progress import ProgressCallback, report
+# the progress reporter under another name: `report` is this package's submodule
+# (granflow.bench.report), and importing it would otherwise overwrite the function
+from granflow.progress import ProgressCallback
+from granflow.progress import report as _progress
 
 
 @dataclass
@@ -119,7 +122,7 @@ def run(
     results = []
     for i, name in enumerate(names):
         knob = KNOBS[name]
-        report(progress, "bench", i, len(names), unit="knobs", info={"knob": name})
+        _progress(progress, "bench", i, len(names), unit="knobs", info={"knob": name})
         settings = knob.quick_settings if quick else knob.full_settings
         rows = knob.measure(settings, quick)
         results.append(
@@ -135,5 +138,5 @@ def run(
                 notes=list(knob.notes),
             )
         )
-    report(progress, "bench", len(names), len(names), unit="knobs")
+    _progress(progress, "bench", len(names), len(names), unit="knobs")
     return results

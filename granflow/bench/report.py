@@ -46,13 +46,14 @@ def plot(path_stem: str | Path, result: KnobResult) -> list[Path]:
     rows = sorted(result.rows, key=lambda r: r.setting)
     fig, ax = plt.subplots(figsize=(5.0, 3.8), layout="constrained")
     xs = [r.seconds for r in rows]
-    ys = [max(r.error, 1e-300) for r in rows]
+    # an exact zero (bitwise-equal trajectories) is drawn at 1e-17, below double round-off
+    ys = [max(r.error, 1e-17) for r in rows]
     ax.loglog(xs, ys, "o-", color="C0")
     for r, x, y in zip(rows, xs, ys, strict=True):
         ax.annotate(f"{r.setting:g}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
     d = result.default_row
     if d is not None:
-        ax.loglog([d.seconds], [max(d.error, 1e-300)], "*", ms=14, color="C3", label="default")
+        ax.loglog([d.seconds], [max(d.error, 1e-17)], "*", ms=14, color="C3", label="default")
         ax.legend(loc="best")
     ax.set_xlabel(result.time_label)
     ax.set_ylabel(result.error_label)

@@ -1,0 +1,358 @@
+"""DEM knobs: steps per collision n_c (binary restitution; MN01 profiles) and the Verlet skin.
+
+Every DEM measurement runs the MN01 physics (examples/mn01.toml: e_n = 0.7, k_n = 2e5,
+k_t = 2k_n/7, mu = 0.5, bumpy base, periodic x) in a narrower box: N flowing disks on a slope
+of length L = N sigma, so the number of disks per unit slope length, and with it the depth of
+the flow, is MN01's. Statistical errors of such a box are sqrt(1002/L) times MN01's.
+
+The engine has no threading (its kernels are serial numba loops; ``nogil`` only), so there
+is no thread-count knob; see docs/accuracy.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from granflow.bench import Knob, Measurement, register
+from granflow.bench.knobs_timing import best_time, cache_dir, relative_rms
+
+#: MN01's engine section (examples/mn01.toml), minus the box size and particle count
+MN01_ENGINE = {
+    "effects": [
+        "gravity", "normal_contact", "tangential_friction", "rotation", "bumpy_base", "periodic_x",
+    ],
+    "domain": {"length": 1002.0, "height": 50.0},
+    "gravity": {"sin_theta": 0.45},
+    "particles": {"count": 1000, "diameter": 1.0, "packing": 0.3, "velocity_std": 0.5},
+    "contact": {
+        "e_n": 0.7, "k_n": 2e5, "k_t": 2e5 * 2 / 7, "mu": 0.5, "gamma_t_ratio": 0.0,
+        "clip_normal_force": False, "damping_convention": "per_pair",
+    },
+    "base": {"layout": "regular", "diameter": 1.0, "spacing": 1.0, "y": 0.0},
+    "numerics": {"steps_per_contact": 50, "skin": 0.3},
+}  # fmt: skip
+DEFAULT_N_C = 50.0
+DEFAULT_SKIN = 0.3
+
+
+@dataclass(frozen=True)
+class BenchScene:
+    """The narrow MN01 box of one bench mode, and its long run."""
+
+    count: int  # flowing disks, = slope length in sigma
+    t_settle: float  # the flow is taken as steady from here
+    t_end: float  # end of the long run
+    frame_interval: float = 0.5
+
+
+#: quick: a 100-disk box run 250 tau (a smoke test, not yet steady); full: 200 disks, 1500 tau
+QUICK_SCENE = BenchScene(count=100, t_settle=100.0, t_end=250.0)
+FULL_SCENE = BenchScene(count=200, t_settle=500.0, t_end=1500.0)
+
+
+def bench_scene(quick: bool) -> BenchScene:
+    return QUICK_SCENE if quick else FULL_SCENE
+
+
+def scene_config(count: int, *, n_c: float = DEFAULT_N_C, skin: float = DEFAULT_SKIN, **extra):
+    """The MN01 scene with ``count`` disks on a slope ``count`` sigma long."""
+    from granflow_dem.config import SceneConfig
+
+    data = json.loads(json.dumps(MN01_ENGINE))
+    data["domain"]["length"] = float(count)
+    data["particles"]["count"] = int(count)
+    data["numerics"] = {"steps_per_contact": float(n_c), "skin": float(skin)}
+    for section, values in extra.items():
+        data[section] = {**data.get(section, {}), **values}
+    return SceneConfig.model_validate(data)
+
+
+# ---------------------------------------------------------------------- the long run
+def long_run(quick: bool, progress=None) -> Path:
+    """Simulate the bench scene once (cached by its config and granflow's version) and return
+    the trajectory file."""
+    from granflow_dem import RunSettings, simulate
+
+    from granflow import __version__
+
+    bs = bench_scene(quick)
+    config = scene_config(bs.count)
+    run = RunSettings(t_end=bs.t_end, frame_interval=bs.frame_interval, seed=1)
+    key = json.dumps(
+        {
+            "granflow": __version__,
+            "engine": config.model_dump(mode="json"),
+            "run": run.model_dump(mode="json"),
+        },
+        sort_keys=True,
+    )
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    path = cache_dir() / f"mn01-N{bs.count}-t{bs.t_end:g}-{digest}.h5"
+    if not path.exists():
+        simulate(config, path, run=run, progress=progress)  # atomic: no half-written cache
+    return path
+
+
+def steady_state(quick: bool):
+    """The long run's particles at t_settle: flowing disks only (the regular base is rebuilt
+    from the config); the caller's scene allows their overlaps, which are contacts."""
+    from granflow_dem.scene import Particles
+
+    from granflow.trajectory import iter_frames
+
+    bs = bench_scene(quick)
+    index = int(round(bs.t_settle / bs.frame_interval))
+    frame = next(iter_frames(long_run(quick), start=index, stop=index + 1))
+    flow = ~np.asarray(frame.fixed, bool)
+    parts = Particles(
+        frame.position[flow].copy(),
+        frame.velocity[flow].copy(),
+        np.zeros(int(flow.sum())) if frame.omega is None else frame.omega[flow].copy(),
+        frame.diameter[flow].copy(),
+        int(flow.sum()),
+        np.arange(int(flow.sum())),
+    )
+    return parts
+
+
+def timing_tau(quick: bool) -> float:
+    """Simulated time of each timed piece of flow."""
+    return 0.5 if quick else 2.0
+
+
+def _flow_sim(count: int, parts, *, n_c: float = DEFAULT_N_C, skin: float = DEFAULT_SKIN):
+    from granflow_dem.simulation import Simulation
+
+    cfg = scene_config(count, n_c=n_c, skin=skin, particles={"initial_overlap": "allow"})
+    with warnings.catch_warnings():
+        # coarse n_c is measured on purpose; the engine's warning about it is the bench's row
+        warnings.simplefilter("ignore")
+        return Simulation(cfg, seed=1, particles=parts)
+
+
+def seconds_per_tau(count: int, parts, *, n_c: float, skin: float = DEFAULT_SKIN, t=1.0):
+    """Wall seconds per simulated tau of the steady bench flow: the best of five pieces of
+    ``t`` tau each (the machine is shared; other load only ever adds time)."""
+    sim = _flow_sim(count, parts, n_c=n_c, skin=skin)
+    steps = max(1, int(round(t / sim.dt)))
+    return best_time(lambda: sim.advance(steps), min_seconds=0.0, repeats=5) / (steps * sim.dt)
+
+
+# ---------------------------------------------------------------------- n_c: restitution
+PHASES = (np.arange(8) + 0.5) / 8
+
+
+def head_on_restitution(n_c: float, phase: float) -> float:
+    """Two MN01 disks meeting head on at relative speed 2 (far above the base; gravity acts on
+    both alike, so it leaves the relative motion alone); the contact starts at ``phase`` of a
+    step after two full steps. Returns the measured normal restitution."""
+    from granflow_dem.scene import Particles
+    from granflow_dem.simulation import Simulation
+
+    cfg = scene_config(100, n_c=n_c)
+
+    def two(x, v):
+        return Particles(np.array(x, float), np.array(v, float), np.zeros(2), np.ones(2), 2,
+                         np.arange(2))  # fmt: skip
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # coarse n_c on purpose
+        probe = Simulation(cfg, particles=two([[10, 30], [12, 30]], [[0, 0], [0, 0]]))
+        gap = 2 * probe.dt * (2 + phase)
+        sim = Simulation(cfg, particles=two([[10, 30], [11 + gap, 30]], [[1, 0], [-1, 0]]))
+    sim.advance(int(4 * n_c) + 10)
+    v = sim.velocities()
+    return float((v[1, 0] - v[0, 0]) / 2.0)
+
+
+def measure_nc_restitution(settings: Sequence[float], quick: bool) -> list[Measurement]:
+    e_n = MN01_ENGINE["contact"]["e_n"]
+    parts = steady_state(quick)
+    count = bench_scene(quick).count
+    rows = []
+    for n_c in settings:
+        measured = np.array([head_on_restitution(n_c, p) for p in PHASES])
+        errors = np.abs(measured / e_n - 1.0)
+        rows.append(
+            Measurement(
+                setting=float(n_c),
+                error=float(errors.max()),
+                seconds=seconds_per_tau(count, parts, n_c=n_c, t=timing_tau(quick)),
+                extra={
+                    "mean_relative_error": float(errors.mean()),
+                    "restitution_min": float(measured.min()),
+                    "restitution_max": float(measured.max()),
+                    "phases": len(PHASES),
+                },
+            )
+        )
+    return rows
+
+
+# ---------------------------------------------------------------------- n_c: profiles
+#: top of the fixed layer grid of the short runs, sigma (the flow is ~2-3 h = 5-7 sigma deep)
+PROFILE_TOP = 20.0
+
+
+def short_run_profiles(count: int, parts, n_c: float, duration: float):
+    """u, omega, T profiles of ``duration`` tau from the steady state, sampled every 0.5 tau."""
+    from granflow.profiling import LayerAccumulator, ProfileSettings
+
+    sim = _flow_sim(count, parts, n_c=n_c)
+    # a fixed grid, so profiles of different runs line up layer by layer
+    acc = LayerAccumulator(ProfileSettings(y_max=PROFILE_TOP), sim.scene_meta())
+    every = max(1, int(round(0.5 / sim.dt)))
+    n_samples = int(round(duration / 0.5))
+    for _ in range(n_samples):
+        sim.advance(every)
+        acc.add(sim.frame())
+    with warnings.catch_warnings():
+        # a short run warns about drift and few blocks; the noise floor it reports says so
+        warnings.simplefilter("ignore")
+        return acc.result()
+
+
+def dense_layers(profiles, fraction: float = 0.05) -> np.ndarray:
+    """Layers at or above the origin whose density is at least ``fraction`` of the densest."""
+    n = profiles.fields["n"].mean
+    ok = profiles.valid("u") & profiles.valid("T") & (profiles.y >= 0)
+    return ok & (np.nan_to_num(n) >= fraction * np.nanmax(n[ok]))
+
+
+def profile_change(test, ref) -> dict[str, float]:
+    """Relative RMS difference of u, omega and T over the dense layers, each scaled by the
+    reference field's largest magnitude there; and the same for the statistical error."""
+    mask = dense_layers(ref) & test.valid("u") & test.valid("T")
+    out = {}
+    for name in ("u", "omega", "T"):
+        r = ref.fields[name].mean[mask]
+        t = test.fields[name].mean[mask]
+        scale = float(np.max(np.abs(r)))
+        out[name] = relative_rms(t, r, scale)
+        err = np.hypot(test.fields[name].stderr[mask], ref.fields[name].stderr[mask])
+        out[f"{name}_noise"] = float(np.sqrt(np.nanmean(err**2)) / scale)
+    return out
+
+
+REFERENCE_N_C = 200.0
+
+
+def measure_nc_profiles(settings: Sequence[float], quick: bool) -> list[Measurement]:
+    parts = steady_state(quick)
+    count = bench_scene(quick).count
+    duration = 20.0 if quick else 100.0
+    ref = short_run_profiles(count, parts, REFERENCE_N_C, duration)
+    rows = []
+    for n_c in settings:
+        t0 = time.perf_counter()
+        prof = short_run_profiles(count, parts, n_c, duration)
+        seconds = (time.perf_counter() - t0) / duration
+        change = profile_change(prof, ref)
+        rows.append(
+            Measurement(
+                setting=float(n_c),
+                error=max(change["u"], change["omega"], change["T"]),
+                seconds=seconds,
+                extra={**change, "reference_n_c": REFERENCE_N_C, "duration": duration},
+            )
+        )
+    return rows
+
+
+# ---------------------------------------------------------------------- skin
+REFERENCE_SKIN = 0.25
+
+
+def final_positions(count: int, parts, skin: float, steps: int) -> np.ndarray:
+    sim = _flow_sim(count, parts, skin=skin)
+    sim.advance(steps)
+    return sim.state.x[: sim.n_flow].copy()
+
+
+def measure_skin(settings: Sequence[float], quick: bool) -> list[Measurement]:
+    parts = steady_state(quick)
+    count = bench_scene(quick).count
+    # a short piece (0.2 tau, ~2000 steps, a few collisions per disk) keeps chaos from
+    # amplifying the round-off differences of a different summation order into O(1)
+    steps = 2000
+    ref = final_positions(count, parts, REFERENCE_SKIN, steps)
+    rows = []
+    for skin in settings:
+        x = final_positions(count, parts, skin, steps)
+        dx = x - ref
+        dx[:, 0] -= count * np.round(dx[:, 0] / count)  # periodic images
+        rows.append(
+            Measurement(
+                setting=float(skin),
+                error=float(np.max(np.abs(dx))),
+                seconds=seconds_per_tau(
+                    count, parts, n_c=DEFAULT_N_C, skin=skin, t=timing_tau(quick)
+                ),
+                extra={"reference_skin": REFERENCE_SKIN, "steps": steps},
+            )
+        )
+    return rows
+
+
+register(
+    Knob(
+        name="nc_restitution",
+        description="DEM steps per collision: head-on restitution error vs the configured e_n",
+        setting_label="n_c (steps per contact)",
+        error_label="max |e_measured/e_n - 1| over 8 phases",
+        time_label="wall s per tau (steady MN01 box)",
+        default=DEFAULT_N_C,
+        quick_settings=(10.0, 25.0, 50.0, 100.0),
+        full_settings=(5.0, 10.0, 20.0, 35.0, 50.0, 75.0, 100.0, 200.0),
+        measure=measure_nc_restitution,
+        monotone="error",
+        slack=1.05,
+        notes=(
+            "flow-flow head-on collisions of MN01 disks (k_n = 2e5, e_n = 0.7), contact "
+            "starting at 8 phases of a step; time: the same n_c on the steady MN01 box",
+        ),
+    )
+)
+
+register(
+    Knob(
+        name="nc_profiles",
+        description="DEM steps per collision: change of the u, omega, T profiles vs n_c = 200",
+        setting_label="n_c (steps per contact)",
+        error_label="max over u, omega, T of relative RMS change",
+        time_label="wall s per tau (steady MN01 box)",
+        default=DEFAULT_N_C,
+        quick_settings=(10.0, 50.0),
+        full_settings=(5.0, 10.0, 20.0, 50.0, 100.0),
+        measure=measure_nc_profiles,
+        monotone=None,
+        notes=(
+            "chaotic dynamics: past the noise floor (extra: *_noise, the combined standard "
+            "error) the change is statistical, so this curve is not required to be monotone",
+        ),
+    )
+)
+
+register(
+    Knob(
+        name="skin",
+        description="DEM Verlet-list skin: time only (trajectories agree to round-off)",
+        setting_label="skin (sigma)",
+        error_label="max |x - x(skin = 0.25)| after 2000 steps",
+        time_label="wall s per tau (steady MN01 box)",
+        default=DEFAULT_SKIN,
+        quick_settings=(0.1, 0.3, 0.6),
+        full_settings=(0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 1.2),
+        measure=measure_skin,
+        monotone=None,
+        notes=("the DEM engine has no threads (serial numba kernels), so there is no thread knob",),
+    )
+)
