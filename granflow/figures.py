@@ -136,6 +136,24 @@ def velocity_figure(profiles: ProfileSet, curves: Sequence[Curve]):
     return fig
 
 
+def temperature_figure(profiles: ProfileSet, t_bar: tuple[float, float] | None = None):
+    """T(y) with error bars, and the mean temperature T̄ = m g cosθ h of the density fit."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    if "T" in profiles.fields:
+        _errorbars(ax, *_data(profiles, "T"))
+    if t_bar is not None:
+        T, dT = t_bar
+        ax.axhline(
+            T, color="tab:purple", lw=1.4, label=rf"$\bar T = mg\cos\theta\,h$ = {T:.3g} ± {dT:.2g}"
+        )
+    ax.set_xlabel(r"$y/\sigma$")
+    ax.set_ylabel(r"$T\ [m\sigma^2/\tau^2]$")
+    ax.set_title("granular temperature T(y)")
+    ax.legend(fontsize=7, frameon=False)
+    return fig
+
+
 def density_figure(profiles: ProfileSet, fit_curve: Curve | None):
     fig = _figure()
     ax = fig.add_subplot()

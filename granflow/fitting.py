@@ -379,7 +379,12 @@ def propagate(
         xp, xm = x.copy(), x.copy()
         xp[j] += h
         xm[j] -= h
-        grad[j] = (fn(xp) - fn(xm)) / (2 * h)
+        try:
+            grad[j] = (fn(xp) - fn(xm)) / (2 * h)
+        except NumericalError:
+            # the model cannot be evaluated next to the best fit (e.g. at the edge of what the
+            # solver can represent): the value stands, its error is not determined
+            return value, math.inf
     cov = result.covariance
     used = grad != 0
     if np.any(~np.isfinite(cov[np.ix_(used, used)])):
@@ -451,9 +456,14 @@ class FieldData:
 
 
 def field_data(
-    profiles, name: str, *, weights: str = "stderr", y_max: float | None = None
+    profiles,
+    name: str,
+    *,
+    weights: str = "stderr",
+    y_min: float | None = None,
+    y_max: float | None = None,
 ) -> FieldData:
-    """Valid layers of ``profiles.fields[name]`` (finite mean, count ≠ 0, y ≤ y_max) with their
+    """Valid layers of ``profiles.fields[name]`` (finite mean, count ≠ 0, y_min ≤ y ≤ y_max), their
     standard errors. ``weights='stderr'`` needs a finite, positive error on every such layer and
     says which layers lack one; ``weights='none'`` fits unweighted."""
     if name not in profiles.fields:
@@ -462,6 +472,8 @@ def field_data(
     f = profiles.fields[name]
     y = np.asarray(profiles.y, float)
     ok = profiles.valid(name) & np.isfinite(y)
+    if y_min is not None:
+        ok &= y >= y_min
     if y_max is not None:
         ok &= y <= y_max
     n_masked = int(np.count_nonzero(~profiles.valid(name)))

@@ -1,12 +1,66 @@
-"""`granflow reproduce` (issue 7)."""
+"""`granflow reproduce [-o results/] [--quick] [--force]`: the paper end to end (issue 7)."""
+
+from __future__ import annotations
+
+from pathlib import Path
 
 import click
 
-from granflow.commands._common import not_landed
+from granflow.commands._common import config_options, console, dry_run_exit, progress_bar, stdout
 
 
-@click.command("reproduce", context_settings={"ignore_unknown_options": True})
-@click.argument("args", nargs=-1, type=click.UNPROCESSED)
-def command(args):
-    """Reproduce the paper end to end on the embedded default scene."""
-    not_landed("reproduce", 7)
+@click.command("reproduce")
+@click.option(
+    "-o", "--output", type=click.Path(file_okay=False, path_type=Path), default=Path("results"),
+    show_default=True, help="Directory for the run, profiles, figures and the report.",
+)  # fmt: skip
+@click.option(
+    "--quick", is_flag=True,
+    help="The documented shorter preset (a few minutes on 2 cores) instead of the full one.",
+)  # fmt: skip
+@click.option(
+    "--force", is_flag=True, help="Redo every stage, even those whose inputs are unchanged."
+)
+@config_options
+def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
+    """Simulate the MN01 scene, profile it, fit density, Navier–Stokes and micropolar, and write
+    results/report.md, report.html and summary.json beside the paper's numbers.
+
+    Finished stages are reused (cached by a hash of their inputs) unless --force; an
+    unfinished simulation is resumed from its checkpoint.
+    """
+    from granflow.reproduce.pipeline import preset_path, resolve_preset, run_pipeline
+
+    preset = "quick" if quick else "paper"
+    if dry_run:
+        engine_cls, engine_cfg, run, profile, resolved = resolve_preset(preset, overrides)
+        plan = [f"preset {preset}: {preset_path(preset)}"]
+        plan += engine_cls().plan(engine_cfg, run)
+        plan += [
+            f"simulate -> {output / 'run.h5'} (profiles on the fly, resumed if unfinished)",
+            f"profiles -> {output / 'profiles.h5'}, {output / 'profiles.csv'}",
+            "fit density, navier-stokes, micropolar (+ kinetic estimates); figures -> "
+            f"{output / 'figures'}",
+            f"report -> {output / 'report.md'}, report.html, summary.json",
+        ]
+        dry_run_exit(resolved, plan)
+    with progress_bar("reproduce") as progress:
+        outcome = run_pipeline(
+            output, preset=preset, overrides=overrides, force=force, progress=progress
+        )
+    for name, s in outcome.stages.items():
+        state = "reused" if s["reused"] else f"{s['seconds']:.1f} s"
+        console.print(f"stage {name}: {state}", highlight=False)
+    s = outcome.summary
+    for key in ("h", "T", "alpha", "beta", "mu_over_rho0", "domega0"):
+        e = s[key]
+        ours = (
+            "not determined" if e["ours"] is None else f"{e['ours']:.4g} ± {e['stderr'] or 0:.2g}"
+        )
+        stdout.print(f"{key:14s} ours {ours:24s} paper {e['paper']}")
+    console.print(f"wrote {', '.join(str(f) for f in outcome.files)}", highlight=False)
+    if quick:
+        console.print(
+            "this was the quick preset; the full reproduction: granflow reproduce -o results",
+            highlight=False,
+        )

@@ -21,7 +21,12 @@ class DensityConfig(PluginConfig):
     weights: Literal["stderr", "none"] = Field(
         "stderr", description="'stderr': weight layers by their standard errors; 'none': unweighted"
     )
-    y_min: float | None = Field(None, description="fit only layers with y >= y_min (sigma)")
+    y_min: float | None = Field(
+        0.0,
+        description="fit only layers with y >= y_min (sigma); default 0: layers whose centre "
+        "lies below the profile origin hold particles sitting between the base disks, where "
+        "the isothermal atmosphere does not apply",
+    )
     y_max: float | None = Field(None, gt=0, description="fit only layers with y <= y_max (sigma)")
 
 

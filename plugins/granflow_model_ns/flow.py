@@ -92,17 +92,14 @@ def collect(profiles: ProfileSet, config: FlowConfig, *, need: tuple[str, ...] =
         profiles, DensityConfig(weights=config.weights, y_max=config.density_y_max)
     )
     fields = {
-        name: field_data(profiles, name, weights=config.weights, y_max=config.y_max)
+        # the flow models are defined above the base: layers centred below y = 0 hold
+        # particles sitting between the base disks and are left out
+        name: field_data(profiles, name, weights=config.weights, y_min=0.0, y_max=config.y_max)
         for name in dict.fromkeys(config.fields)
     }
     for name, d in fields.items():
         if d.y.size == 0:
-            raise FitError(f"field {name!r} has no valid layers to fit")
-        if np.any(d.y < 0):
-            raise FitError(
-                f"field {name!r} has layers below y = 0 (y = {d.y.min():g}); the flow models are "
-                "defined above the base (y >= 0); set the profile origin accordingly"
-            )
+            raise FitError(f"field {name!r} has no valid layers at y >= 0 to fit")
     return FlowData(fields, density, errors_known=config.weights == "stderr")
 
 

@@ -1,0 +1,426 @@
+"""The reproduction report: one list of blocks rendered to Markdown and to HTML (figures
+inline), plus ``summary.json``."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from granflow.atomic import atomic_output
+
+QUANTITIES = {
+    "h": ("density scale height h", "σ"),
+    "T": ("mean granular temperature T̄ = m g cosθ h", "m σ²/τ²"),
+    "alpha": ("α = μ_r/μ at y = 0", ""),
+    "beta": ("β = μ_B/(μ σ²)", ""),
+    "mu_over_rho0": ("μ/ρ₀", "σ²/τ"),
+    "domega0": ("ω'(0) = dω/dy at y = 0", "1/(στ)"),
+}
+FIGURES = [
+    ("spin", "Fig. 1(a): spin ω(y), data against both models; dashed: the series with K = 1…5"),
+    ("spin_deviation", "Fig. 1(b): ½(∇×v)_z − ω, data against both models"),
+    ("velocity", "mean velocity u(y)"),
+    ("density", "number density n(y) with the exponential fit (log axis)"),
+    ("temperature", "granular temperature T(y) and its mean T̄ from h"),
+]
+
+
+@dataclass
+class Block:
+    kind: str  # "h1", "h2", "p", "table", "figure", "code", "list"
+    content: Any
+
+
+def _num(x: Any, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def _param(model: dict | None, name: str) -> tuple[float | None, float | None]:
+    if not model:
+        return None, None
+    p = model.get("parameters", {}).get(name)
+    return (p["value"], p["stderr"]) if p else (None, None)
+
+
+def summary_record(comparison: dict[str, Any], paper: dict[str, float]) -> dict[str, Any]:
+    """``{"h": {"ours", "stderr", "paper"}, ...}`` from the comparison record."""
+    models = {m["label"]: m for m in comparison["models"]}
+    density = comparison["density"]
+    mp = models.get("micropolar")
+    out: dict[str, Any] = {}
+    for name in QUANTITIES:
+        source = density if name in ("h", "T") else mp
+        value, err = _param(source, name)
+        out[name] = {"ours": value, "stderr": err, "paper": paper[name]}
+    return out
+
+
+def _deviation(entry: dict) -> str:
+    ours, err, paper = entry["ours"], entry["stderr"], entry["paper"]
+    if ours is None:
+        return "not determined"
+    rel = (ours - paper) / paper
+    if err:
+        return f"{rel:+.0%} ({(ours - paper) / err:+.1f} σ)"
+    return f"{rel:+.0%}"
+
+
+def _explain(summary: dict, comparison: dict) -> list[str]:
+    """Honest words on where our α, β differ from the paper's, and why."""
+    mp = next((m for m in comparison["models"] if m["label"] == "micropolar"), None)
+    lines = []
+    warnings = (mp or {}).get("warnings", [])
+    degenerate = [w for w in warnings if "degenera" in w or "not determined" in w or "corr" in w]
+    for name in ("alpha", "beta"):
+        e = summary[name]
+        if e["ours"] is None:
+            lines.append(
+                f"{name}: not determined by these data (the fit reports it as a limit with "
+                "infinite error)."
+            )
+            continue
+        if e["stderr"] is None or e["stderr"] > abs(e["ours"]):
+            lines.append(
+                f"{name} = {_num(e['ours'])} ± {_num(e['stderr'])}: not determined by these data "
+                f"(its error exceeds its value), so it neither confirms nor contradicts the "
+                f"paper's {e['paper']}."
+            )
+            continue
+        rel = abs(e["ours"] - e["paper"]) / e["paper"]
+        within = e["stderr"] is not None and abs(e["ours"] - e["paper"]) <= 2 * e["stderr"]
+        if rel < 0.25 or within:
+            lines.append(
+                f"{name} = {_num(e['ours'])} ± {_num(e['stderr'])} agrees with the paper's "
+                f"{e['paper']} ({_deviation(e)})."
+            )
+        else:
+            lines.append(
+                f"{name} = {_num(e['ours'])} ± {_num(e['stderr'])} differs from the paper's "
+                f"{e['paper']} by {_deviation(e)}."
+            )
+    lines.append(
+        "Why α and β can differ: in this dilute flow u(y) barely constrains α (the paper: "
+        '"the data can be reasonably fit with any small value of α, as long as α/β is chosen '
+        'appropriately"), so α and β are strongly correlated and only their ratio and the '
+        "spin profile near the base pin them down; and our silent choices (contact stiffness, "
+        "friction, damping convention, base geometry, below) are ours, not the paper's, and "
+        "move h and T by tens of percent (docs/mn01-calibration.md)."
+    )
+    if degenerate:
+        lines.append("The fit's own identifiability warnings: " + " ".join(degenerate))
+    corr = (mp or {}).get("correlation_alpha_beta")
+    if corr is not None:
+        lines.append(f"Correlation of α and β in this fit: {corr:+.3f}.")
+    return lines
+
+
+def blocks(
+    *,
+    preset: str,
+    scene_text: str,
+    scene_toml: str,
+    sim: dict,
+    stages: dict,
+    comparison: dict,
+    summary: dict,
+    calibration: dict | None,
+    provenance: dict,
+) -> list[Block]:
+    checks = comparison.get("checks", {})
+    models = {m["label"]: m for m in comparison["models"]}
+    b: list[Block] = [
+        Block("h1", "granflow reproduce: collisional granular flow as a micropolar fluid")
+    ]
+    b.append(
+        Block(
+            "p",
+            "Mitarai, Hayakawa & Nakanishi, PRL 88, 174301 (2002), reproduced end to end: the "
+            f"MN01 scene simulated with granflow's DEM (preset '{preset}'), profiled in 1σ "
+            "layers, fitted with the density, Navier–Stokes and micropolar models.",
+        )
+    )
+    ratio = checks.get("omega_chi2_ratio_near_base")
+    verdict = []
+    if ratio is not None:
+        better = checks.get("micropolar_better_near_base")
+        verdict.append(
+            f"Near the base (y < {checks.get('near_base_y_max')}σ) the micropolar fit's χ² of ω "
+            f"is {_num(checks['micropolar']['omega_chi2_near_base'])} over "
+            f"{checks['micropolar']['omega_points_near_base']} layers against "
+            f"{_num(checks['navier-stokes']['omega_chi2_near_base'])} for Navier–Stokes "
+            f"(ratio {_num(ratio)}): the micropolar model "
+            + (
+                "**does** follow the sharp change of spin better."
+                if better
+                else "does **not** do better here."
+            )
+        )
+        verdict.append(
+            "Whole profiles: χ²/dof "
+            f"{_num(models['micropolar']['chi2_dof'])} (micropolar) against "
+            f"{_num(models['navier-stokes']['chi2_dof'])} (Navier–Stokes); lowest AIC: "
+            + ("micropolar." if checks.get("micropolar_lower_aic") else "Navier–Stokes.")
+        )
+    sd = checks.get("spin_deviation_first_layer")
+    if sd:
+        verdict.append(
+            f"½(∇×v)_z − ω in the first layer (y = {_num(sd['y'])}) is {_num(sd['value'])} ± "
+            f"{_num(sd['stderr'])} ({_num(sd['significance'])} σ from zero), against a median "
+            f"|·| of {_num(checks.get('spin_deviation_bulk_median_abs'))} above y = "
+            f"{checks.get('near_base_y_max')}: "
+            + (
+                "large near the base, as in Fig. 1(b)."
+                if checks.get("spin_deviation_large_near_base")
+                else "not clearly larger near the base."
+            )
+        )
+    steady = comparison.get("steadiness", {})
+    if steady:
+        verdict.append(
+            "Steadiness over the window (first against second half, u and T): "
+            + ("steady." if steady.get("steady") else f"NOT steady: {json.dumps(steady)}")
+        )
+    b.append(Block("h2", "Result"))
+    b.append(Block("list", verdict))
+
+    b.append(Block("h2", "Our numbers beside the paper's"))
+    rows = [["quantity", "ours", "± stderr", "paper", "difference"]]
+    for name, (label, unit) in QUANTITIES.items():
+        e = summary[name]
+        rows.append(
+            [f"{label}" + (f" [{unit}]" if unit else ""), _num(e["ours"], 4), _num(e["stderr"], 2),
+             str(e["paper"]), _deviation(e)]
+        )  # fmt: skip
+    b.append(Block("table", rows))
+    b.append(Block("list", _explain(summary, comparison)))
+
+    b.append(Block("h2", "All fits"))
+    rows = [["model", "free", "χ²/dof", "AIC", "BIC", "warnings"]]
+    for m in comparison["models"]:
+        rows.append(
+            [m["label"], str(len(m["free"])), _num(m["chi2_dof"]), _num(m["aic"], 5),
+             _num(m["bic"], 5), "; ".join(m["warnings"]) or "–"]
+        )  # fmt: skip
+    b.append(Block("table", rows))
+    names = sorted({k for m in comparison["models"] for k in m["parameters"]})
+    rows = [["parameter", *[m["label"] for m in comparison["models"]]]]
+    for k in names:
+        row = [k]
+        for m in comparison["models"]:
+            p = m["parameters"].get(k)
+            row.append(f"{_num(p['value'], 4)} ± {_num(p['stderr'], 2)}" if p else "")
+        rows.append(row)
+    b.append(Block("table", rows))
+    d = comparison["density"]["parameters"]
+    b.append(
+        Block(
+            "p",
+            f"Density fit: h = {_num(d['h']['value'], 4)} ± {_num(d['h']['stderr'], 2)}, "
+            f"T̄ = {_num(d['T']['value'], 4)} ± {_num(d['T']['stderr'], 2)}, "
+            f"χ²/dof = {_num(comparison['density']['chi2_dof'])}.",
+        )
+    )
+
+    b.append(Block("h2", "Figures"))
+    for stem, caption in FIGURES:
+        b.append(Block("figure", (f"figures/{stem}.png", caption)))
+
+    b.append(Block("h2", "What the run cost"))
+    rows = [["stage", "reused", "wall time [s]", "detail"]]
+    for name, s in stages.items():
+        detail = ""
+        if name == "simulate" and "steps" in s:
+            detail = (
+                f"{s['steps']} steps to t = {_num(s.get('time'), 6)}, "
+                f"{_num(s.get('steps_per_s'), 4)} steps/s"
+                + (", resumed" if s.get("resumed") else "")
+            )
+        rows.append([name, "yes" if s["reused"] else "no", _num(s["seconds"], 4), detail])
+    b.append(Block("table", rows))
+    if sim:
+        b.append(
+            Block(
+                "p",
+                f"Simulation: {sim.get('particles', '?')} flowing disks, "
+                f"dt = {_num(sim.get('dt'), 4)}, "
+                f"{sim.get('steps')} steps in {_num(sim.get('wall_s'), 4)} s of wall time when it "
+                f"ran ({_num(sim.get('steps_per_s'), 4)} steps/s), seed {sim.get('seed')}.",
+            )
+        )
+
+    if calibration:
+        b.append(Block("h2", "The paper's regime: calibration of the silent choices"))
+        b.append(Block("p", calibration.get("summary", "")))
+        rows = [["run", "setting", "h", "T near the base", "u mean", "steady"]]
+        for r in calibration.get("runs", []):
+            rows.append(
+                [r["name"], r["setting"], _num(r.get("h"), 3), _num(r.get("T_base"), 2),
+                 _num(r.get("u_mean"), 3), str(r.get("steady"))]
+            )  # fmt: skip
+        b.append(Block("table", rows))
+
+    b.append(Block("h2", "The scene"))
+    b.append(
+        Block(
+            "p",
+            "The embedded preset, verbatim. Lines marked 'silent' are choices the paper does not "
+            "state: they are ours, and docs/mn01-calibration.md says how they were chosen.",
+        )
+    )
+    b.append(Block("code", scene_text))
+    b.append(Block("p", "Fully resolved configuration (every default written out):"))
+    b.append(Block("code", scene_toml))
+
+    b.append(Block("h2", "Provenance"))
+    b.append(Block("table", [["key", "value"], *[[k, str(v)] for k, v in provenance.items()]]))
+    return b
+
+
+def to_markdown(blocks: list[Block]) -> str:
+    out = []
+    for blk in blocks:
+        if blk.kind == "h1":
+            out.append(f"# {blk.content}\n")
+        elif blk.kind == "h2":
+            out.append(f"## {blk.content}\n")
+        elif blk.kind == "p":
+            out.append(f"{blk.content}\n")
+        elif blk.kind == "list":
+            out.append("\n".join(f"- {line}" for line in blk.content) + "\n")
+        elif blk.kind == "table":
+            head, *rows = blk.content
+            cells = lambda r: "| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |"  # noqa: E731
+            out.append("\n".join([cells(head), "|" + "---|" * len(head), *map(cells, rows)]) + "\n")
+        elif blk.kind == "figure":
+            path, caption = blk.content
+            out.append(f"![{caption}]({path})\n\n*{caption}*\n")
+        elif blk.kind == "code":
+            out.append(f"```toml\n{blk.content.rstrip()}\n```\n")
+    return "\n".join(out)
+
+
+def _inline_md(text: str) -> str:
+    import re
+
+    return re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", html.escape(text))
+
+
+def to_html(blocks: list[Block], base: Path) -> str:
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>granflow reproduce</title>",
+        "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.45}"
+        "table{border-collapse:collapse;margin:1em 0}"
+        "td,th{border:1px solid #ccc;padding:.25em .6em}"
+        "th{background:#f3f3f3}pre{background:#f7f7f7;padding:1em;overflow-x:auto}"
+        "figure{margin:1.5em 0}img{max-width:100%}</style></head><body>",
+    ]
+    for blk in blocks:
+        if blk.kind in ("h1", "h2"):
+            parts.append(f"<{blk.kind}>{html.escape(blk.content)}</{blk.kind}>")
+        elif blk.kind == "p":
+            parts.append(f"<p>{_inline_md(blk.content)}</p>")
+        elif blk.kind == "list":
+            parts.append(
+                "<ul>" + "".join(f"<li>{_inline_md(x)}</li>" for x in blk.content) + "</ul>"
+            )
+        elif blk.kind == "table":
+            head, *rows = blk.content
+            parts.append(
+                "<table><tr>"
+                + "".join(f"<th>{html.escape(str(c))}</th>" for c in head)
+                + "</tr>"
+                + "".join(
+                    "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>"
+                    for r in rows
+                )
+                + "</table>"
+            )
+        elif blk.kind == "figure":
+            path, caption = blk.content
+            file = base / path
+            if file.exists():
+                data = base64.b64encode(file.read_bytes()).decode()
+                img = f"<img alt='{html.escape(caption)}' src='data:image/png;base64,{data}'>"
+            else:
+                img = f"<p><em>missing figure {html.escape(path)}</em></p>"
+            parts.append(f"<figure>{img}<figcaption>{html.escape(caption)}</figcaption></figure>")
+        elif blk.kind == "code":
+            parts.append(f"<pre>{html.escape(blk.content)}</pre>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def temperature_figure(profiles_path: Path, directory: Path) -> list[Path]:
+    """T(y) and the T̄ the density fit implies (not among compare-models' figures)."""
+    from granflow.figures import save
+    from granflow.figures import temperature_figure as draw
+    from granflow.schema import read_profiles
+
+    ps = read_profiles(profiles_path)
+    dens = ps.fits.get("density")
+    return save(draw(ps, dens.parameters["T"] if dens else None), directory, "temperature")
+
+
+def write_report(
+    out: Path,
+    *,
+    preset: str,
+    scene_toml: str,
+    scene_path: Path,
+    sim: dict,
+    stages: dict,
+    comparison: dict,
+) -> dict:
+    from granflow.provenance import collect
+    from granflow.reproduce.pipeline import PAPER
+
+    temperature_figure(out / "fitted.h5", out / "figures")
+    summary = summary_record(comparison, PAPER)
+    calibration = None
+    cal_file = scene_path.with_name("mn01_calibration.json")
+    if cal_file.exists():
+        calibration = json.loads(cal_file.read_text())
+    prov = collect(config_toml="", seed=sim.get("seed"))
+    prov.pop("config_toml", None)
+    blks = blocks(
+        preset=preset,
+        scene_text=scene_path.read_text(),
+        scene_toml=scene_toml,
+        sim=sim,
+        stages=stages,
+        comparison=comparison,
+        summary=summary,
+        calibration=calibration,
+        provenance=prov,
+    )
+    record = {
+        **summary,
+        "verdict": {
+            k: comparison.get("checks", {}).get(k)
+            for k in (
+                "micropolar_better_near_base",
+                "omega_chi2_ratio_near_base",
+                "micropolar_lower_aic",
+                "spin_deviation_large_near_base",
+            )
+        },
+        "preset": preset,
+        "cost": {k: v for k, v in sim.items() if k in ("steps", "wall_s", "steps_per_s", "dt")},
+    }
+    for name, text in (
+        ("report.md", to_markdown(blks)),
+        ("report.html", to_html(blks, out)),
+        ("summary.json", json.dumps(record, indent=2, allow_nan=False) + "\n"),
+    ):
+        with atomic_output(out / name) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+    return record
