@@ -16,6 +16,7 @@ from granflow.commands import (
     profile,
     reproduce,
     simulate,
+    sweep,
 )
 from granflow.errors import GranflowError
 
@@ -27,9 +28,12 @@ class GranflowGroup(click.Group):
         try:
             return super().invoke(ctx)
         except GranflowError as exc:
+            from rich.markup import escape
+
             from granflow.commands._common import console
 
-            console.print(f"[bold red]error:[/bold red] {exc}", markup=True, highlight=False)
+            # escape: messages quote config keys like [profile], which are not rich markup
+            console.print(f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False)
             ctx.exit(exc.exit_code)
 
 
@@ -52,7 +56,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     )
 
 
-for _module in (simulate, profile, fit, compare, reproduce, bench, plugins_cmd):
+for _module in (simulate, profile, fit, compare, reproduce, bench, sweep, plugins_cmd):
     main.add_command(_module.command)
 
 

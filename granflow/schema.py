@@ -38,7 +38,7 @@ from granflow.data import CSV_FIELDS, FIELD_SPECS, Field, FitResult, ProfileSet,
 from granflow.errors import InputFileError, SchemaVersionError
 
 SCHEMA_NAME = "granflow.profiles"
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"  # 1.1: the sweep container (docs/sweep.md)
 SUPPORTED_MAJOR = 1
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
