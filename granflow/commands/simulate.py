@@ -1,12 +1,122 @@
-"""`granflow simulate` (issue 3)."""
+"""`granflow simulate SCENE.toml -o run.h5 [--resume run.h5]`: run a scene with an engine (issue 3).
+
+Scene file layout (docs/dem.md): ``[engine]`` with ``kind`` (the engine plugin, e.g. "dem")
+and that engine's settings; ``[run]`` (t_end, frame_interval, observable_interval, seed);
+optional ``[profile]`` (on-the-fly layer profiles: sample_interval and the profile settings).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
 
 import click
 
-from granflow.commands._common import not_landed
+from granflow.commands._common import config_options, console, dry_run_exit, progress_bar
 
 
-@click.command("simulate", context_settings={"ignore_unknown_options": True})
-@click.argument("args", nargs=-1, type=click.UNPROCESSED)
-def command(args):
-    """Run a scene with an engine plugin and write a trajectory / profiles."""
-    not_landed("simulate", 3)
+def _top_level_model():
+    from granflow_dem.engine import RunSettings
+    from pydantic import Field
+
+    from granflow.plugin import PluginConfig
+
+    class SimulateFile(PluginConfig):
+        engine: dict[str, Any] = Field(description="engine plugin section (kind = ...)")
+        run: RunSettings = Field(default_factory=RunSettings)
+        profile: dict[str, Any] | None = Field(None, description="on-the-fly profiles")
+
+    return SimulateFile
+
+
+def resolve(scene: Path, overrides: tuple[str, ...]):
+    """Both validation stages; returns (engine class, engine config, run, profile, resolved)."""
+    from granflow_dem.engine import OnTheFlyProfile
+
+    from granflow.config import load_config, resolve_plugin_section, resolve_seed
+
+    source = str(scene)
+    top, data = load_config(scene, _top_level_model(), overrides)
+    engine_cls, engine_cfg = resolve_plugin_section(
+        "engine", data["engine"], source=source, prefix="engine"
+    )
+    run = top.run.model_copy(update={"seed": resolve_seed(top.run.seed)})
+    profile = None
+    if top.profile is not None:
+        profile = OnTheFlyProfile.from_section(top.profile, source=source)
+    resolved: dict[str, Any] = {
+        "engine": {"kind": data["engine"]["kind"], **engine_cfg.model_dump(mode="json")},
+        "run": run.model_dump(mode="json", exclude_none=True),
+    }
+    if profile is not None:
+        resolved["profile"] = profile.to_section()
+    return engine_cls, engine_cfg, run, profile, resolved
+
+
+@click.command("simulate")
+@click.argument("scene", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="output file (H5MD trajectory, observables, profiles, checkpoint)",
+)
+@click.option(
+    "--resume",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="continue the run in this file (from its checkpoint) up to run.t_end",
+)
+@click.option(
+    "--engine",
+    "engine_name",
+    default=None,
+    metavar="NAME",
+    help="engine plugin to run the scene with (overrides engine.kind, e.g. --engine lammps)",
+)
+@config_options
+def command(
+    scene: Path,
+    output: Path,
+    resume: Path | None,
+    engine_name: str | None,
+    overrides,
+    dry_run: bool,
+):
+    """Run SCENE.toml with its engine plugin and write a trajectory / profiles to OUTPUT."""
+    from granflow.config import to_toml
+    from granflow.provenance import collect
+
+    if engine_name is not None:  # last, so it wins over a --set engine.kind=...
+        overrides = (*overrides, f"engine.kind={engine_name}")
+    engine_cls, engine_cfg, run, profile, resolved = resolve(scene, overrides)
+    engine = engine_cls()
+    if dry_run:
+        plan = engine.plan(engine_cfg, run)
+        plan.append(f"write {output}" + (f" continuing {resume}" if resume else ""))
+        dry_run_exit(resolved, plan)
+    provenance = collect(config_toml=to_toml(resolved), seed=run.seed, plugins=[engine_cls])
+    try:
+        with progress_bar("simulate") as progress:
+            summary = engine.run(
+                engine_cfg,
+                output,
+                resume=resume if resume is not None else False,
+                progress=progress,
+                provenance=provenance,
+                run=run,
+                profile=profile,
+            )
+    except KeyboardInterrupt as exc:
+        info = exc.args[0] if exc.args and isinstance(exc.args[0], dict) else {}
+        where = f" at t = {info['time']:.6g}" if "time" in info else ""
+        console.print(
+            f"interrupted{where}: {output} is complete up to there and holds a checkpoint; "
+            f"continue with: granflow simulate {scene} -o {output} --resume {output}"
+        )
+        raise SystemExit(130) from None
+    console.print(
+        f"wrote {output}: {summary['steps']} steps to t = {summary['time']:.6g} in "
+        f"{summary['wall_s']:.3g} s ({summary['steps_per_s']:.4g} steps/s), seed {summary['seed']}"
+    )

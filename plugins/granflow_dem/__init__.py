@@ -1,0 +1,29 @@
+"""granflow's built-in DEM engine ``dem``: 2D frictional inelastic disks on a bumpy slope.
+
+Python entry points (docs/dem.md):
+
+- ``granflow_dem.Simulation(config: SceneConfig, seed)``: build a scene, ``advance(n_steps)``,
+  ``frame()``, ``observables()``; kernels compile (or load from the cache) on construction.
+- ``granflow_dem.simulate(config: DEMEngine.Config, output, run=RunSettings(...))``: a whole
+  run written to an H5MD file, as ``granflow simulate`` does.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from granflow_dem.engine import DEMEngine, RunSettings, simulate
+
+if TYPE_CHECKING:  # heavy: numba kernels are imported on first use
+    from granflow_dem.simulation import Simulation
+
+
+def __getattr__(name: str):
+    if name == "Simulation":
+        from granflow_dem.simulation import Simulation
+
+        return Simulation
+    raise AttributeError(name)
+
+
+__all__ = ["DEMEngine", "RunSettings", "Simulation", "simulate"]

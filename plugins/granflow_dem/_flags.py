@@ -1,0 +1,4 @@
+"""numba flags for every kernel of the DEM engine, in one place (see docs/architecture.md)."""
+
+#: fastmath stays off: the kernels must match the numpy references and resume bit for bit.
+NUMBA_FLAGS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}

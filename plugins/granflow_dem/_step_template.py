@@ -1,0 +1,779 @@
+"""The DEM time loop, written once and specialised per effect set.
+
+:mod:`granflow_dem.compose` copies this file into the kernel cache with the flag block below
+replaced by the scene's effects (``FRICTION = False`` ...). numba freezes module globals as
+compile-time constants, so every ``if FRICTION:`` is decided when that copy is compiled: the
+machine code of a frictionless scene has no tangential code at all, not a per-pair test. Each
+copy is a real file, so ``cache=True`` keeps one compiled loop per effect set on disk.
+
+Integrator: velocity Verlet (kick-drift-kick, second order, symplectic for the conservative
+forces). Dissipative forces need the velocity at the end of the step, which velocity Verlet
+does not have yet; they use the second-order prediction v(t+dt) ~ v(t) + dt a(t), and the
+tangential spring grows with the half-step (drift) velocity, the midpoint rule. Both keep the
+scheme second order where the forces are smooth (the tests fit the order).
+
+Contact law (pair, base disk or wall), n the unit normal towards particle i, t = z x n:
+  F_n = k_n delta - gamma_n v_n            v_n = (v_i - v_j) . n (negative when approaching)
+  xi += v_t dt, F_t = -k_t xi - gamma_t v_t, |F_t| <= mu F_n (spring rescaled to the cap)
+  torque on each partner: -r F_t.
+The tangential spring is a scalar along t: in 2D that is the stored spring rotated with the
+contact plane, keeping its length (LAMMPS' rotate-and-rescale).
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._kernels import build_pairs, transfer_history
+from granflow_dem._layout import (
+    A_BAD_PARTICLE,
+    A_CONTACTS,
+    A_DISSIPATED,
+    A_ELASTIC,
+    A_REBUILDS,
+    BASE_SLOTS,
+    FAR_AWAY,
+    NOT_FINITE,
+    OK,
+    P_BAND,
+    P_BN,
+    P_BR,
+    P_BS,
+    P_BX0,
+    P_BY,
+    P_DT,
+    P_GN,
+    P_GT,
+    P_GX,
+    P_GY,
+    P_KN,
+    P_KT,
+    P_L,
+    P_LY,
+    P_MU,
+    P_SKIN,
+    P_VMAX,
+    P_WY,
+    TOO_FAST,
+)
+
+# --- effect flags: granflow_dem.compose rewrites this block ---
+GRAVITY = True
+CONTACT = True
+FRICTION = True
+ROTATION = True
+BASE = True
+WALL = True
+LID = True
+PERIODIC = True
+CLIP = False
+LAMMPS = False
+ONSET = True
+# --- end of effect flags ---
+
+
+@njit(**NUMBA_FLAGS)
+def contact_law(
+    delta, vn, vt_half, vt_pred, xi_old, meff, kn, kt, mu, gcoef, gt_ratio, dt, spring_dt
+):
+    """One contact: (F_n, F_t, new spring, elastic energy, dissipated energy this step).
+
+    ``vn``/``vt_pred`` are predicted end-of-step velocities (dashpots), ``vt_half`` the drift
+    velocity (spring), which grows by ``vt_half * spring_dt`` (0 when priming). Dissipation
+    is accounted as it happens (dashpot power, clipped spring work, spring energy lost in a
+    slip), so it is never negative for gamma_t = 0.
+    """
+    if LAMMPS:
+        gamma_n = gcoef * meff  # one damping rate for every pair, scaled by its m_eff
+    else:
+        gamma_n = gcoef * math.sqrt(meff)  # every pair type gets the configured e_n
+    if ONSET:
+        # The dashpot force jumps where a contact starts and ends. A force sample stands for the
+        # time from half a step before to half a step after it, so each sample's dashpot is
+        # weighted by the part of that time in contact: a ramp 1/2 + delta / (|v_n| dt) clipped
+        # to [0, 1], which starts half a step's travel before touching. Over consecutive samples
+        # these weights add up to the exact contact time whatever the phase of the jump
+        # (a partition of unity), so a collision's impulse is second order in dt; the band
+        # shrinks to nothing as dt -> 0. Elsewhere the weight is 1.
+        band = abs(vn) * dt
+        if delta < 0.5 * band:
+            weight = 0.5 + delta / band if band > 0.0 else 0.0
+            gamma_n *= max(weight, 0.0)
+    spring = kn * delta if delta > 0.0 else 0.0
+    fn = spring - gamma_n * vn
+    if CLIP:
+        if fn < 0.0:
+            fn = 0.0
+    dissipated = (spring - fn) * vn * dt
+    elastic = 0.5 * spring * delta
+    ft = 0.0
+    xi = 0.0
+    if FRICTION:
+        gamma_t = gt_ratio * gamma_n
+        xi = xi_old + vt_half * spring_dt
+        ft = -kt * xi - gamma_t * vt_pred
+        if LAMMPS:
+            cap = mu * abs(fn)
+        else:
+            cap = mu * max(fn, 0.0)
+        if abs(ft) > cap:
+            ft_capped = cap if ft > 0.0 else -cap
+            xi_capped = -(ft_capped + gamma_t * vt_pred) / kt
+            dissipated += 0.5 * kt * (xi * xi - xi_capped * xi_capped)
+            xi = xi_capped
+            ft = ft_capped
+        dissipated += gamma_t * vt_pred * vt_pred * dt
+        elastic += 0.5 * kt * xi * xi
+    return fn, ft, xi, elastic, dissipated
+
+
+@njit(**NUMBA_FLAGS)
+def external_forces(
+    n_flow,
+    x,
+    v,
+    w,
+    fold,
+    told,
+    fout,
+    tout,
+    inv_m,
+    inv_I,
+    rad,
+    base_j,
+    base_xi,
+    wall_xi,
+    lid_xi,
+    prm,
+    pred,
+    x_dt,
+):
+    """Forces of the regular base, the flat wall and the lid on every flowing particle, in one
+    pass (one call per step: a call per particle would pay numba's array-argument overhead).
+    Returns (elastic, contacts, dissipated, status, bad particle)."""
+    gx = prm[P_GX]
+    gy = prm[P_GY]
+    kn = prm[P_KN]
+    kt = prm[P_KT]
+    mu = prm[P_MU]
+    gcoef = prm[P_GN]
+    gt_ratio = prm[P_GT]
+    dt = prm[P_DT]
+    skin_half = 0.5 * prm[P_SKIN]
+    near_base = prm[P_BY] + prm[P_BR] + skin_half
+    near_wall = prm[P_WY] + skin_half
+    near_lid = prm[P_LY] - skin_half
+    elastic = 0.0
+    contacts = 0
+    dissipated = 0.0
+    status = OK
+    bad = -1
+    for i in range(n_flow):
+        yi = x[i, 1]
+        ri = rad[i]
+        near = False
+        if BASE:
+            # a particle in contact (or holding a spring) is within the skin: a spring is always
+            # cleared before its particle can leave this band, as no step moves half a skin
+            near = near or yi - ri < near_base
+        if WALL:
+            near = near or yi - ri < near_wall
+        if LID:
+            near = near or yi + ri > near_lid
+        if not near:
+            continue
+        im = inv_m[i]
+        ax = fold[i, 0] * im
+        ay = fold[i, 1] * im
+        if GRAVITY:
+            ax += gx
+            ay += gy
+        wh = 0.0
+        wp = 0.0
+        if ROTATION:
+            wh = w[i]
+            wp = wh
+            if FRICTION:
+                wp = wh + pred * told[i] * inv_I[i]
+        # (written out here, not called: a numba call with array arguments costs more than
+        # the work for a particle that only nears the base)
+        xi_ = x[i, 0]
+        vhx = v[i, 0]
+        vhy = v[i, 1]
+        vpx = vhx + pred * ax
+        vpy = vhy + pred * ay
+        fx = 0.0
+        fy = 0.0
+        torque = 0.0
+        meff = 1.0 / inv_m[i]  # the other partner is fixed: m_eff = m_i
+        if BASE:
+            yb = prm[P_BY]
+            rb = prm[P_BR]
+            reach = ri + rb
+            screen = reach + prm[P_BAND] if ONSET else reach  # ONSET: the dashpot band too
+            if yi - yb < screen:
+                x0 = prm[P_BX0]
+                spacing = prm[P_BS]
+                nb = int(prm[P_BN])
+                jlo = int(math.floor((xi_ - screen - x0) / spacing))
+                jhi = int(math.floor((xi_ + screen - x0) / spacing))
+                used = 0
+                for jj in range(jlo, jhi + 1):
+                    if PERIODIC:
+                        jb = jj % nb
+                    else:
+                        if jj < 0 or jj >= nb:
+                            continue
+                        jb = jj
+                    dx = xi_ - (x0 + jj * spacing)
+                    dy = yi - yb
+                    r2 = dx * dx + dy * dy
+                    if r2 >= screen * screen:
+                        continue
+                    r = math.sqrt(r2)
+                    if r > 0.0:
+                        nx = dx / r
+                        ny = dy / r
+                    else:
+                        nx = 0.0
+                        ny = 1.0
+                    delta = reach - r
+                    vn = vpx * nx + vpy * ny
+                    if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
+                        continue
+                    vt_h = 0.0
+                    vt_p = 0.0
+                    slot = -1
+                    xi_old = 0.0
+                    if FRICTION:
+                        vt_h = -vhx * ny + vhy * nx
+                        vt_p = -vpx * ny + vpy * nx
+                        if ROTATION:
+                            vt_h -= ri * wh
+                            vt_p -= ri * wp
+                        for s in range(base_j.shape[1]):
+                            if base_j[i, s] == jb:
+                                slot = s
+                                break
+                        if slot < 0:
+                            for s in range(base_j.shape[1]):
+                                if base_j[i, s] < 0 and not (used >> s) & 1:
+                                    slot = s
+                                    break
+                        if slot < 0:
+                            status = BASE_SLOTS
+                            bad = i
+                            continue
+                        xi_old = base_xi[i, slot] if base_j[i, slot] == jb else 0.0
+                    fn, ft, xi_new, e_el, diss = contact_law(
+                        delta, vn, vt_h, vt_p, xi_old, meff, kn, kt, mu, gcoef, gt_ratio, dt, x_dt
+                    )
+                    if FRICTION:
+                        base_j[i, slot] = jb
+                        base_xi[i, slot] = xi_new
+                        used |= 1 << slot
+                        torque -= ri * ft
+                    fx += fn * nx - ft * ny
+                    fy += fn * ny + ft * nx
+                    elastic += e_el
+                    dissipated += diss
+                    if delta > 0.0:
+                        contacts += 1
+                if FRICTION:
+                    for s in range(base_j.shape[1]):
+                        if not (used >> s) & 1 and base_j[i, s] >= 0:
+                            base_j[i, s] = -1  # contact ended: its history goes with it
+                            base_xi[i, s] = 0.0
+            elif FRICTION:
+                for s in range(base_j.shape[1]):
+                    if base_j[i, s] >= 0:
+                        base_j[i, s] = -1
+                        base_xi[i, s] = 0.0
+        if WALL or LID:
+            for side in range(2):
+                if side == 0:
+                    if not WALL:
+                        continue
+                    delta = prm[P_WY] + ri - yi
+                    ny = 1.0
+                else:
+                    if not LID:
+                        continue
+                    delta = yi + ri - prm[P_LY]
+                    ny = -1.0
+                # n = (0, ny), t = z x n = (-ny, 0)
+                vn = vpy * ny
+                if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
+                    if FRICTION:
+                        if side == 0:
+                            wall_xi[i] = 0.0
+                        else:
+                            lid_xi[i] = 0.0
+                    continue
+                vt_h = 0.0
+                vt_p = 0.0
+                xi_old = 0.0
+                if FRICTION:
+                    vt_h = -vhx * ny
+                    vt_p = -vpx * ny
+                    if ROTATION:
+                        vt_h -= ri * wh
+                        vt_p -= ri * wp
+                    xi_old = wall_xi[i] if side == 0 else lid_xi[i]
+                fn, ft, xi_new, e_el, diss = contact_law(
+                    delta, vn, vt_h, vt_p, xi_old, meff, kn, kt, mu, gcoef, gt_ratio, dt, x_dt
+                )
+                if FRICTION:
+                    if side == 0:
+                        wall_xi[i] = xi_new
+                    else:
+                        lid_xi[i] = xi_new
+                    torque -= ri * ft
+                fx += -ft * ny
+                fy += fn * ny
+                elastic += e_el
+                dissipated += diss
+                if delta > 0.0:
+                    contacts += 1
+        fout[i, 0] += fx
+        fout[i, 1] += fy
+        if FRICTION and ROTATION:
+            tout[i] += torque
+    return elastic, contacts, dissipated, status, bad
+
+
+@njit(**NUMBA_FLAGS)
+def pair_forces(
+    n_flow,
+    x,
+    v,
+    w,
+    fold,
+    told,
+    fout,
+    tout,
+    inv_m,
+    inv_I,
+    rad,
+    pair_i,
+    pair_j,
+    pair_xi,
+    prm,
+    pred,
+    x_dt,
+):
+    """Pair forces from the Verlet list; returns (elastic, contacts, dissipated).
+
+    ``v``/``w`` are drift velocities; the dashpots use v + pred * a_old (pred = dt/2 in a
+    step, 0 when priming the forces of the initial state).
+    """
+    kn = prm[P_KN]
+    kt = prm[P_KT]
+    mu = prm[P_MU]
+    gcoef = prm[P_GN]
+    gt_ratio = prm[P_GT]
+    length = prm[P_L]
+    half = 0.5 * length
+    gx = prm[P_GX]
+    gy = prm[P_GY]
+    band = prm[P_BAND]  # no pair's onset band reaches further (ONSET only)
+    dt = prm[P_DT]
+    elastic = 0.0
+    dissipated = 0.0
+    contacts = 0
+    for p in range(pair_i.size):
+        i = pair_i[p]
+        j = pair_j[p]
+        dx = x[i, 0] - x[j, 0]
+        if PERIODIC:
+            if dx > half:
+                dx -= length
+            elif dx < -half:
+                dx += length
+        dy = x[i, 1] - x[j, 1]
+        reach = rad[i] + rad[j]
+        r2 = dx * dx + dy * dy
+        screen = reach + band if ONSET else reach  # ONSET: the dashpot band, see contact_law
+        if r2 >= screen * screen:
+            if FRICTION:
+                if pair_xi[p] != 0.0:
+                    pair_xi[p] = 0.0  # contact ended: its history goes with it
+            continue
+        r = math.sqrt(r2)
+        if r > 0.0:
+            nx = dx / r
+            ny = dy / r
+        else:
+            nx = 0.0
+            ny = 1.0
+        delta = reach - r
+        imi = inv_m[i]
+        imj = inv_m[j]
+        meff = 1.0 / (imi + imj)
+        flow_j = j < n_flow
+        axi = fold[i, 0] * imi
+        ayi = fold[i, 1] * imi
+        if GRAVITY:
+            axi += gx
+            ayi += gy
+        vpx = v[i, 0] + pred * axi
+        vpy = v[i, 1] + pred * ayi
+        vhx = v[i, 0]
+        vhy = v[i, 1]
+        if flow_j:
+            axj = fold[j, 0] * imj
+            ayj = fold[j, 1] * imj
+            if GRAVITY:
+                axj += gx
+                ayj += gy
+            vpx -= v[j, 0] + pred * axj
+            vpy -= v[j, 1] + pred * ayj
+            vhx -= v[j, 0]
+            vhy -= v[j, 1]
+        vn = vpx * nx + vpy * ny
+        if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
+            if FRICTION:
+                if pair_xi[p] != 0.0:
+                    pair_xi[p] = 0.0
+            continue
+        vt_h = 0.0
+        vt_p = 0.0
+        xi_old = 0.0
+        if FRICTION:
+            vt_h = -vhx * ny + vhy * nx
+            vt_p = -vpx * ny + vpy * nx
+            if ROTATION:
+                wsum_h = rad[i] * w[i]
+                wsum_p = rad[i] * (w[i] + pred * told[i] * inv_I[i])
+                if flow_j:
+                    wsum_h += rad[j] * w[j]
+                    wsum_p += rad[j] * (w[j] + pred * told[j] * inv_I[j])
+                vt_h -= wsum_h
+                vt_p -= wsum_p
+            xi_old = pair_xi[p]
+        fn, ft, xi_new, e_el, diss = contact_law(
+            delta, vn, vt_h, vt_p, xi_old, meff, kn, kt, mu, gcoef, gt_ratio, dt, x_dt
+        )
+        fx = fn * nx - ft * ny
+        fy = fn * ny + ft * nx
+        fout[i, 0] += fx
+        fout[i, 1] += fy
+        if flow_j:
+            fout[j, 0] -= fx
+            fout[j, 1] -= fy
+        if FRICTION:
+            pair_xi[p] = xi_new
+            if ROTATION:
+                tout[i] -= rad[i] * ft
+                if flow_j:
+                    tout[j] -= rad[j] * ft
+        elastic += e_el
+        dissipated += diss
+        if delta > 0.0:
+            contacts += 1
+    return elastic, contacts, dissipated
+
+
+@njit(**NUMBA_FLAGS)
+def rebuild(n_flow, x, rad, x_build, pair_i, pair_j, pair_xi, prm):
+    """New Verlet list at the current positions, springs carried over. Returns the list and
+    ok (False when a position is too far out for the cell hash)."""
+    new_i, new_j, ok = build_pairs(x, rad, n_flow, prm[P_SKIN], prm[P_L], PERIODIC)
+    if FRICTION:
+        new_xi = transfer_history(pair_i, pair_j, pair_xi, new_i, new_j)
+    else:
+        new_xi = pair_xi
+    for i in range(n_flow):
+        x_build[i, 0] = x[i, 0]
+        x_build[i, 1] = x[i, 1]
+    return new_i, new_j, new_xi, ok
+
+
+@njit(**NUMBA_FLAGS)
+def prime_forces(
+    n_flow,
+    x,
+    v,
+    w,
+    f,
+    tq,
+    inv_m,
+    inv_I,
+    rad,
+    pair_i,
+    pair_j,
+    pair_xi,
+    base_j,
+    base_xi,
+    wall_xi,
+    lid_xi,
+    prm,
+    acc,
+):
+    """Forces and torques of the current state (before the first step), springs unchanged."""
+    prm[P_BAND] = 0.5 * prm[P_SKIN]  # the widest onset band the screens allow
+    f[:, :] = 0.0
+    if FRICTION and ROTATION:
+        tq[:] = 0.0
+    elastic = 0.0
+    contacts = 0
+    zero = np.zeros_like(f)
+    zt = np.zeros_like(tq)
+    if BASE or WALL or LID:
+        e, c, _, _, _ = external_forces(
+            n_flow,
+            x,
+            v,
+            w,
+            zero,
+            zt,
+            f,
+            tq,
+            inv_m,
+            inv_I,
+            rad,
+            base_j,
+            base_xi,
+            wall_xi,
+            lid_xi,
+            prm,
+            0.0,
+            0.0,
+        )
+        elastic += e
+        contacts += c
+    if CONTACT:
+        e, c, _ = pair_forces(
+            n_flow,
+            x,
+            v,
+            w,
+            zero,
+            zt,
+            f,
+            tq,
+            inv_m,
+            inv_I,
+            rad,
+            pair_i,
+            pair_j,
+            pair_xi,
+            prm,
+            0.0,
+            0.0,
+        )
+        elastic += e
+        contacts += c
+    acc[A_ELASTIC] = elastic
+    acc[A_CONTACTS] = contacts
+
+
+@njit(**NUMBA_FLAGS)
+def _worst_speed(n_flow, v):
+    """The particle behind a failed speed check: the fastest, or the first non-finite one."""
+    worst = 0
+    best = -1.0
+    for i in range(n_flow):
+        v2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        if not v2 == v2:
+            return i
+        if v2 > best:
+            best = v2
+            worst = i
+    return worst
+
+
+@njit(**NUMBA_FLAGS)
+def run_steps(
+    n_steps,
+    n_flow,
+    x,
+    v,
+    w,
+    f,
+    tq,
+    f2,
+    tq2,
+    inv_m,
+    inv_I,
+    rad,
+    image,
+    x_build,
+    pair_i,
+    pair_j,
+    pair_xi,
+    base_j,
+    base_xi,
+    wall_xi,
+    lid_xi,
+    prm,
+    acc,
+):
+    """Advance ``n_steps`` steps, all inside this call.
+
+    Velocity Verlet in its leapfrog form: the state holds x(t), the half-step velocity
+    v(t - dt/2) and the forces f(t); the two half kicks between steps are one kick, so a step
+    is a single pass over the particles (kick, drift, Verlet-list check) plus the force loops.
+    The full-step velocity is v(t - dt/2) + dt/2 a(t) (Simulation.velocities()).
+    ``f``/``tq`` hold the current forces on entry and on return; ``f2``/``tq2`` are scratch.
+    Returns (steps done, status, pair_i, pair_j, pair_xi): the neighbour list is rebuilt in
+    here, after the drift, whenever a particle has moved more than half the skin since the
+    last build.
+    """
+    dt = prm[P_DT]
+    hdt = 0.5 * dt
+    length = prm[P_L]
+    gx = prm[P_GX]
+    gy = prm[P_GY]
+    half_skin2 = (0.5 * prm[P_SKIN]) ** 2
+    vmax2 = prm[P_VMAX] ** 2
+    fc = f
+    fn_ = f2
+    tc = tq
+    tn = tq2
+    status = OK
+    done = 0
+    for _ in range(n_steps):
+        # running maxima instead of per-particle branches keep this loop branch-light; a NaN
+        # propagates through them and fails the checks below
+        max_speed2 = 0.0
+        max_pred2 = 0.0
+        sum_speed2 = 0.0  # NaN-sticky, where a running max is not
+        max_step2 = 0.0
+        max_moved2 = 0.0
+        # kick (a whole step: the half kicks of two steps at once) and drift
+        for i in range(n_flow):
+            im = inv_m[i]
+            ax = fc[i, 0] * im
+            ay = fc[i, 1] * im
+            if GRAVITY:
+                ax += gx
+                ay += gy
+            vx = v[i, 0] + dt * ax
+            vy = v[i, 1] + dt * ay
+            v[i, 0] = vx
+            v[i, 1] = vy
+            sx = dt * vx
+            sy = dt * vy
+            xn = x[i, 0] + sx
+            yn = x[i, 1] + sy
+            if PERIODIC:
+                if xn >= length:
+                    xn -= length
+                    x_build[i, 0] -= length
+                    image[i] += 1
+                elif xn < 0.0:
+                    xn += length
+                    x_build[i, 0] += length
+                    image[i] -= 1
+            x[i, 0] = xn
+            x[i, 1] = yn
+            fn_[i, 0] = 0.0
+            fn_[i, 1] = 0.0
+            if ROTATION and FRICTION:
+                w[i] += dt * tc[i] * inv_I[i]
+                tn[i] = 0.0
+            v2 = vx * vx + vy * vy
+            max_speed2 = max_speed2 if max_speed2 > v2 else v2
+            sum_speed2 += v2
+            if ONSET:
+                px = vx + hdt * ax
+                py = vy + hdt * ay
+                p2 = px * px + py * py
+                max_pred2 = max_pred2 if max_pred2 > p2 else p2
+            if CONTACT:
+                s2 = sx * sx + sy * sy
+                max_step2 = max_step2 if max_step2 > s2 else s2
+                ddx = xn - x_build[i, 0]
+                ddy = yn - x_build[i, 1]
+                d2 = ddx * ddx + ddy * ddy
+                max_moved2 = max_moved2 if max_moved2 > d2 else d2
+        if not (max_speed2 < vmax2 and sum_speed2 == sum_speed2):  # too fast, or NaN
+            status = NOT_FINITE
+            acc[A_BAD_PARTICLE] = _worst_speed(n_flow, v)
+            break
+        if CONTACT and max_step2 > half_skin2:
+            status = TOO_FAST
+            acc[A_BAD_PARTICLE] = _worst_speed(n_flow, v)
+            break
+        need = max_moved2 > half_skin2
+        if ONSET:
+            # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
+            # (capped at half the skin, the margin of the list and of the base / wall screens)
+            prm[P_BAND] = min(dt * math.sqrt(max_pred2), 0.5 * prm[P_SKIN])
+        if CONTACT and need:
+            pair_i, pair_j, pair_xi, ok = rebuild(
+                n_flow, x, rad, x_build, pair_i, pair_j, pair_xi, prm
+            )
+            if not ok:
+                status = FAR_AWAY
+                break
+            acc[A_REBUILDS] += 1.0
+        elastic = 0.0
+        contacts = 0
+        dissipated = 0.0
+        if BASE or WALL or LID:
+            e, c, d, st, bad = external_forces(
+                n_flow,
+                x,
+                v,
+                w,
+                fc,
+                tc,
+                fn_,
+                tn,
+                inv_m,
+                inv_I,
+                rad,
+                base_j,
+                base_xi,
+                wall_xi,
+                lid_xi,
+                prm,
+                hdt,
+                dt,
+            )
+            elastic += e
+            contacts += c
+            dissipated += d
+            if st != OK:
+                status = st
+                acc[A_BAD_PARTICLE] = bad
+        if CONTACT:
+            e, c, d = pair_forces(
+                n_flow,
+                x,
+                v,
+                w,
+                fc,
+                tc,
+                fn_,
+                tn,
+                inv_m,
+                inv_I,
+                rad,
+                pair_i,
+                pair_j,
+                pair_xi,
+                prm,
+                hdt,
+                dt,
+            )
+            elastic += e
+            contacts += c
+            dissipated += d
+        fc, fn_ = fn_, fc
+        tc, tn = tn, tc
+        acc[A_DISSIPATED] += dissipated
+        acc[A_ELASTIC] = elastic
+        acc[A_CONTACTS] = contacts
+        done += 1
+        if status != OK:
+            break
+    if done % 2 == 1:  # the current forces live in the scratch arrays: hand them back in f
+        f[:, :] = fc
+        if FRICTION and ROTATION:
+            tq[:] = tc
+    return done, status, pair_i, pair_j, pair_xi

@@ -1,0 +1,434 @@
+"""The ``dem`` engine plugin and ``simulate``: a whole run written to an H5MD file.
+
+Output file (docs/architecture.md): frames every ``run.frame_interval`` (none when 0),
+observables every ``run.observable_interval``, optional on-the-fly layer profiles, provenance,
+and ``/checkpoint``: the complete engine state at the last step, written at the end of every
+run and when the run is interrupted (Ctrl-C / SIGTERM), so ``--resume`` continues it exactly.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import shutil
+import signal
+import time
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import Field
+
+from granflow.errors import ConfigError, InputFileError
+from granflow.plugin import Engine, PluginConfig
+from granflow.progress import ProgressCallback, report
+from granflow_dem.config import SceneConfig
+
+CHECKPOINT_VERSION = 1
+#: aim for a progress report (and a chance to see Ctrl-C) about this often, in wall seconds
+REPORT_SECONDS = 0.5
+
+
+class RunSettings(PluginConfig):
+    """The ``[run]`` section: how long, what to write, which seed."""
+
+    t_end: float = Field(100.0, gt=0, description="simulated time at the end of the run, tau")
+    frame_interval: float = Field(
+        1.0,
+        ge=0,
+        description="time between stored frames, tau (0: no frames, e.g. long runs "
+        "that only accumulate profiles)",
+    )
+    observable_interval: float | None = Field(
+        None,
+        gt=0,
+        description="time between energy / contact-count samples; default the "
+        "frame interval, or t_end / 1000 without frames",
+    )
+    seed: int | None = Field(
+        None,
+        ge=0,
+        description="seed of the initial placement and disordered base; unset: "
+        "drawn from entropy and recorded in the output",
+    )
+
+
+class OnTheFlyProfile(PluginConfig):
+    """The optional ``[profile]`` section: layer profiles accumulated while running.
+
+    In a scene file it is one flat table: ``sample_interval`` plus the fields of
+    ``granflow.profiling.ProfileSettings`` (layer_width, t_start, t_end, ...)."""
+
+    sample_interval: float = Field(0.5, gt=0, description="time between profiled states, tau")
+    settings: Any = Field(None, description="a granflow.profiling.ProfileSettings")
+
+    @classmethod
+    def from_section(cls, section: dict[str, Any], *, source: str) -> OnTheFlyProfile:
+        from granflow.config import validate
+        from granflow.profiling import ProfileSettings
+
+        body = dict(section)
+        interval = body.pop("sample_interval", 0.5)
+        settings = validate(ProfileSettings, body, source=source, prefix="profile")
+        head = validate(cls, {"sample_interval": interval}, source=source, prefix="profile")
+        return cls(sample_interval=head.sample_interval, settings=settings)
+
+    def to_section(self) -> dict[str, Any]:
+        return {
+            "sample_interval": self.sample_interval,
+            **self.settings.model_dump(mode="json", exclude_none=True),
+        }
+
+
+class DEMEngine(Engine):
+    """Built-in numba DEM: 2D frictional inelastic disks, bumpy base, periodic slope."""
+
+    name: ClassVar[str] = "dem"
+    Config: ClassVar[type[PluginConfig]] = SceneConfig
+    capabilities: ClassVar[frozenset[str]] = frozenset(
+        {
+            "gravity",
+            "normal_contact",
+            "tangential_friction",
+            "rotation",
+            "bumpy_base",
+            "flat_wall",
+            "lid",
+            "periodic_x",
+            "spin",
+            "on_the_fly_profiles",
+            "resume",
+        }
+    )
+    description: ClassVar[str] = "built-in numba DEM (2D disks, spring-dashpot, Cundall-Strack)"
+
+    def plan(self, config: SceneConfig, run: RunSettings | None = None) -> list[str]:
+        from granflow_dem.simulation import Simulation
+
+        sim = Simulation(config, seed=(run.seed if run and run.seed is not None else 0))
+        d = sim.describe()
+        lines = [
+            f"engine dem: {d['n_flow']} flowing + {d['n_fixed']} fixed disks, effects "
+            + ", ".join(config.effects),
+            f"k_n = {d['k_n']:.6g}, k_t = {d['k_t']:.6g}, mu = {config.contact.mu:g}, "
+            f"damping {config.contact.damping_convention}, "
+            f"{'clipped' if config.contact.clip_normal_force else 'unclipped'} normal force",
+            f"dt = {d['dt']:.6g} = t_c / {d['steps_per_contact']:.4g} "
+            f"(shortest contact t_c = {d['t_c_min']:.6g})",
+        ]
+        for name, p in d["pair_types"].items():
+            lines.append(
+                f"  {name}: m_eff = {p['m_eff']:.4g}, gamma_n = {p['gamma_n']:.5g}, "
+                f"t_c = {p['t_c']:.5g}, e_n = {p['e_n']:.4f}"
+            )
+        if run is not None:
+            steps = math.ceil(run.t_end / d["dt"] - 1e-9)
+            lines.append(f"run to t = {run.t_end:g}: {steps} steps")
+        return lines
+
+    def run(
+        self,
+        config: SceneConfig,
+        output: Path,
+        *,
+        resume: bool | Path = False,
+        progress: ProgressCallback | None = None,
+        provenance: dict[str, Any] | None = None,
+        run: RunSettings | None = None,
+        profile: OnTheFlyProfile | None = None,
+    ) -> dict[str, Any]:
+        resume_from = None
+        if resume:
+            resume_from = Path(output) if resume is True else Path(resume)
+        return simulate(
+            config,
+            output,
+            run=run or RunSettings(),
+            profile=profile,
+            resume=resume_from,
+            progress=progress,
+            provenance=provenance,
+        )
+
+
+# ---------------------------------------------------------------------------- checkpoints
+def _write_checkpoint(f, sim, accumulator, settings_json: str) -> None:
+    if "checkpoint" in f:
+        del f["checkpoint"]
+    g = f.create_group("checkpoint")
+    g.attrs["version"] = CHECKPOINT_VERSION
+    g.attrs["step"] = sim.state.step
+    g.attrs["time"] = sim.time
+    g.attrs["seed"] = sim.seed
+    g.attrs["engine_config"] = json.dumps(sim.config.model_dump(mode="json"), sort_keys=True)
+    g.attrs["run_settings"] = settings_json
+    g.attrs["rng_state"] = json.dumps(sim.state.rng_state, default=int)
+    arrays = g.create_group("state")
+    for name, arr in sim.state.arrays().items():
+        arrays.create_dataset(name, data=arr)
+    if accumulator is not None:
+        pg = g.create_group("profile")
+        for key, value in accumulator.state().items():
+            if isinstance(value, np.ndarray):
+                pg.create_dataset(key, data=value)
+            elif isinstance(value, str):
+                pg.attrs[key] = value
+            else:
+                pg.attrs[key] = value
+
+
+def _read_checkpoint(path: Path):
+    import h5py
+
+    from granflow_dem.simulation import State
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputFileError(path, f"cannot open the run to resume ({exc})") from None
+    with f:
+        if "checkpoint" not in f:
+            raise InputFileError(path, "no /checkpoint: this file cannot be resumed")
+        g = f["checkpoint"]
+        if int(g.attrs["version"]) != CHECKPOINT_VERSION:
+            raise InputFileError(path, f"checkpoint version {g.attrs['version']} not supported")
+        arrays = {k: np.asarray(v[()]) for k, v in g["state"].items()}
+        state = State(
+            step=int(g.attrs["step"]), rng_state=json.loads(g.attrs["rng_state"]), **arrays
+        )
+        meta = {
+            "seed": int(g.attrs["seed"]),
+            "engine_config": json.loads(g.attrs["engine_config"]),
+            "time": float(g.attrs["time"]),
+        }
+        profile_state = None
+        if "profile" in g:
+            pg = g["profile"]
+            profile_state = {k: np.asarray(v[()]) for k, v in pg.items()}
+            profile_state.update({k: v for k, v in pg.attrs.items()})
+    return state, meta, profile_state
+
+
+# ---------------------------------------------------------------------------- the run
+class _Interrupt:
+    """Turns SIGTERM into KeyboardInterrupt for the run, so both leave a valid file."""
+
+    def __enter__(self):
+        self._old = None
+        with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
+            self._old = signal.signal(signal.SIGTERM, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum, frame):
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGTERM, self._old)
+        return False
+
+
+def _every(interval: float, dt: float) -> int:
+    return max(1, int(round(interval / dt)))
+
+
+def simulate(
+    config: SceneConfig,
+    output: str | Path,
+    *,
+    run: RunSettings | None = None,
+    profile: OnTheFlyProfile | None = None,
+    resume: str | Path | None = None,
+    progress: ProgressCallback | None = None,
+    provenance: dict[str, Any] | None = None,
+    source: str = "engine",
+) -> dict[str, Any]:
+    """Run ``config`` to ``run.t_end`` and write ``output`` (H5MD) atomically.
+
+    ``resume``: a file written by an earlier run (possibly interrupted) of the same engine
+    config; the run continues from its checkpoint, bit for bit as if never stopped, and the
+    output holds the old frames followed by the new ones. Returns a summary dict.
+    """
+    import h5py
+
+    from granflow import __version__
+    from granflow.atomic import atomic_output
+    from granflow.config import resolve_seed
+    from granflow.trajectory import TrajectoryWriter
+    from granflow_dem.simulation import Simulation
+
+    run = run or RunSettings()
+    output = Path(output)
+    profile_state = None
+    if resume is not None:
+        resume = Path(resume)
+        state, meta, profile_state = _read_checkpoint(resume)
+        saved = meta["engine_config"]
+        now = config.model_dump(mode="json")
+        if saved != now:
+            diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+            raise ConfigError(
+                f"the engine config differs from the one {resume} was run with (sections "
+                f"{', '.join(diff)}); a resumed run must simulate the same scene",
+                source=source,
+                key="engine",
+            )
+        seed = meta["seed"]
+        sim = Simulation(config, seed, state=state, source=source)
+        if run.t_end <= sim.time + 0.5 * sim.dt:
+            raise ConfigError(
+                f"t_end = {run.t_end:g} is not after the checkpoint's t = {sim.time:g}; raise "
+                "run.t_end to continue",
+                source=source,
+                key="run.t_end",
+            )
+    else:
+        seed = resolve_seed(run.seed)
+        sim = Simulation(config, seed, source=source)
+    dt = sim.dt
+    end_step = int(math.ceil(run.t_end / dt - 1e-9))
+    frame_every = _every(run.frame_interval, dt) if run.frame_interval > 0 else 0
+    obs_interval = run.observable_interval or (
+        run.frame_interval if run.frame_interval > 0 else run.t_end / 1000
+    )
+    obs_every = _every(obs_interval, dt)
+
+    accumulator = None
+    sample_every = 0
+    if profile is not None:
+        from granflow.profiling import LayerAccumulator, ProfileSettings
+
+        settings = profile.settings
+        if not isinstance(settings, ProfileSettings):
+            settings = ProfileSettings.model_validate(settings or {})
+        if profile_state is not None:
+            accumulator = LayerAccumulator.from_state(profile_state, settings, sim.scene_meta())
+        else:
+            accumulator = LayerAccumulator(settings, sim.scene_meta())
+        sample_every = _every(profile.sample_interval, dt)
+
+    settings_json = json.dumps(run.model_dump(mode="json"), sort_keys=True)
+    from granflow.config import to_toml
+
+    scene_toml = to_toml({"engine": {"kind": "dem", **config.model_dump(mode="json")}})
+    interrupted = False
+    t_wall0 = time.perf_counter()
+    start_step = sim.state.step
+    with atomic_output(output) as tmp:
+        if resume is not None:
+            shutil.copyfile(resume, tmp)
+            f = h5py.File(tmp, "r+")
+        else:
+            f = h5py.File(tmp, "w")
+        with f, _Interrupt():
+            if resume is not None:
+                writer = TrajectoryWriter.reopen(f)
+                if "profiles" in f:
+                    del f["profiles"]
+            else:
+                d, m, fixed, ids = sim.all_static()
+                b = sim.regular_base
+                params = {
+                    "sin_theta": sim.scene_meta().sin_theta,
+                    "g": config.gravity.g,
+                    "diameter": config.particles.diameter,
+                    "mass": sim.numbers.m_ref,
+                    "dt": dt,
+                    "base_top": b.top if b is not None else float("nan"),
+                    "scene_toml": scene_toml,
+                }
+                writer = TrajectoryWriter.create(
+                    f,
+                    diameter=d,
+                    mass=m,
+                    fixed=fixed,
+                    ids=ids,
+                    box=sim.box(),
+                    has_omega=sim.state.w is not None,
+                    creator_version=__version__,
+                    parameters=params,
+                    write_frames=frame_every > 0,
+                )
+                writer.append_observables(0, 0.0, sim.observables())
+                if frame_every:
+                    writer.append_frame(sim.frame())
+                if accumulator is not None:
+                    accumulator.add(sim.frame())
+            from granflow.schema import write_provenance
+
+            if provenance is None:  # called from Python: record what this call knows
+                from granflow.provenance import collect
+
+                provenance = collect(config_toml=scene_toml, seed=seed, plugins=[DEMEngine])
+            record = {**provenance, "seed": seed}
+            if "provenance" in f:  # a resumed run: keep the first record, add this one
+                k = sum(1 for name in f["provenance"] if name.startswith("resume_"))
+                write_provenance(f["provenance"].create_group(f"resume_{k + 1}"), record)
+            else:
+                write_provenance(f.create_group("provenance"), record)
+            chunk = 1000
+            try:
+                while sim.state.step < end_step:
+                    step = sim.state.step
+                    targets = [end_step, step + chunk]
+                    for every in (frame_every, obs_every, sample_every):
+                        if every:
+                            targets.append((step // every + 1) * every)
+                    target = min(targets)
+                    t0 = time.perf_counter()
+                    sim.advance(target - step)
+                    elapsed = time.perf_counter() - t0
+                    # size the next chunk for about REPORT_SECONDS of work
+                    rate = (target - step) / max(elapsed, 1e-6)
+                    chunk = int(min(max(rate * REPORT_SECONDS, 100), 10_000_000))
+                    step = sim.state.step
+                    if obs_every and step % obs_every == 0:
+                        writer.append_observables(step, sim.time, sim.observables())
+                    if frame_every and step % frame_every == 0:
+                        writer.append_frame(sim.frame())
+                    if sample_every and step % sample_every == 0:
+                        accumulator.add(sim.frame())
+                    wall = time.perf_counter() - t_wall0
+                    steps_per_s = (step - start_step) / max(wall, 1e-9)
+                    report(
+                        progress,
+                        "simulate",
+                        sim.time,
+                        run.t_end,
+                        unit="tau",
+                        info={
+                            "steps/s": float(steps_per_s),
+                            "particle-steps/s": float(steps_per_s * sim.n_flow),
+                            "contacts": sim.contact_count,
+                        },
+                    )
+            except KeyboardInterrupt:
+                interrupted = True
+            # (no extra sample at t_end: a resumed file must equal an uninterrupted one; the
+            # checkpoint holds the end state)
+            writer.flush()
+            _write_checkpoint(f, sim, accumulator, settings_json)
+            f.attrs["status"] = "interrupted" if interrupted else "complete"
+            if accumulator is not None and accumulator.n_frames:
+                from granflow.schema import write_profiles
+
+                source_info = {"kind": "engine", "name": "dem", "inputs": [str(output)]}
+                profiles = accumulator.result(source_info)
+                write_profiles(f.require_group("profiles"), profiles)
+    wall = time.perf_counter() - t_wall0
+    steps = sim.state.step - start_step
+    summary = {
+        "steps": steps,
+        "time": sim.time,
+        "wall_s": wall,
+        "steps_per_s": steps / wall if wall > 0 else float("nan"),
+        "interrupted": interrupted,
+        "seed": seed,
+        "dt": dt,
+        "output": str(output),
+    }
+    if interrupted:
+        raise KeyboardInterrupt(summary)
+    return summary

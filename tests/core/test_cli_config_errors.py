@@ -1,0 +1,92 @@
+"""Every kind of bad config, through the real CLI: message, exit status 2, no output file."""
+
+import tomllib
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from granflow.cli import main
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "mn01.toml"
+
+
+@pytest.fixture
+def scene(tmp_path):
+    def write(text: str) -> Path:
+        path = tmp_path / "scene.toml"
+        path.write_text(text)
+        return path
+
+    return write
+
+
+def simulate(*args):
+    return CliRunner().invoke(main, ["simulate", *map(str, args)])
+
+
+CASES = [
+    # (scene text, expected fragments of the message)
+    ('[engine]\nkind = "dem"\n[engine.contact]\ne_m = 0.7\n', ["engine.contact.e_m", "unknown key", "e_n"]),
+    ('[engine]\nkind = "dem"\n[engine.contact]\ne_n = "high"\n', ["engine.contact.e_n", "valid number", "'high'"]),
+    ('[engine]\nkind = "dem"\n[engine.contact]\ne_n = 1.5\n', ["engine.contact.e_n", "less than or equal to 1", "1.5"]),
+    ('[engine]\nkind = "dem"\n[engine.contact\ne_n = 0.7\n', ["malformed TOML", "line 3"]),
+    ('[engine]\nkind = "dme"\n', ["engine.kind", "no engine plugin named 'dme'", "dem"]),
+    ('[engine]\ne_n = 0.7\n', ["engine.kind", "missing 'kind'"]),
+    ('[engine]\nkind = "dem"\n[runn]\nt_end = 5\n', ["runn", "unknown key"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("text, fragments", CASES)
+def test_bad_scene_is_explained(scene, tmp_path, text, fragments):
+    path = scene(text)
+    out = tmp_path / "run.h5"
+    result = simulate(path, "-o", out)
+    assert result.exit_code == 2, result.output
+    assert str(path) in result.output.replace("\n", "")
+    message = " ".join(result.output.split())
+    for fragment in fragments:
+        assert fragment in message, (fragment, message)
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]
+
+
+def test_missing_scene_file(tmp_path):
+    result = simulate(tmp_path / "absent.toml", "-o", tmp_path / "run.h5")
+    assert result.exit_code == 2
+    assert "absent.toml: file not found" in " ".join(result.output.split())
+
+
+def test_bad_override_names_the_key(tmp_path):
+    result = simulate(EXAMPLE, "-o", tmp_path / "run.h5", "--set", "engine.contact.e_n=2")
+    assert result.exit_code == 2
+    assert "engine.contact.e_n" in result.output
+    assert not (tmp_path / "run.h5").exists()
+
+
+def test_dry_run_prints_resolved_toml_with_a_drawn_seed(tmp_path):
+    result = CliRunner().invoke(
+        main,
+        ["simulate", str(EXAMPLE), "-o", str(tmp_path / "run.h5"), "--dry-run", "--set", "run.seed=7",
+         "--set", "engine.contact.mu=0.3"],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    resolved = tomllib.loads(result.output)  # the plan is TOML comments
+    assert resolved["engine"]["contact"]["mu"] == 0.3
+    assert resolved["run"]["seed"] == 7
+    assert "# plan:" in result.output
+    assert not (tmp_path / "run.h5").exists()
+
+
+def test_unset_seed_is_drawn_and_recorded(tmp_path):
+    text = EXAMPLE.read_text().replace("seed = 1", "")
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text(text)
+    seeds = set()
+    for _ in range(2):
+        result = CliRunner().invoke(
+            main, ["simulate", str(scene_file), "-o", str(tmp_path / "r.h5"), "--dry-run"]
+        )
+        assert result.exit_code == 0, result.output
+        seeds.add(tomllib.loads(result.output)["run"]["seed"])
+    assert len(seeds) == 2

@@ -1,0 +1,143 @@
+"""The numba kernels against the numpy reference (tests/dem/reference.py) on random scenes."""
+
+from __future__ import annotations
+
+import numpy as np
+from granflow_dem import _layout as L
+from granflow_dem.simulation import Simulation
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from . import reference
+from .conftest import particles, scene
+
+LENGTH = 6.0
+
+
+def kernel_springs(sim):
+    s = sim.state
+    out = {}
+    if s.pair_xi is not None:
+        for i, j, xi in zip(s.pair_i, s.pair_j, s.pair_xi, strict=True):
+            if xi != 0:
+                out[("pair", int(i), int(j))] = float(xi)
+        if s.base_j is not None:
+            for i in range(sim.n_flow):
+                for slot in range(s.base_j.shape[1]):
+                    if s.base_j[i, slot] >= 0 and s.base_xi[i, slot] != 0:
+                        out[("base", i, int(s.base_j[i, slot]))] = float(s.base_xi[i, slot])
+        if s.wall_xi is not None:
+            for i in np.flatnonzero(s.wall_xi):
+                out[("wall", int(i))] = float(s.wall_xi[i])
+    return out
+
+
+def reference_params(sim):
+    prm = sim.prm
+    b = sim.regular_base
+    fl = sim.flags
+    return {
+        "dt": prm[L.P_DT],
+        "L": prm[L.P_L],
+        "gx": prm[L.P_GX],
+        "gy": prm[L.P_GY],
+        "kn": prm[L.P_KN],
+        "kt": prm[L.P_KT],
+        "mu": prm[L.P_MU],
+        "gcoef": prm[L.P_GN],
+        "gt_ratio": prm[L.P_GT],
+        "friction": fl.friction,
+        "rotation": fl.rotation,
+        "clip": fl.clip,
+        "lammps": fl.lammps,
+        "onset": fl.onset,
+        "base": fl.base,
+        "wall": fl.wall,
+        "wall_y": prm[L.P_WY],
+        "base_x0": b.x0 if b else 0,
+        "base_spacing": b.spacing if b else 1,
+        "base_count": b.count if b else 0,
+        "base_y": b.y if b else 0,
+        "base_r": b.diameter / 2 if b else 0,
+    }
+
+
+def reference_state(sim):
+    s = sim.state
+    n = sim.n_total
+    return {
+        "x": s.x.copy(),
+        "v": s.v.copy(),
+        "w": s.w.copy() if s.w is not None else np.zeros(n),
+        "f": s.f.copy(),
+        "tq": s.tq.copy() if s.tq is not None else np.zeros(n),
+        "springs": kernel_springs(sim),
+        "n_flow": sim.n_flow,
+        "rad": sim.radius,
+        "inv_m": sim.inv_m,
+        "inv_I": sim.inv_I,
+    }
+
+
+configs = st.fixed_dictionaries(
+    {
+        "n": st.integers(1, 10),
+        "seed": st.integers(0, 2**31),
+        # (floor, (clip, lammps, onset)): each combination is its own compiled kernel, so the
+        # contact-law variants are paired with one floor each to keep the compile time down
+        "case": st.sampled_from(
+            [
+                ("bumpy_base", (False, False, True)),
+                ("flat_wall", (False, False, True)),
+                ("bumpy_base", (True, False, True)),
+                ("flat_wall", (False, True, False)),
+            ]
+        ),
+        "gamma_t": st.sampled_from([0.0, 0.5]),
+        "e_n": st.sampled_from([0.3, 0.7, 1.0]),
+    }
+)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(configs)
+def test_kernels_match_numpy_reference(c):
+    rng = np.random.default_rng(c["seed"])
+    n = c["n"]
+    floor, (clip, lammps, onset) = c["case"]
+    # random, possibly overlapping disks in a small periodic box, low enough to hit the floor
+    x = np.column_stack([rng.uniform(0, LENGTH, n), rng.uniform(0.4, 3.0, n)])
+    v = rng.normal(0, 3, (n, 2))
+    omega = rng.normal(0, 3, n)
+    d = rng.uniform(0.8, 1.2, n)
+    cfg = scene(
+        ["gravity", "normal_contact", "tangential_friction", "rotation", floor, "periodic_x"],
+        domain={"length": LENGTH},
+        contact={
+            "e_n": c["e_n"],
+            "k_n": 1e4,
+            "mu": 0.3,
+            "gamma_t_ratio": c["gamma_t"],
+            "clip_normal_force": clip,
+            "onset_quadrature": onset,
+            "damping_convention": "lammps" if lammps else "per_pair",
+        },
+        particles={"initial_overlap": "allow"},
+        numerics={"steps_per_contact": 20},
+    )
+    sim = Simulation(cfg, particles=particles(x, v, omega, d))
+    p = reference_params(sim)
+    ref = reference_state(sim)
+    for _ in range(30):
+        ref = reference.step(ref, p)
+        sim.advance(1)
+    s = sim.state
+    np.testing.assert_allclose(s.x, ref["x"], rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(s.v, ref["v"], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(s.w, ref["w"], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(s.f, ref["f"], rtol=1e-7, atol=1e-7)
+    want = {k: val for k, val in ref["springs"].items() if val != 0}
+    got = kernel_springs(sim)
+    assert got.keys() == want.keys()
+    for key in want:
+        assert got[key] == np.float64(want[key]) or abs(got[key] - want[key]) < 1e-10
