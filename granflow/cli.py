@@ -37,6 +37,22 @@ class GranflowGroup(click.Group):
             ctx.exit(exc.exit_code)
 
 
+def _show_warnings_through_rich(show_location: bool) -> None:
+    """Warnings from the core (unsteady flow, too few blocks, ...) are messages for the user:
+    print them as one readable line, with the code location only in verbose mode."""
+    import warnings
+
+    from rich.markup import escape
+
+    from granflow.commands._common import console
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        where = f" ({filename}:{lineno})" if show_location else ""
+        console.print(f"[yellow]warning:[/yellow] {escape(str(message))}{where}", highlight=False)
+
+    warnings.showwarning = show
+
+
 @click.group(cls=GranflowGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "--version", prog_name="granflow")
 @click.option("-v", "--verbose", "verbose", count=True, help="More detail (repeatable).")
@@ -49,6 +65,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """
     ctx.ensure_object(dict)
     ctx.obj["verbosity"] = -1 if quiet else verbose
+    _show_warnings_through_rich(show_location=verbose > 0)
     logging.basicConfig(
         level=logging.WARNING if quiet else (logging.DEBUG if verbose > 1 else logging.INFO),
         format="%(levelname)s %(name)s: %(message)s",

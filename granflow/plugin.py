@@ -27,6 +27,7 @@ from granflow.errors import PluginNotFoundError
 if TYPE_CHECKING:
     from granflow.data import FitResult, Frame, ProfileSet, SceneMeta
     from granflow.progress import ProgressCallback
+    from granflow.run import OnTheFlyProfile, RunSettings
 
 
 class PluginConfig(BaseModel):
@@ -52,14 +53,19 @@ class Engine(Plugin):
         config: PluginConfig,
         output: Path,
         *,
-        resume: bool = False,
+        resume: bool | Path = False,
         progress: ProgressCallback | None = None,
         provenance: dict[str, Any] | None = None,
+        run: RunSettings | None = None,
+        profile: OnTheFlyProfile | None = None,
     ) -> dict[str, Any]:
-        """Run the scene in ``config``, write ``output``; return a summary (steps, time, ...)."""
+        """Run the scene in ``config`` as ``run`` says (t_end, output intervals, seed), with
+        on-the-fly ``profile`` s when given; write ``output``; return a summary with at least
+        ``steps``, ``time``, ``wall_s``, ``steps_per_s`` and ``seed``. ``resume`` is False, or
+        the run file to continue (True: ``output`` itself)."""
         raise NotImplementedError
 
-    def plan(self, config: PluginConfig) -> list[str]:
+    def plan(self, config: PluginConfig, run: RunSettings | None = None) -> list[str]:
         """Human-readable lines describing what :meth:`run` would do (for ``--dry-run``)."""
         return [f"engine {self.name}"]
 

@@ -16,10 +16,10 @@ from granflow.commands._common import config_options, console, dry_run_exit, pro
 
 
 def _top_level_model():
-    from granflow_dem.engine import RunSettings
     from pydantic import Field
 
     from granflow.plugin import PluginConfig
+    from granflow.run import RunSettings
 
     class SimulateFile(PluginConfig):
         engine: dict[str, Any] = Field(description="engine plugin section (kind = ...)")
@@ -31,9 +31,8 @@ def _top_level_model():
 
 def resolve(scene: Path, overrides: tuple[str, ...]):
     """Both validation stages; returns (engine class, engine config, run, profile, resolved)."""
-    from granflow_dem.engine import OnTheFlyProfile
-
     from granflow.config import load_config, resolve_plugin_section, resolve_seed
+    from granflow.run import OnTheFlyProfile
 
     source = str(scene)
     top, data = load_config(scene, _top_level_model(), overrides)

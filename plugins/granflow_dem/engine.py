@@ -18,67 +18,18 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import Field
 
 from granflow.errors import ConfigError, InputFileError
 from granflow.plugin import Engine, PluginConfig
 from granflow.progress import ProgressCallback, report
+from granflow.run import OnTheFlyProfile, RunSettings
 from granflow_dem.config import SceneConfig
+
+__all__ = ["DEMEngine", "OnTheFlyProfile", "RunSettings", "simulate"]
 
 CHECKPOINT_VERSION = 1
 #: aim for a progress report (and a chance to see Ctrl-C) about this often, in wall seconds
 REPORT_SECONDS = 0.5
-
-
-class RunSettings(PluginConfig):
-    """The ``[run]`` section: how long, what to write, which seed."""
-
-    t_end: float = Field(100.0, gt=0, description="simulated time at the end of the run, tau")
-    frame_interval: float = Field(
-        1.0,
-        ge=0,
-        description="time between stored frames, tau (0: no frames, e.g. long runs "
-        "that only accumulate profiles)",
-    )
-    observable_interval: float | None = Field(
-        None,
-        gt=0,
-        description="time between energy / contact-count samples; default the "
-        "frame interval, or t_end / 1000 without frames",
-    )
-    seed: int | None = Field(
-        None,
-        ge=0,
-        description="seed of the initial placement and disordered base; unset: "
-        "drawn from entropy and recorded in the output",
-    )
-
-
-class OnTheFlyProfile(PluginConfig):
-    """The optional ``[profile]`` section: layer profiles accumulated while running.
-
-    In a scene file it is one flat table: ``sample_interval`` plus the fields of
-    ``granflow.profiling.ProfileSettings`` (layer_width, t_start, t_end, ...)."""
-
-    sample_interval: float = Field(0.5, gt=0, description="time between profiled states, tau")
-    settings: Any = Field(None, description="a granflow.profiling.ProfileSettings")
-
-    @classmethod
-    def from_section(cls, section: dict[str, Any], *, source: str) -> OnTheFlyProfile:
-        from granflow.config import validate
-        from granflow.profiling import ProfileSettings
-
-        body = dict(section)
-        interval = body.pop("sample_interval", 0.5)
-        settings = validate(ProfileSettings, body, source=source, prefix="profile")
-        head = validate(cls, {"sample_interval": interval}, source=source, prefix="profile")
-        return cls(sample_interval=head.sample_interval, settings=settings)
-
-    def to_section(self) -> dict[str, Any]:
-        return {
-            "sample_interval": self.sample_interval,
-            **self.settings.model_dump(mode="json", exclude_none=True),
-        }
 
 
 class DEMEngine(Engine):
