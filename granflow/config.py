@@ -66,19 +66,28 @@ def apply_overrides(
                 f"bad override {item!r}: expected KEY.PATH=VALUE, e.g. engine.contact.e_n=0.8",
                 source=source,
             )
-        node = out
-        parts = key.split(".")
-        for i, part in enumerate(parts[:-1]):
-            child = node.setdefault(part, {})
-            if not isinstance(child, dict):
-                raise ConfigError(
-                    f"cannot set {key!r}: {'.'.join(parts[: i + 1])!r} is a value, not a table",
-                    source=source,
-                    key=key,
-                )
-            node = child
-        node[parts[-1]] = _parse_value(raw.strip())
+        set_path(out, key, _parse_value(raw.strip()), source=source)
     return out
+
+
+def set_path(
+    data: dict[str, Any], key: str, value: Any, *, source: str, where: str | None = None
+) -> dict[str, Any]:
+    """Set the dotted ``key`` (``a.b.c``) in the nested dict ``data``, creating tables on the
+    way; returns the table that received the value. ``where`` names the key in errors."""
+    node = data
+    parts = key.split(".")
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(
+                f"cannot set {key!r}: {'.'.join(parts[: i + 1])!r} is a value, not a table",
+                source=source,
+                key=where or key,
+            )
+        node = child
+    node[parts[-1]] = value
+    return node
 
 
 def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:

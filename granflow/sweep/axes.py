@@ -11,6 +11,7 @@ import itertools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from granflow.config import set_path as config_set_path
 from granflow.errors import ConfigError
 
 COMBINE = ("product", "zip")
@@ -36,21 +37,14 @@ def expand(axes: Mapping[str, Sequence[Any]], combine: str, *, source: str) -> l
 
 
 def set_path(data: dict[str, Any], key: str, value: Any, *, source: str, where: str) -> None:
-    """Set ``a.b.c`` in the nested dict ``data``; tables on the way are created."""
-    node = data
-    parts = key.split(".")
-    for i, part in enumerate(parts[:-1]):
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
-            raise ConfigError(
-                f"cannot set {key!r}: {'.'.join(parts[: i + 1])!r} is a value, not a table",
-                source=source,
-                key=where,
-            )
-        node = child
-    if isinstance(value, Mapping) and isinstance(node.get(parts[-1]), dict):
-        # a table value merges into the scene's table (set only the keys it names)
-        for sub, v in value.items():
-            set_path(node[parts[-1]], str(sub), v, source=source, where=where)
-        return
-    node[parts[-1]] = value
+    """Set ``a.b.c`` in the nested dict ``data``; tables on the way are created. A table value
+    merges into an existing table (sets only the keys it names)."""
+    if isinstance(value, Mapping):
+        existing: Any = data
+        for part in key.split("."):
+            existing = existing.get(part) if isinstance(existing, dict) else None
+        if isinstance(existing, dict):
+            for sub, v in value.items():
+                set_path(existing, str(sub), v, source=source, where=where)
+            return
+    config_set_path(data, key, value, source=source, where=where)
