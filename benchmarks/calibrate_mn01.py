@@ -26,11 +26,19 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "mn01.toml"
 OUT = ROOT / "granflow" / "presets" / "mn01_calibration.json"
 
-BASE_SPACING = {n: 1002.0 / n for n in (1002, 1055, 1113, 1200)}
+BASE_SPACING = {n: 1002.0 / n for n in (955, 977, 1002, 1055, 1113)}
 #: name -> (human-readable setting, --set overrides); the first is the literal reading
 RUNS: dict[str, tuple[str, list[str]]] = {
     "literal": ("e_n = 0.7 every pair, F_n not clipped, touching base, mu = 0.5", []),
     "clip": ("literal + F_n clipped at zero", ["engine.contact.clip_normal_force=true"]),
+    "clip-s1.05": (
+        "clip + base spacing 1.049 (955 disks, gaps between them)",
+        ["engine.contact.clip_normal_force=true", f"engine.base.spacing={BASE_SPACING[955]!r}"],
+    ),
+    "clip-s1.03": (
+        "clip + base spacing 1.026 (977 disks, gaps between them)",
+        ["engine.contact.clip_normal_force=true", f"engine.base.spacing={BASE_SPACING[977]!r}"],
+    ),
     "clip-s0.95": (
         "clip + base spacing 0.950 (1055 disks)",
         ["engine.contact.clip_normal_force=true", f"engine.base.spacing={BASE_SPACING[1055]!r}"],
@@ -41,6 +49,10 @@ RUNS: dict[str, tuple[str, list[str]]] = {
     ),
     "clip-mu0.3": ("clip + mu = 0.3", ["engine.contact.clip_normal_force=true", "engine.contact.mu=0.3"]),  # noqa: E501
     "clip-mu0.8": ("clip + mu = 0.8", ["engine.contact.clip_normal_force=true", "engine.contact.mu=0.8"]),  # noqa: E501
+    "clip-gt0.5": (
+        "clip + tangential dashpot gamma_t = gamma_n / 2 (as LAMMPS' default)",
+        ["engine.contact.clip_normal_force=true", "engine.contact.gamma_t_ratio=0.5"],
+    ),
     "lammps": (
         "LAMMPS convention: one gamma_n (flow-base e_n = 0.60), not clipped",
         ["engine.contact.damping_convention=\"lammps\""],

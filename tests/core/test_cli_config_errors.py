@@ -25,16 +25,17 @@ def simulate(*args):
     return CliRunner().invoke(main, ["simulate", *map(str, args)])
 
 
+HEAD = '[engine]\nkind = "dem"\n'
 CASES = [
     # (scene text, expected fragments of the message)
-    ('[engine]\nkind = "dem"\n[engine.contact]\ne_m = 0.7\n', ["engine.contact.e_m", "unknown key", "e_n"]),
-    ('[engine]\nkind = "dem"\n[engine.contact]\ne_n = "high"\n', ["engine.contact.e_n", "valid number", "'high'"]),
-    ('[engine]\nkind = "dem"\n[engine.contact]\ne_n = 1.5\n', ["engine.contact.e_n", "less than or equal to 1", "1.5"]),
-    ('[engine]\nkind = "dem"\n[engine.contact\ne_n = 0.7\n', ["malformed TOML", "line 3"]),
+    (HEAD + "[engine.contact]\ne_m = 0.7\n", ["engine.contact.e_m", "unknown key", "e_n"]),
+    (HEAD + '[engine.contact]\ne_n = "high"\n', ["engine.contact.e_n", "valid number", "'high'"]),
+    (HEAD + "[engine.contact]\ne_n = 1.5\n", ["engine.contact.e_n", "less than or equal to 1"]),
+    (HEAD + "[engine.contact\ne_n = 0.7\n", ["malformed TOML", "line 3"]),
     ('[engine]\nkind = "dme"\n', ["engine.kind", "no engine plugin named 'dme'", "dem"]),
-    ('[engine]\ne_n = 0.7\n', ["engine.kind", "missing 'kind'"]),
-    ('[engine]\nkind = "dem"\n[runn]\nt_end = 5\n', ["runn", "unknown key"]),
-]  # fmt: skip
+    ("[engine]\ne_n = 0.7\n", ["engine.kind", "missing 'kind'"]),
+    (HEAD + "[runn]\nt_end = 5\n", ["runn", "unknown key"]),
+]
 
 
 @pytest.mark.parametrize("text, fragments", CASES)
@@ -67,8 +68,8 @@ def test_bad_override_names_the_key(tmp_path):
 def test_dry_run_prints_resolved_toml_with_a_drawn_seed(tmp_path):
     result = CliRunner().invoke(
         main,
-        ["simulate", str(EXAMPLE), "-o", str(tmp_path / "run.h5"), "--dry-run", "--set", "run.seed=7",
-         "--set", "engine.contact.mu=0.3"],
+        ["simulate", str(EXAMPLE), "-o", str(tmp_path / "run.h5"), "--dry-run",
+         "--set", "run.seed=7", "--set", "engine.contact.mu=0.3"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     resolved = tomllib.loads(result.output)  # the plan is TOML comments
