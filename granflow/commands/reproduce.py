@@ -54,9 +54,12 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
     s = outcome.summary
     for key in ("h", "T", "alpha", "beta", "mu_over_rho0", "domega0"):
         e = s[key]
-        ours = (
-            "not determined" if e["ours"] is None else f"{e['ours']:.4g} ± {e['stderr'] or 0:.2g}"
-        )
+        if e["ours"] is None:
+            ours = "not determined"
+        elif e["stderr"] is None:
+            ours = f"{e['ours']:.4g} ± ∞ (not determined)"
+        else:
+            ours = f"{e['ours']:.4g} ± {e['stderr']:.2g}"
         stdout.print(f"{key:14s} ours {ours:24s} paper {e['paper']}")
     console.print(f"wrote {', '.join(str(f) for f in outcome.files)}", highlight=False)
     if quick:
