@@ -98,12 +98,56 @@ def measure(name: str, overrides: list[str], t_end: float, window: float, workdi
     }
 
 
+FIGURE = ROOT / "docs" / "figures" / "mn01-calibration.png"
+
+
+def plot(record: dict) -> Path:
+    """h against each knob tried, one panel per knob, the paper's h and its ±10% band shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = {r["name"]: r for r in record["runs"]}
+    panels = {
+        "base spacing / σ (F_n clipped)": [
+            (float(n[6:]) if n != "clip" else 1.0, n)
+            for n in ("clip-s0.90", "clip-s0.95", "clip", "clip-s1.03", "clip-s1.05")
+        ],
+        "friction μ (F_n clipped)": [(0.3, "clip-mu0.3"), (0.5, "clip"), (0.8, "clip-mu0.8")],
+        "convention": [(0, "lammps"), (1, "literal"), (2, "clip"), (3, "clip-gt0.5")],
+    }
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.6), layout="constrained", sharey=True)
+    for ax, (label, points) in zip(axes, panels.items(), strict=True):
+        pts = [(x, runs[n]) for x, n in points if n in runs]
+        ax.axhspan(2.24 * 0.9, 2.24 * 1.1, color="0.9", label="paper h = 2.24 ± 10%")
+        ax.axhline(2.24, color="0.5", lw=1)
+        xs = [x for x, _ in pts]
+        ax.errorbar(xs, [r["h"] for _, r in pts], yerr=[r["h_err"] for _, r in pts], fmt="o-")
+        for x, r in pts:
+            if not r["steady"]:
+                ax.annotate("unsteady", (x, r["h"]), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")  # fmt: skip
+        if label == "convention":
+            ax.set_xticks(range(4), ["LAMMPS\n(e_base 0.6)", "literal", "clip F_n", "clip +\nγ_t"])
+        ax.set_xlabel(label)
+    axes[0].set_ylabel("h / σ (fit of n over 0.5 ≤ y ≤ 5.5)")
+    axes[0].legend(fontsize=7, loc="upper left")
+    FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIGURE, dpi=110)
+    return FIGURE
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--t-end", type=float, default=400.0)
     parser.add_argument("--window", type=float, default=100.0)
     parser.add_argument("--only", nargs="*", default=None)
+    parser.add_argument("--plot", action="store_true", help="only redraw the figure")
     args = parser.parse_args()
+    if args.plot:
+        print(plot(json.loads(OUT.read_text())))
+        return
     names = args.only or list(RUNS)
     previous = json.loads(OUT.read_text()) if OUT.exists() else {"runs": []}
     rows = {r["name"]: r for r in previous.get("runs", [])}
@@ -132,6 +176,7 @@ def main() -> None:
                 "runs": [rows[n] for n in RUNS if n in rows],
             }
             OUT.write_text(json.dumps(record, indent=1) + "\n")
+    plot(record)
 
 
 if __name__ == "__main__":

@@ -148,7 +148,9 @@ def command(
 
     result.info["provenance"] = collect(config_toml=to_toml(resolved), plugins=[cls])
     to_store = [result]
-    if model_name != "density":
+    # the density fit the flow models start from is stored beside them (a third-party model
+    # of, say, u alone may be fitted to profiles without a density)
+    if model_name != "density" and "n" in ps.fields:
         from granflow_model_density import DensityConfig, DensityModel
 
         weights = getattr(cfg, "weights", "stderr")

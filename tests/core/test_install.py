@@ -103,3 +103,21 @@ def test_third_party_plugin_installs_and_appears(installed):
     plugins = {p["name"]: p for p in json.loads(result.stdout)}
     assert plugins["power-law"]["package"] == "granflow-powerlaw"
     assert plugins["power-law"]["error"] is None
+
+
+def test_third_party_plugin_works_in_fit(installed):
+    """The example plugin, installed from its wheel, fits a power law u(y) in `granflow fit`."""
+    tmp, target = installed
+    pip_install(target, EXAMPLE, tmp)
+    csv = tmp / "power.csv"
+    rows = ["# sin_theta = 0.45", "y,u,u_err"]
+    for y in [0.5 + k for k in range(10)]:
+        u = 5.0 - 0.3 * (10.0 - y) ** 1.5  # exact power law, p = 1.5, y_s = 10
+        rows.append(f"{y!r},{u!r},0.01")
+    csv.write_text("\n".join(rows) + "\n")
+    result = run_isolated(target, "fit", str(csv), "--model", "power-law", "--json", cwd=tmp)
+    assert result.returncode == 0, result.stderr
+    fit = json.loads(result.stdout)
+    assert fit["model"] == "power-law"
+    assert abs(fit["parameters"]["p"]["value"] - 1.5) < 1e-6
+    assert abs(fit["parameters"]["a"]["value"] - 0.3) < 1e-6
