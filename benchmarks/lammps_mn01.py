@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
 import gzip
 import math
 import os
@@ -58,6 +57,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from granflow_engine_lammps.script import lammps_gamma_n
 
 CONVENTIONS = ("gran/hooke/history", "granular")
 
@@ -66,57 +66,29 @@ CONVENTIONS = ("gran/hooke/history", "granular")
 
 
 def load_lammps():
-    """Return the ``lammps`` class, loading the MPI library the PyPI ``liblammps`` links to.
-
-    The PyPI wheel's ``liblammps.so`` needs ``libmpi.so.12``; the ``mpich`` wheel puts it in
-    ``<venv>/lib``, where the dynamic loader does not look. Setting LD_LIBRARY_PATH from inside
-    a running interpreter has no effect on ``dlopen``, so load the library by absolute path
-    with RTLD_GLOBAL first (the ``lmp`` console script sets LD_LIBRARY_PATH itself).
-    One thread: OMP_NUM_THREADS=1 unless the caller set it.
+    """Return the ``lammps`` class (granflow_engine_lammps.load_lammps: it preloads the
+    ``libmpi.so.12`` of the ``mpich`` wheel, which the PyPI ``liblammps`` links to, and sets
+    OMP_NUM_THREADS=1 unless the caller set it); a missing wheel stops the script with the
+    install hint.
     """
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    for prefix in dict.fromkeys((sys.prefix, sys.base_prefix)):
-        libmpi = Path(prefix) / "lib" / "libmpi.so.12"
-        if libmpi.exists():
-            ctypes.CDLL(str(libmpi), mode=ctypes.RTLD_GLOBAL)
-            break
+    from granflow_engine_lammps.library import LammpsUnavailableError
+    from granflow_engine_lammps.library import load_lammps as load
+
     try:
-        from lammps import lammps
-    except ImportError as err:  # the wheel is optional
-        raise SystemExit(
-            f"LAMMPS is not importable ({err}). Install it with: "
-            f'{sys.executable} -m pip install "lammps[mpi]"'
-        ) from err
-    except OSError as err:  # liblammps found but its MPI library not
-        raise SystemExit(
-            f"liblammps could not be loaded ({err}); install the MPI wheel with "
-            f'{sys.executable} -m pip install "lammps[mpi]" or set LD_LIBRARY_PATH to the '
-            "folder holding libmpi.so.12"
-        ) from err
-    return lammps
+        return load()
+    except LammpsUnavailableError as err:  # the wheel is optional
+        raise SystemExit(str(err)) from None
 
 
 def lammps_version() -> str:
     """LAMMPS's version, e.g. ``'22 Jul 2025 (20250722)'``."""
-    lammps = load_lammps()
-    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    number = lmp.version()
-    lmp.close()
-    date = time.strptime(str(number), "%Y%m%d")
-    return f"{time.strftime('%d %b %Y', date).lstrip('0')} ({number})"
+    from granflow_engine_lammps.library import lammps_version as version
+
+    load_lammps()
+    return version()
 
 
 # --------------------------------------------------------------------------- contact physics
-
-
-def lammps_gamma_n(e_n: float, k_n: float, m_eff: float) -> float:
-    """LAMMPS's γ_n (1/time; dashpot force m_eff γ_n δ̇) giving restitution ``e_n`` at ``m_eff``.
-
-    From MODEL.md §2: force-form damping γ = −2 ln(e) sqrt(m_eff k_n/(π² + ln² e)), divided by
-    m_eff because LAMMPS multiplies it back.
-    """
-    ln_e = math.log(e_n)
-    return -2.0 * ln_e * math.sqrt(k_n / m_eff) / math.sqrt(math.pi**2 + ln_e**2)
 
 
 def restitution(gamma_force: float, k_n: float, m_eff: float) -> float:

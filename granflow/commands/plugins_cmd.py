@@ -43,12 +43,13 @@ def command(as_json: bool, kind: str | None) -> None:
             )
         )
         return
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title="granflow plugins")
     for col in ("kind", "name", "package", "version", "capabilities", "description"):
         table.add_column(col, overflow="fold")
     for i in infos:
-        desc = f"[red]failed to load: {i.error}[/red]" if i.error else i.description
+        desc = f"[red]failed to load: {escape(i.error)}[/red]" if i.error else escape(i.description)
         table.add_row(i.kind, i.name, i.package, i.version, ", ".join(i.capabilities), desc)
     stdout.print(table)

@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "granflow-powerlaw"
 BUILTIN_PACKAGES = {
     "granflow_dem",
+    "granflow_engine_lammps",
     "granflow_reader_h5md",
     "granflow_reader_lammps",
     "granflow_reader_mercury",
