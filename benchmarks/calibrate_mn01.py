@@ -101,6 +101,13 @@ def measure(name: str, overrides: list[str], t_end: float, window: float, workdi
 FIGURE = ROOT / "docs" / "figures" / "mn01-calibration.png"
 
 
+def _spacing(run: dict) -> float:
+    for item in run.get("overrides", []):
+        if item.startswith("engine.base.spacing="):
+            return float(item.split("=", 1)[1])
+    return 1.0  # touching disks, the scene's default
+
+
 def plot(record: dict) -> Path:
     """h against each knob tried, one panel per knob, the paper's h and its ±10% band shaded."""
     import matplotlib
@@ -111,8 +118,9 @@ def plot(record: dict) -> Path:
     runs = {r["name"]: r for r in record["runs"]}
     panels = {
         "base spacing / σ (F_n clipped)": [
-            (float(n[6:]) if n != "clip" else 1.0, n)
+            (_spacing(runs[n]), n)
             for n in ("clip-s0.90", "clip-s0.95", "clip", "clip-s1.03", "clip-s1.05")
+            if n in runs
         ],
         "friction μ (F_n clipped)": [(0.3, "clip-mu0.3"), (0.5, "clip"), (0.8, "clip-mu0.8")],
         "convention": [(0, "lammps"), (1, "literal"), (2, "clip"), (3, "clip-gt0.5")],
