@@ -91,7 +91,7 @@ def run_pipeline(
 
     # 1. simulate ------------------------------------------------------------------------
     def simulate() -> dict:
-        resume = _resumable(run_file, engine_cfg)
+        resume = False if force else _resumable(run_file, engine_cfg, run.t_end)
         provenance = collect(config_toml=scene_toml, seed=run.seed, plugins=[engine_cls])
         summary = engine_cls().run(
             engine_cfg,
@@ -166,8 +166,8 @@ def run_pipeline(
     return outcome
 
 
-def _resumable(run_file: Path, engine_cfg) -> bool | Path:
-    """Resume an earlier run of the same scene that stopped before its end."""
+def _resumable(run_file: Path, engine_cfg, t_end: float) -> bool | Path:
+    """Resume an earlier run of the same scene that stopped before ``t_end``."""
     if not run_file.exists():
         return False
     import h5py
@@ -178,6 +178,7 @@ def _resumable(run_file: Path, engine_cfg) -> bool | Path:
             if g is None:
                 return False
             same = json.loads(g.attrs["engine_config"]) == engine_cfg.model_dump(mode="json")
+            earlier = float(g.attrs["time"]) < t_end
     except (OSError, KeyError, json.JSONDecodeError):
         return False
-    return run_file if same else False
+    return run_file if same and earlier else False

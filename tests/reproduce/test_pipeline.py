@@ -1,0 +1,105 @@
+"""`granflow reproduce` end to end on a tiny version of the quick preset (seconds, not minutes)."""
+
+import json
+import tomllib
+
+import pytest
+from click.testing import CliRunner
+
+from granflow.cli import main
+from granflow.reproduce.pipeline import PAPER, run_pipeline
+from granflow.reproduce.report import _explain, summary_record
+from granflow.schema import read_profiles
+
+TINY = (
+    "engine.particles.count=60",
+    "engine.domain.length=60",
+    "engine.base.spacing=1.0",
+    "run.t_end=40",
+    "profile.t_start=20",
+    "profile.t_end=40",
+)
+
+
+@pytest.fixture(scope="module")
+def outcome(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    return run_pipeline(out, preset="quick", overrides=TINY)
+
+
+def test_every_output_is_written(outcome):
+    out = outcome.out_dir
+    for name in ("run.h5", "profiles.h5", "profiles.csv", "fitted.h5", "report.md",
+                 "report.html", "summary.json", "comparison.json"):  # fmt: skip
+        assert (out / name).stat().st_size > 0, name
+    for stem in ("spin", "spin_deviation", "velocity", "density", "temperature"):
+        assert (out / "figures" / f"{stem}.png").stat().st_size > 1000
+        assert (out / "figures" / f"{stem}.pdf").exists()
+
+
+def test_summary_has_ours_stderr_paper_for_each_quantity(outcome):
+    summary = json.loads((outcome.out_dir / "summary.json").read_text())
+    for name, paper in PAPER.items():
+        entry = summary[name]
+        assert set(entry) == {"ours", "stderr", "paper"}
+        assert entry["paper"] == paper
+    fitted = read_profiles(outcome.out_dir / "fitted.h5")
+    assert {"density", "navier-stokes", "micropolar"} <= set(fitted.fits)
+    h, h_err = fitted.fits["density"].parameters["h"]
+    assert summary["h"]["ours"] == h and summary["h"]["stderr"] == h_err
+    assert 0.2 < h < 10  # a real flow, not a placeholder
+    assert summary["cost"]["steps"] > 0 and summary["cost"]["steps_per_s"] > 0
+
+
+def test_report_shows_numbers_figures_and_settings(outcome):
+    md = (outcome.out_dir / "report.md").read_text()
+    assert "| quantity | ours | ± stderr | paper | difference |" in md
+    assert "figures/spin.png" in md and "Fig. 1(b)" in md
+    assert "clip_normal_force = true" in md  # the preset verbatim, silent choices marked
+    assert "silent, calibrated" in md
+    html = (outcome.out_dir / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 5  # figures inline
+    assert "What the run cost" in html
+
+
+def test_second_run_reuses_every_stage_and_force_redoes_them(outcome):
+    again = run_pipeline(outcome.out_dir, preset="quick", overrides=TINY)
+    assert all(s["reused"] for s in again.stages.values()), again.stages
+    forced = run_pipeline(outcome.out_dir, preset="quick", overrides=TINY, force=True)
+    assert not any(s["reused"] for s in forced.stages.values())
+
+
+def test_a_changed_setting_reruns_from_the_simulation(outcome):
+    changed = run_pipeline(outcome.out_dir, preset="quick", overrides=(*TINY, "run.t_end=41"))
+    assert not changed.stages["simulate"]["reused"]
+    assert changed.stages["simulate"]["resumed"]  # continued from the t = 40 checkpoint
+    assert (
+        changed.stages["simulate"]["steps"]
+        < 0.1 * changed.stages["simulate"]["time"] / (changed.stages["simulate"]["dt"])
+    )
+
+
+def test_dry_run_prints_the_preset_and_plan(tmp_path):
+    result = CliRunner().invoke(main, ["reproduce", "--quick", "-o", str(tmp_path), "--dry-run"])
+    assert result.exit_code == 0, result.output
+    resolved = tomllib.loads(result.output)
+    assert resolved["engine"]["contact"]["clip_normal_force"] is True
+    assert resolved["engine"]["particles"]["count"] == 250
+    assert "# plan:" in result.output and "report.md" in result.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_undetermined_parameters_are_called_so():
+    comparison = {
+        "density": {"parameters": {"h": {"value": 2.2, "stderr": 0.01},
+                                   "T": {"value": 1.96, "stderr": 0.01}}},
+        "models": [{"label": "micropolar", "warnings": [], "parameters": {
+            "alpha": {"value": 1e-8, "stderr": 0.2},
+            "beta": {"value": 1e-8, "stderr": None},
+            "mu_over_rho0": {"value": 0.9, "stderr": 0.05},
+            "domega0": {"value": 3.0, "stderr": 0.3}}}],
+    }  # fmt: skip
+    summary = summary_record(comparison, PAPER)
+    lines = " ".join(_explain(summary, comparison))
+    assert "alpha = 1e-08 ± 0.2: not determined" in lines
+    assert "beta = 1e-08 ± –: not determined" in lines
