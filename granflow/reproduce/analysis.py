@@ -14,12 +14,23 @@ from granflow.comparison import Comparison, compare, finite
 NEAR_BASE = 3.0
 
 
+#: h comes from the exponential fit of n over the dense layers 0.5 ≤ y ≤ 5.5, the convention of
+#: the calibration (docs/mn01-calibration.md) and of the issue's LAMMPS table: the measured n(y)
+#: is not a single exponential (T rises with y), so h depends on the range, and the report
+#: gives the all-layer value beside it
+DENSITY_Y_MAX = 5.5
+MODEL_SETTINGS = {"navier-stokes": {"density_y_max": DENSITY_Y_MAX},
+                  "micropolar": {"density_y_max": DENSITY_Y_MAX}}  # fmt: skip
+
+
 def _models():
     from granflow.config import resolve_plugin_section
 
     chosen = []
-    for name in ("navier-stokes", "micropolar"):
-        cls, cfg = resolve_plugin_section("model", {"kind": name}, source="reproduce", prefix=name)
+    for name, settings in MODEL_SETTINGS.items():
+        cls, cfg = resolve_plugin_section(
+            "model", {"kind": name, **settings}, source="reproduce", prefix=name
+        )
         chosen.append((name, cls, cfg))
     return chosen
 
@@ -66,7 +77,10 @@ def checks(cmp: Comparison) -> dict[str, Any]:
         ok = ps.valid("spin_deviation") & above
         if ok.any():
             i0 = int(np.flatnonzero(ok)[0])
-            bulk = ok & (ps.y >= NEAR_BASE)
+            # the paper's Fig. 1(b): large at the base, small a few layers up, large again in
+            # the dilute top (few spinning particles); compare the first layer with the
+            # smallest deviation among the next layers up to 6σ
+            above_first = ok & (ps.y > ps.y[i0]) & (ps.y < 6.0)
             err0 = float(sd.stderr[i0])
             out["spin_deviation_first_layer"] = {
                 "y": float(ps.y[i0]),
@@ -74,11 +88,15 @@ def checks(cmp: Comparison) -> dict[str, Any]:
                 "stderr": err0,
                 "significance": abs(float(sd.mean[i0])) / err0 if err0 > 0 else math.inf,
             }
-            if bulk.any():
-                out["spin_deviation_bulk_median_abs"] = float(np.median(np.abs(sd.mean[bulk])))
+            if above_first.any():
+                j = int(np.flatnonzero(above_first)[np.argmin(np.abs(sd.mean[above_first]))])
+                out["spin_deviation_smallest_above"] = {
+                    "y": float(ps.y[j]),
+                    "value": float(sd.mean[j]),
+                    "stderr": float(sd.stderr[j]),
+                }
                 out["spin_deviation_large_near_base"] = bool(
-                    abs(sd.mean[i0]) > 3 * max(err0, 0.0)
-                    and abs(sd.mean[i0]) > 2 * out["spin_deviation_bulk_median_abs"]
+                    abs(sd.mean[i0]) > 3 * err0 and abs(sd.mean[i0]) > 2 * abs(sd.mean[j])
                 )
     return out
 
@@ -93,8 +111,13 @@ def analyse(profiles_path: Path, figures_dir: Path) -> dict[str, Any]:
     for f in cmp.fits:
         if f.label in ("navier-stokes", "micropolar"):
             add_fit(profiles_path, f.result)
+    from granflow_model_density import DensityConfig, DensityModel
+
+    all_layers = DensityModel().fit(ps, DensityConfig())
     record = {
         "density": cmp.density.to_json(),
+        "density_all_layers": all_layers.to_json(),
+        "density_y_max": DENSITY_Y_MAX,
         "models": cmp.summary(),
         "info": {f.label: finite(_jsonable(f.result.info)) for f in cmp.fits},
         "checks": finite(checks(cmp)),

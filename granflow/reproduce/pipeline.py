@@ -123,6 +123,8 @@ def run_pipeline(
     stage("profiles", {"run": run_file}, [profiles_h5, profiles_csv], profiles_stage)
 
     # 3. compare -------------------------------------------------------------------------
+    from granflow.reproduce.analysis import MODEL_SETTINGS
+
     comparison: dict[str, Any] = {}
 
     def compare_stage() -> dict:
@@ -141,7 +143,7 @@ def run_pipeline(
 
     stage(
         "compare",
-        {"profiles": profiles_h5, "granflow": __version__},
+        {"profiles": profiles_h5, "granflow": __version__, "models": MODEL_SETTINGS},
         [out / "comparison.json", fitted_h5],
         compare_stage,
     )

@@ -13,6 +13,7 @@ from typing import Any
 
 from granflow.atomic import atomic_output
 
+PAPER_RATIO = 0.10 / 0.12  # the paper's alpha / beta
 QUANTITIES = {
     "h": ("density scale height h", "σ"),
     "T": ("mean granular temperature T̄ = m g cosθ h", "m σ²/τ²"),
@@ -107,6 +108,13 @@ def _explain(summary: dict, comparison: dict) -> list[str]:
                 f"{name} = {_num(e['ours'])} ± {_num(e['stderr'])} differs from the paper's "
                 f"{e['paper']} by {_deviation(e)}."
             )
+    ratio = (mp or {}).get("parameters", {}).get("alpha_over_beta")
+    if ratio and ratio.get("value") is not None:
+        paper_ratio = PAPER_RATIO
+        lines.append(
+            f"What the data do fix is the ratio: α/β = {_num(ratio['value'])} ± "
+            f"{_num(ratio['stderr'])}, against the paper's {paper_ratio:.3g} (= 0.10/0.12)."
+        )
     lines.append(
         "Why α and β can differ: in this dilute flow u(y) barely constrains α (the paper: "
         '"the data can be reasonably fit with any small value of α, as long as α/β is chosen '
@@ -116,7 +124,7 @@ def _explain(summary: dict, comparison: dict) -> list[str]:
         "move h and T by tens of percent (docs/mn01-calibration.md)."
     )
     if degenerate:
-        lines.append("The fit's own identifiability warnings: " + " ".join(degenerate))
+        lines.append("The fit's own identifiability warnings: " + "; ".join(degenerate))
     corr = (mp or {}).get("correlation_alpha_beta")
     if corr is not None:
         lines.append(f"Correlation of α and β in this fit: {corr:+.3f}.")
@@ -171,17 +179,19 @@ def blocks(
             + ("micropolar." if checks.get("micropolar_lower_aic") else "Navier–Stokes.")
         )
     sd = checks.get("spin_deviation_first_layer")
-    if sd:
+    low = checks.get("spin_deviation_smallest_above")
+    if sd and low:
         verdict.append(
             f"½(∇×v)_z − ω in the first layer (y = {_num(sd['y'])}) is {_num(sd['value'])} ± "
-            f"{_num(sd['stderr'])} ({_num(sd['significance'])} σ from zero), against a median "
-            f"|·| of {_num(checks.get('spin_deviation_bulk_median_abs'))} above y = "
-            f"{checks.get('near_base_y_max')}: "
+            f"{_num(sd['stderr'])} ({_num(sd['significance'])} σ from zero), against "
+            f"{_num(low['value'])} ± {_num(low['stderr'])} at its smallest further up "
+            f"(y = {_num(low['y'])}): "
             + (
                 "large near the base, as in Fig. 1(b)."
                 if checks.get("spin_deviation_large_near_base")
                 else "not clearly larger near the base."
             )
+            + " (In the dilute top it grows again, as the paper also notes.)"
         )
     steady = comparison.get("steadiness", {})
     if steady:
@@ -221,14 +231,22 @@ def blocks(
         rows.append(row)
     b.append(Block("table", rows))
     d = comparison["density"]["parameters"]
-    b.append(
-        Block(
-            "p",
-            f"Density fit: h = {_num(d['h']['value'], 4)} ± {_num(d['h']['stderr'], 2)}, "
-            f"T̄ = {_num(d['T']['value'], 4)} ± {_num(d['T']['stderr'], 2)}, "
-            f"χ²/dof = {_num(comparison['density']['chi2_dof'])}.",
-        )
+    text = (
+        f"Density fit over 0.5 ≤ y ≤ {comparison.get('density_y_max', '∞')}: "
+        f"h = {_num(d['h']['value'], 4)} ± {_num(d['h']['stderr'], 2)}, "
+        f"T̄ = {_num(d['T']['value'], 4)} ± {_num(d['T']['stderr'], 2)}, "
+        f"χ²/dof = {_num(comparison['density']['chi2_dof'])}."
     )
+    whole = comparison.get("density_all_layers")
+    if whole:
+        w = whole["parameters"]
+        text += (
+            f" Over every layer above the base: h = {_num(w['h']['value'], 4)} ± "
+            f"{_num(w['h']['stderr'], 2)} (χ²/dof = {_num(whole['chi2_dof'])}). The two differ "
+            "because the measured n(y) is not a single exponential: T rises with height, and "
+            "the dilute top is nearly ballistic. The flow fits use the first."
+        )
+    b.append(Block("p", text))
 
     b.append(Block("h2", "Figures"))
     for stem, caption in FIGURES:

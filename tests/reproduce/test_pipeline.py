@@ -103,3 +103,4 @@ def test_undetermined_parameters_are_called_so():
     lines = " ".join(_explain(summary, comparison))
     assert "alpha = 1e-08 ± 0.2: not determined" in lines
     assert "beta = 1e-08 ± –: not determined" in lines
+    assert "What the data do fix" not in lines  # no ratio given, none invented
