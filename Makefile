@@ -17,8 +17,11 @@ $(STAMP): pyproject.toml $(PLUGIN_PACKAGES)
 
 install: $(STAMP)
 
+# The full reproduction took 5 min 12 s on 2 cores here (docs/reproduction/report.md), under
+# the 10 minutes the reproduce issue allows for the demo; `granflow reproduce --quick` is the
+# one-minute version.
 demo: $(STAMP)
-	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce --quick -o results
+	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce -o results
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples
