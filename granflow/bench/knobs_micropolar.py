@@ -1,7 +1,8 @@
 """Micropolar knobs: the series order K and the stable solver's tolerance rtol.
 
 Errors are against the high-precision (mpmath, >= 25 digits) spin basis of
-tests/reference/micropolar_reference.json (made by tests/reference/make_micropolar_reference.py):
+the package data granflow_model_micropolar/data/micropolar_reference.json (made by
+tests/reference/make_micropolar_reference.py):
 the largest of |x - x_ref| / max(1, |x_ref|) over U, U', V, V', R, R' at its Y points. Times are
 per solve of the basis on that grid, and per full fit of synthetic paper-point profiles (the
 model plugin's ``fit``, the same profiles for every setting).
@@ -13,6 +14,7 @@ import json
 import time
 from collections.abc import Sequence
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +26,8 @@ from granflow.bench.knobs_timing import best_time
 PAPER = dict(alpha=0.10, beta=0.12, mu_over_rho0=0.95, h=2.24, domega0=2.9, omega0=-1.0, u0=2.0)
 PAPER_B_EPS2 = PAPER["beta"] / PAPER["h"] ** 2
 BASIS = ("U", "dU", "V", "dV", "R", "dR")
-REFERENCE = (
-    Path(__file__).resolve().parents[2] / "tests" / "reference" / "micropolar_reference.json"
+REFERENCE = Path(
+    str(resources.files("granflow_model_micropolar") / "data" / "micropolar_reference.json")
 )
 
 
@@ -43,8 +45,9 @@ def reference_cases() -> tuple[dict, ...]:
 
     if not REFERENCE.exists():
         raise GranflowError(
-            f"the micropolar reference {REFERENCE} is missing (it lives in a source checkout); "
-            "make it with: python tests/reference/make_micropolar_reference.py"
+            f"the micropolar reference {REFERENCE} is missing from the installed package "
+            "(reinstall granflow, or remake it: "
+            "python tests/reference/make_micropolar_reference.py)"
         )
     data = json.loads(REFERENCE.read_text())
     cases = []

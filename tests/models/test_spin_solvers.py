@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import granflow_model_micropolar
 import numpy as np
 import pytest
 from granflow_model_micropolar import series, stable
@@ -15,9 +16,9 @@ from hypothesis import strategies as st
 
 from granflow.errors import NumericalError
 
-REFERENCE = json.loads(
-    (Path(__file__).parents[1] / "reference" / "micropolar_reference.json").read_text()
-)
+REFERENCE_DIR = Path(granflow_model_micropolar.__file__).parent / "data"
+
+REFERENCE = json.loads((REFERENCE_DIR / "micropolar_reference.json").read_text())
 BASIS = ("U", "dU", "V", "dV", "R", "dR")
 PAPER_B = 0.12 / 2.24**2
 

@@ -1,4 +1,5 @@
-"""Make tests/reference/micropolar_reference.json: the spin basis in high precision (mpmath).
+"""The spin basis in high precision (mpmath), written to the package data
+plugins/granflow_model_micropolar/data/micropolar_reference.json.
 
 Run once from the repository root (takes ~1-2 minutes):
 
@@ -199,7 +200,10 @@ def main() -> int:
         "digits": 25,
         "cases": cases,
     }
-    path = Path(__file__).with_name("micropolar_reference.json")
+    path = (
+        Path(__file__).resolve().parents[2]
+        / "plugins/granflow_model_micropolar/data/micropolar_reference.json"
+    )
     path.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {path}", file=sys.stderr)
     return 0
