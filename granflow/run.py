@@ -6,6 +6,7 @@ so a scene file keeps its shape whichever engine runs it.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from pydantic import Field
@@ -62,3 +63,38 @@ class OnTheFlyProfile(PluginConfig):
             "sample_interval": self.sample_interval,
             **self.settings.model_dump(mode="json", exclude_none=True),
         }
+
+
+def _top_level_model():
+    from pydantic import Field
+
+    class SimulateFile(PluginConfig):
+        engine: dict[str, Any] = Field(description="engine plugin section (kind = ...)")
+        run: RunSettings = Field(default_factory=RunSettings)
+        profile: dict[str, Any] | None = Field(None, description="on-the-fly profiles")
+
+    return SimulateFile
+
+
+def resolve_scene(scene: Path, overrides: tuple[str, ...] = ()):
+    """Both validation stages of a scene file (``[engine]`` with its ``kind``, ``[run]``,
+    optional ``[profile]``), as ``granflow simulate`` does them; returns (engine class, engine
+    config, run settings, on-the-fly profile or None, resolved config as plain data)."""
+    from granflow.config import load_config, resolve_plugin_section, resolve_seed
+
+    source = str(scene)
+    top, data = load_config(scene, _top_level_model(), overrides)
+    engine_cls, engine_cfg = resolve_plugin_section(
+        "engine", data["engine"], source=source, prefix="engine"
+    )
+    run = top.run.model_copy(update={"seed": resolve_seed(top.run.seed)})
+    profile = None
+    if top.profile is not None:
+        profile = OnTheFlyProfile.from_section(top.profile, source=source)
+    resolved: dict[str, Any] = {
+        "engine": {"kind": data["engine"]["kind"], **engine_cfg.model_dump(mode="json")},
+        "run": run.model_dump(mode="json", exclude_none=True),
+    }
+    if profile is not None:
+        resolved["profile"] = profile.to_section()
+    return engine_cls, engine_cfg, run, profile, resolved

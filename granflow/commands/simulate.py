@@ -8,48 +8,11 @@ optional ``[profile]`` (on-the-fly layer profiles: sample_interval and the profi
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import click
 
 from granflow.commands._common import config_options, console, dry_run_exit, progress_bar
-
-
-def _top_level_model():
-    from pydantic import Field
-
-    from granflow.plugin import PluginConfig
-    from granflow.run import RunSettings
-
-    class SimulateFile(PluginConfig):
-        engine: dict[str, Any] = Field(description="engine plugin section (kind = ...)")
-        run: RunSettings = Field(default_factory=RunSettings)
-        profile: dict[str, Any] | None = Field(None, description="on-the-fly profiles")
-
-    return SimulateFile
-
-
-def resolve(scene: Path, overrides: tuple[str, ...]):
-    """Both validation stages; returns (engine class, engine config, run, profile, resolved)."""
-    from granflow.config import load_config, resolve_plugin_section, resolve_seed
-    from granflow.run import OnTheFlyProfile
-
-    source = str(scene)
-    top, data = load_config(scene, _top_level_model(), overrides)
-    engine_cls, engine_cfg = resolve_plugin_section(
-        "engine", data["engine"], source=source, prefix="engine"
-    )
-    run = top.run.model_copy(update={"seed": resolve_seed(top.run.seed)})
-    profile = None
-    if top.profile is not None:
-        profile = OnTheFlyProfile.from_section(top.profile, source=source)
-    resolved: dict[str, Any] = {
-        "engine": {"kind": data["engine"]["kind"], **engine_cfg.model_dump(mode="json")},
-        "run": run.model_dump(mode="json", exclude_none=True),
-    }
-    if profile is not None:
-        resolved["profile"] = profile.to_section()
-    return engine_cls, engine_cfg, run, profile, resolved
+from granflow.run import resolve_scene
 
 
 @click.command("simulate")
@@ -89,7 +52,7 @@ def command(
 
     if engine_name is not None:  # last, so it wins over a --set engine.kind=...
         overrides = (*overrides, f"engine.kind={engine_name}")
-    engine_cls, engine_cfg, run, profile, resolved = resolve(scene, overrides)
+    engine_cls, engine_cfg, run, profile, resolved = resolve_scene(scene, overrides)
     engine = engine_cls()
     if dry_run:
         plan = engine.plan(engine_cfg, run)

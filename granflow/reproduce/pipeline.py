@@ -49,7 +49,7 @@ class Outcome:
 
 def resolve_preset(preset: str, overrides: tuple[str, ...] = ()):
     """Both validation stages for the preset's scene (same path as ``granflow simulate``)."""
-    from granflow.commands.simulate import resolve
+    from granflow.run import resolve_scene as resolve
 
     return resolve(preset_path(preset), overrides)
 

@@ -173,9 +173,9 @@ def _resolve_run(
     out_dir: Path,
 ) -> RunPlan:
     from granflow import __version__
-    from granflow.commands.simulate import resolve
     from granflow.config import _deep_copy, to_toml
     from granflow.provenance import plugin_versions
+    from granflow.run import resolve_scene as resolve
 
     plan = RunPlan(index, values)
     data = _deep_copy(base)

@@ -217,7 +217,7 @@ def test_cli_dry_run_and_run(tmp_path):
 def test_example_scene_validates():
     from pathlib import Path
 
-    from granflow.commands.simulate import resolve
+    from granflow.run import resolve_scene as resolve
 
     root = Path(__file__).resolve().parents[2]
     engine, cfg, run, profile, _ = resolve(root / "examples" / "mn01.toml", ())
