@@ -14,6 +14,11 @@ from pydantic import Field
 from granflow.plugin import PluginConfig
 
 
+def steps_every(interval: float, dt: float) -> int:
+    """Whole steps between two outputs ``interval`` apart (at least one)."""
+    return max(1, int(round(interval / dt)))
+
+
 class RunSettings(PluginConfig):
     """The ``[run]`` section: how long, what to write, which seed."""
 

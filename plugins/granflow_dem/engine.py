@@ -22,7 +22,7 @@ import numpy as np
 from granflow.errors import ConfigError, InputFileError
 from granflow.plugin import Engine, PluginConfig
 from granflow.progress import ProgressCallback, report
-from granflow.run import OnTheFlyProfile, RunSettings
+from granflow.run import OnTheFlyProfile, RunSettings, steps_every
 from granflow_dem.config import SceneConfig
 
 __all__ = ["DEMEngine", "OnTheFlyProfile", "RunSettings", "simulate"]
@@ -181,10 +181,6 @@ class _Interrupt:
         return False
 
 
-def _every(interval: float, dt: float) -> int:
-    return max(1, int(round(interval / dt)))
-
-
 def simulate(
     config: SceneConfig,
     output: str | Path,
@@ -240,11 +236,11 @@ def simulate(
         sim = Simulation(config, seed, source=source)
     dt = sim.dt
     end_step = int(math.ceil(run.t_end / dt - 1e-9))
-    frame_every = _every(run.frame_interval, dt) if run.frame_interval > 0 else 0
+    frame_every = steps_every(run.frame_interval, dt) if run.frame_interval > 0 else 0
     obs_interval = run.observable_interval or (
         run.frame_interval if run.frame_interval > 0 else run.t_end / 1000
     )
-    obs_every = _every(obs_interval, dt)
+    obs_every = steps_every(obs_interval, dt)
 
     accumulator = None
     sample_every = 0
@@ -258,7 +254,7 @@ def simulate(
             accumulator = LayerAccumulator.from_state(profile_state, settings, sim.scene_meta())
         else:
             accumulator = LayerAccumulator(settings, sim.scene_meta())
-        sample_every = _every(profile.sample_interval, dt)
+        sample_every = steps_every(profile.sample_interval, dt)
 
     settings_json = json.dumps(run.model_dump(mode="json"), sort_keys=True)
     from granflow.config import to_toml

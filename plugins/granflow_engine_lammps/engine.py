@@ -26,6 +26,7 @@ import numpy as np
 from granflow.errors import ConfigError, GranflowError, InputFileError, NumericalError
 from granflow.plugin import Engine, PluginConfig
 from granflow.progress import ProgressCallback, report
+from granflow.run import steps_every
 from granflow_engine_lammps.config import LammpsConfig
 from granflow_engine_lammps.script import (
     DATA_FILE,
@@ -52,10 +53,6 @@ OBSERVABLES = (
 
 class LammpsRunError(GranflowError):
     """LAMMPS stopped with an error; the message quotes it and names the log."""
-
-
-def _every(interval: float, dt: float) -> int:
-    return max(1, int(round(interval / dt)))
 
 
 class LammpsEngine(Engine):
@@ -361,12 +358,12 @@ def simulate(
     scene = LammpsScene.build(config, seed, source=source)
     dt = scene.dt
     end_step = int(math.ceil(run.t_end / dt - 1e-9))
-    frame_every = _every(run.frame_interval, dt) if run.frame_interval > 0 else 0
+    frame_every = steps_every(run.frame_interval, dt) if run.frame_interval > 0 else 0
     obs_interval = run.observable_interval or (
         run.frame_interval if run.frame_interval > 0 else run.t_end / 1000
     )
-    obs_every = _every(obs_interval, dt)
-    sample_every = _every(profile.sample_interval, dt) if profile is not None else 0
+    obs_every = steps_every(obs_interval, dt)
+    sample_every = steps_every(profile.sample_interval, dt) if profile is not None else 0
     samples_dump = SAMPLES_DUMP
     if sample_every and sample_every == frame_every:
         samples_dump, sample_every = FRAMES_DUMP, 0  # one dump serves both
