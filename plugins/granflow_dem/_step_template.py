@@ -222,7 +222,17 @@ def external_forces(
                 used = 0
                 for jj in range(jlo, jhi + 1):
                     if PERIODIC:
-                        jb = jj % nb
+                        # x is wrapped into [0, L): jj is at most a few disks outside [0, nb),
+                        # so one add or subtract is jj % nb without an integer division
+                        jb = jj
+                        if jb < 0:
+                            jb += nb
+                            if jb < 0:
+                                jb = jj % nb
+                        elif jb >= nb:
+                            jb -= nb
+                            if jb >= nb:
+                                jb = jj % nb
                     else:
                         if jj < 0 or jj >= nb:
                             continue
@@ -411,7 +421,6 @@ def pair_forces(
         delta = reach - r
         imi = inv_m[i]
         imj = inv_m[j]
-        meff = 1.0 / (imi + imj)
         flow_j = j < n_flow
         axi = fold[i, 0] * imi
         ayi = fold[i, 1] * imi
@@ -453,6 +462,7 @@ def pair_forces(
                 vt_h -= wsum_h
                 vt_p -= wsum_p
             xi_old = pair_xi[p]
+        meff = 1.0 / (imi + imj)  # only for pairs past the onset test
         fn, ft, xi_new, e_el, diss = contact_law(
             delta, vn, vt_h, vt_p, xi_old, meff, kn, kt, mu, gcoef, gt_ratio, dt, x_dt
         )
