@@ -45,12 +45,6 @@ class PluginNotFoundError(GranflowError):
     exit_code = 2
 
 
-class NotLandedError(GranflowError):
-    """A command whose implementation has not landed yet. Never produces fake output."""
-
-    exit_code = 3
-
-
 class NumericalError(GranflowError):
     """A numerical problem detected early (divergent series, ill-posed fit, unresolved contact)."""
 

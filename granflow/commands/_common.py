@@ -98,12 +98,3 @@ def progress_bar(task: str) -> Iterator[ProgressCallback]:
             bar.update(tasks[event.task], completed=event.completed, total=event.total, info=info)
 
         yield callback
-
-
-def not_landed(command: str, issue: int) -> None:
-    from granflow.errors import NotLandedError
-
-    raise NotLandedError(
-        f"'granflow {command}' has not landed yet (tracked in issue {issue}); "
-        "it produces no output rather than fake output"
-    )
