@@ -83,6 +83,17 @@ class SceneMeta:
     diameter: float = 1.0
     mass: float = 1.0
 
+    @classmethod
+    def from_frame(cls, frame: Frame | None, *, sin_theta: float, g: float = 1.0) -> SceneMeta:
+        """Scene metadata whose particle diameter and mass are the medians over the flowing
+        particles of ``frame`` (1 where there is no frame or no flowing particle)."""
+        d, m = 1.0, 1.0
+        if frame is not None:
+            flow = ~frame.fixed
+            if flow.any():
+                d, m = float(np.median(frame.diameter[flow])), float(np.median(frame.mass[flow]))
+        return cls(sin_theta=sin_theta, g=g, diameter=d, mass=m)
+
     @property
     def cos_theta(self) -> float:
         return float(np.sqrt(1.0 - self.sin_theta**2))

@@ -9,6 +9,7 @@ Frames are read one at a time (one hyperslab per element), so memory stays bound
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -469,10 +470,6 @@ class H5MDReader(_H5MDBase):
     def scene(self, paths: Sequence[Path], config: H5MDConfig) -> SceneMeta | None:
         if config.sin_theta is None:
             return None
-        d, m = 1.0, 1.0
-        for frame in self.frames(paths[:1], config):
-            flow = ~frame.fixed
-            if flow.any():
-                d, m = float(np.median(frame.diameter[flow])), float(np.median(frame.mass[flow]))
-            break
-        return SceneMeta(sin_theta=config.sin_theta, g=config.g, diameter=d, mass=m)
+        with contextlib.closing(self.frames(paths[:1], config)) as frames:
+            frame = next(frames, None)
+        return SceneMeta.from_frame(frame, sin_theta=config.sin_theta, g=config.g)

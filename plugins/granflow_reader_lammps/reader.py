@@ -9,6 +9,7 @@ m = 1, g = 1 are granflow's; other units are scaled by ``length_unit``, ``time_u
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import math
 import warnings
@@ -287,14 +288,9 @@ class LammpsDumpReader(Reader):
     def scene(self, paths: Sequence[Path], config: LammpsDumpConfig) -> SceneMeta | None:
         if config.sin_theta is None:
             return None
-        diameter, mass = 1.0, 1.0
-        for frame in self._frames_of(Path(paths[0]), config):
-            flow = ~frame.fixed
-            if flow.any():
-                diameter = float(np.median(frame.diameter[flow]))
-                mass = float(np.median(frame.mass[flow]))
-            break
-        return SceneMeta(sin_theta=config.sin_theta, g=config.g, diameter=diameter, mass=mass)
+        with contextlib.closing(self._frames_of(Path(paths[0]), config)) as frames:
+            frame = next(frames, None)
+        return SceneMeta.from_frame(frame, sin_theta=config.sin_theta, g=config.g)
 
     def frames(self, paths: Sequence[Path], config: LammpsDumpConfig) -> Iterator[Frame]:
         """Frames of every file in time order; a frame whose step repeats or goes back (the

@@ -14,6 +14,7 @@ to the slope: use ``axes = ["x", "z"]``. Rows are parsed with the LAMMPS reader'
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import math
 from collections.abc import Iterator, Sequence
@@ -136,13 +137,9 @@ class MercuryDataReader(Reader):
     def scene(self, paths: Sequence[Path], config: MercuryDataConfig) -> SceneMeta | None:
         if config.sin_theta is None:
             return None
-        d, m = 1.0, 1.0
-        for frame in self.frames(paths[:1], config):
-            flow = ~frame.fixed
-            if flow.any():
-                d, m = float(np.median(frame.diameter[flow])), float(np.median(frame.mass[flow]))
-            break
-        return SceneMeta(sin_theta=config.sin_theta, g=config.g, diameter=d, mass=m)
+        with contextlib.closing(self.frames(paths[:1], config)) as frames:
+            frame = next(frames, None)
+        return SceneMeta.from_frame(frame, sin_theta=config.sin_theta, g=config.g)
 
     def frames(self, paths: Sequence[Path], config: MercuryDataConfig) -> Iterator[Frame]:
         paths = [Path(p) for p in paths]
