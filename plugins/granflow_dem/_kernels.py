@@ -1,8 +1,9 @@
 """Effect-independent numba kernels: the Verlet neighbour list and its history transfer.
 
-The neighbour search never assumes a box height: cells are hashed from their integer
-coordinates and found by sorting the hashes, so a particle thrown to y = 1e9 costs one more
-entry in a sorted array, not a dense grid up to its height.
+The neighbour search never assumes a box height: particles are binned into columns in x only
+(a periodic or bounded direction) and sorted by y inside each column, so neighbours are found
+by a scan of three columns' y-windows. A particle thrown to y = 1e9 costs one more entry at the
+end of its column, not a dense grid up to its height.
 """
 
 from __future__ import annotations
@@ -14,17 +15,46 @@ from numba import njit
 
 from granflow_dem._flags import NUMBA_FLAGS
 
-#: largest |y| / cell size the integer cell coordinates may take (well inside int64)
-MAX_CELL_COORD = 2.0**52
+#: largest |coordinate| accepted (the cell arithmetic stays exact in float64 and int64)
+MAX_COORD = 2.0**52
 
 
 @njit(**NUMBA_FLAGS)
-def _cell_key(cx, cy):
-    # A hash, not an index: two cells may share a key. That only adds candidates, which the
-    # distance test rejects, and duplicate candidates, which build_pairs removes.
-    return (np.uint64(cx) * np.uint64(0x9E3779B97F4A7C15)) ^ (
-        np.uint64(cy) * np.uint64(0xC2B2AE3D27D4EB4F)
-    )
+def _lower_bound(a, lo, hi, value):
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(**NUMBA_FLAGS)
+def _first_at_least(a, lo, hi, value):
+    """First index in a[lo:hi] (sorted) with a[k] >= value: a linear scan in the short
+    columns of a flow (a few disks; a binary search's unpredictable branches cost more),
+    bisection in tall ones."""
+    if hi - lo > 16:
+        return _lower_bound(a, lo, hi, value)
+    while lo < hi and a[lo] < value:
+        lo += 1
+    return lo
+
+
+@njit(**NUMBA_FLAGS)
+def _neighbour_column(c_own, dc, ncols, ncx, periodic):
+    """Column number ``dc`` of the (up to) three around ``c_own``, wrapped when periodic;
+    -1 past the edge of a bounded box."""
+    c = c_own + dc - 1 if ncols == 3 else dc
+    if periodic:
+        if c < 0:
+            c += ncx
+        elif c >= ncx:
+            c -= ncx
+    elif c < 0 or c >= ncx:
+        return -1
+    return c
 
 
 @njit(**NUMBA_FLAGS)
@@ -32,117 +62,131 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
     """All pairs (i, j), i < j, i a flowing particle, whose gap is below ``skin``.
 
     Returns ``(pair_i, pair_j)`` sorted by (i, j), or two empty arrays and ``ok = False`` when a
-    position is not finite or too far out for integer cell coordinates.
+    position is not finite or beyond ``MAX_COORD``.
     """
     n = x.shape[0]
     empty = np.empty(0, np.int64)
     if n_flow == 0:
         return empty, empty, True
     rmax = 0.0
+    xmin = math.inf
+    xmax = -math.inf
     for i in range(n):
+        xi = x[i, 0]
+        if not (abs(xi) < MAX_COORD and abs(x[i, 1]) < MAX_COORD):
+            return empty, empty, False
         rmax = max(rmax, rad[i])
-    cell = 2.0 * rmax + skin
-    ncx = 1
-    cell_x = cell
+        xmin = min(xmin, xi)
+        xmax = max(xmax, xi)
+    cell = 2.0 * rmax + skin  # any pair within reach sits in the same or a neighbouring column
     if periodic:
         ncx = max(int(length // cell), 1)
+        x0 = 0.0
         cell_x = length / ncx
-    half = 0.5 * length
-    cxs = np.empty(n, np.int64)
-    cys = np.empty(n, np.int64)
-    keys = np.empty(n, np.uint64)
+    else:
+        span = xmax - xmin
+        # at most n columns: a particle flying far in x widens the columns, never the memory
+        ncx = max(min(int(span // cell), n), 1)
+        x0 = xmin
+        cell_x = span / ncx if span > 0.0 else 1.0
+    inv_cx = 1.0 / cell_x
+    col = np.empty(n, np.int64)
+    start = np.zeros(ncx + 1, np.int64)
     for i in range(n):
-        fx = x[i, 0] / cell_x
-        fy = x[i, 1] / cell
-        if not (abs(fx) < MAX_CELL_COORD and abs(fy) < MAX_CELL_COORD):
-            return empty, empty, False
-        cx = np.int64(math.floor(fx))
+        c = int(math.floor((x[i, 0] - x0) * inv_cx))
         if periodic:
-            cx = cx % ncx
-        cy = np.int64(math.floor(fy))
-        cxs[i] = cx
-        cys[i] = cy
-        keys[i] = _cell_key(cx, cy)
-    order = np.argsort(keys)
-    sorted_keys = keys[order]
-    # cell key -> first index into `order`: an open-addressing table, so each of the nine
-    # neighbour-cell lookups per particle is O(1) instead of a binary search
-    size = 16
-    while size < 2 * n:
-        size *= 2
-    mask = np.uint64(size - 1)
-    table_key = np.empty(size, np.uint64)
-    table_start = np.full(size, -1, np.int64)
-    for k in range(n):
-        if k > 0 and sorted_keys[k] == sorted_keys[k - 1]:
-            continue
-        slot = sorted_keys[k] & mask
-        while table_start[slot] >= 0:
-            slot = (slot + np.uint64(1)) & mask
-        table_key[slot] = sorted_keys[k]
-        table_start[slot] = k
-
-    cap = max(16, 4 * n_flow)
+            c %= ncx
+        elif c >= ncx:
+            c = ncx - 1
+        col[i] = c
+        start[c + 1] += 1
+    for c in range(ncx):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = col[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    # sort each column by y: insertion sort for the few disks of a flow's column, a merge sort
+    # for tall ones
+    ys = np.empty(n)
+    for c in range(ncx):
+        a = start[c]
+        b = start[c + 1]
+        if b - a > 24:
+            seg = order[a:b].copy()
+            yseg = np.empty(b - a)
+            for k in range(b - a):
+                yseg[k] = x[seg[k], 1]
+            idx = np.argsort(yseg, kind="mergesort")
+            for k in range(b - a):
+                order[a + k] = seg[idx[k]]
+                ys[a + k] = yseg[idx[k]]
+        else:
+            for k in range(a, b):
+                j = order[k]
+                yj = x[j, 1]
+                m = k
+                while m > a and ys[m - 1] > yj:
+                    ys[m] = ys[m - 1]
+                    order[m] = order[m - 1]
+                    m -= 1
+                ys[m] = yj
+                order[m] = j
+    half = 0.5 * length
+    ncols = 3 if ncx >= 3 else ncx
+    # pass 1: an upper bound on the pairs (the y-windows of the neighbour columns), so the
+    # output is allocated once and never grown inside the loop (a reassigned array costs
+    # numba reference counting on every access)
+    cap = 0
+    for i in range(n_flow):
+        yi = x[i, 1]
+        reach_max = rad[i] + rmax + skin
+        for dc in range(ncols):
+            c = _neighbour_column(col[i], dc, ncols, ncx, periodic)
+            if c < 0:
+                continue
+            lo = _first_at_least(ys, start[c], start[c + 1], yi - reach_max)
+            cap += _first_at_least(ys, lo, start[c + 1], yi + reach_max) - lo
     out_i = np.empty(cap, np.int64)
     out_j = np.empty(cap, np.int64)
     n_out = 0
-    buf = np.empty(64, np.int64)
     for i in range(n_flow):
-        nb = 0
         xi = x[i, 0]
         yi = x[i, 1]
         ri = rad[i]
-        for ddy in range(-1, 2):
-            for ddx in range(-1, 2):
-                cx = cxs[i] + ddx
+        reach_max = ri + rmax + skin
+        first = n_out
+        for dc in range(ncols):
+            c = _neighbour_column(col[i], dc, ncols, ncx, periodic)
+            if c < 0:
+                continue
+            k = _first_at_least(ys, start[c], start[c + 1], yi - reach_max)
+            end = start[c + 1]
+            ytop = yi + reach_max
+            while k < end and ys[k] < ytop:
+                j = order[k]
+                k += 1
+                if j <= i:
+                    continue
+                dx = xi - x[j, 0]
                 if periodic:
-                    cx = cx % ncx
-                key = _cell_key(cx, cys[i] + ddy)
-                slot = key & mask
-                k = n  # not found: an empty cell
-                while table_start[slot] >= 0:
-                    if table_key[slot] == key:
-                        k = table_start[slot]
-                        break
-                    slot = (slot + np.uint64(1)) & mask
-                while k < n and sorted_keys[k] == key:
-                    j = order[k]
-                    k += 1
-                    if j <= i:
-                        continue
-                    dx = xi - x[j, 0]
-                    if periodic:
-                        if dx > half:
-                            dx -= length
-                        elif dx < -half:
-                            dx += length
-                    dy = yi - x[j, 1]
-                    reach = ri + rad[j] + skin
-                    if dx * dx + dy * dy < reach * reach:
-                        if nb == buf.size:
-                            bigger = np.empty(2 * nb, np.int64)
-                            bigger[:nb] = buf
-                            buf = bigger
-                        buf[nb] = j
-                        nb += 1
-        if nb == 0:
-            continue
-        js = np.sort(buf[:nb])
-        if n_out + nb > cap:
-            cap = max(2 * cap, n_out + nb)
-            grown_i = np.empty(cap, np.int64)
-            grown_j = np.empty(cap, np.int64)
-            grown_i[:n_out] = out_i[:n_out]
-            grown_j[:n_out] = out_j[:n_out]
-            out_i = grown_i
-            out_j = grown_j
-        last = -1
-        for j in js:
-            if j != last:  # hash collisions or a narrow periodic box can list a cell twice
-                out_i[n_out] = i
-                out_j[n_out] = j
-                n_out += 1
-                last = j
+                    if dx > half:
+                        dx -= length
+                    elif dx < -half:
+                        dx += length
+                dy = yi - x[j, 1]
+                reach = ri + rad[j] + skin
+                if dx * dx + dy * dy < reach * reach:
+                    # insertion keeps this particle's js sorted: pairs come out by (i, j)
+                    m = n_out
+                    while m > first and out_j[m - 1] > j:
+                        out_j[m] = out_j[m - 1]
+                        m -= 1
+                    out_j[m] = j
+                    out_i[n_out] = i
+                    n_out += 1
     return out_i[:n_out].copy(), out_j[:n_out].copy(), True
 
 

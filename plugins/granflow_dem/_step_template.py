@@ -170,6 +170,8 @@ def external_forces(
     dissipated = 0.0
     status = OK
     bad = -1
+    band = prm[P_BAND]  # bounds dt |v_n| / 2 of every contact (ONSET only)
+    inv_spacing = 1.0 / prm[P_BS] if BASE else 1.0
     for i in range(n_flow):
         yi = x[i, 1]
         ri = rad[i]
@@ -183,6 +185,36 @@ def external_forces(
         if LID:
             near = near or yi + ri > near_lid
         if not near:
+            continue
+        # can anything touch it this step (or be within the dashpot's onset band)? Most
+        # particles near the base are not: they pay this test only, not the predictions below
+        reach_any = False
+        reach_base = False
+        if BASE:
+            dyb = yi - prm[P_BY]
+            screen_b = ri + prm[P_BR] + (band if ONSET else 0.0)
+            if dyb < screen_b:
+                # all base disks sit at one height, so the nearest in x is the nearest of all:
+                # out of its reach, out of every disk's (most particles in the first layer)
+                jn = math.floor((x[i, 0] - prm[P_BX0]) * inv_spacing + 0.5)
+                dxn = x[i, 0] - (prm[P_BX0] + jn * prm[P_BS])
+                reach_base = dxn * dxn + dyb * dyb < screen_b * screen_b
+            reach_any = reach_base
+        if WALL:
+            reach_any = reach_any or prm[P_WY] + ri - yi > (-band if ONSET else 0.0)
+        if LID:
+            reach_any = reach_any or yi + ri - prm[P_LY] > (-band if ONSET else 0.0)
+        if not reach_any:
+            if FRICTION:  # out of reach: any contact has ended, and its history goes with it
+                if BASE:
+                    for s in range(base_j.shape[1]):
+                        if base_j[i, s] >= 0:
+                            base_j[i, s] = -1
+                            base_xi[i, s] = 0.0
+                if WALL:
+                    wall_xi[i] = 0.0
+                if LID:
+                    lid_xi[i] = 0.0
             continue
         im = inv_m[i]
         ax = fold[i, 0] * im
@@ -212,13 +244,15 @@ def external_forces(
             yb = prm[P_BY]
             rb = prm[P_BR]
             reach = ri + rb
-            screen = reach + prm[P_BAND] if ONSET else reach  # ONSET: the dashpot band too
-            if yi - yb < screen:
+            screen = reach + band if ONSET else reach  # ONSET: the dashpot band too
+            if reach_base:
                 x0 = prm[P_BX0]
                 spacing = prm[P_BS]
                 nb = int(prm[P_BN])
-                jlo = int(math.floor((xi_ - screen - x0) / spacing))
-                jhi = int(math.floor((xi_ + screen - x0) / spacing))
+                # a disk rounded out of [jlo, jhi] by the reciprocal lies at |dx| = screen,
+                # outside the screen anyway
+                jlo = int(math.floor((xi_ - screen - x0) * inv_spacing))
+                jhi = int(math.floor((xi_ + screen - x0) * inv_spacing))
                 used = 0
                 for jj in range(jlo, jhi + 1):
                     if PERIODIC:
@@ -595,6 +629,27 @@ def _worst_speed(n_flow, v):
     return worst
 
 
+_ABS_BITS = np.int64(0x7FFFFFFFFFFFFFFF)  # every bit of a float64 but its sign
+_INF_BITS = np.int64(0x7FF0000000000000)  # +inf; a NaN's magnitude bits are above it
+_SQRT2_UP = math.sqrt(2.0) * (1.0 + 1e-12)  # sqrt(2) with a margin for rounding
+
+
+@njit(**NUMBA_FLAGS)
+def _speed_bound(vbits, nf2, bits):
+    """sqrt(2) max_k |v_k| over the velocity components (bounds every particle's speed), or
+    inf when a component is NaN or infinite. The max runs on the float bits as integers:
+    for magnitudes the integer order is the float order, and an integer max vectorizes where a
+    float max does not (it would have to assume no NaN)."""
+    top = np.int64(0)
+    for k in range(nf2):
+        b = vbits[k] & _ABS_BITS
+        top = b if b > top else top
+    if top >= _INF_BITS:
+        return math.inf
+    bits[0] = top
+    return bits.view(np.float64)[0] * _SQRT2_UP
+
+
 @njit(**NUMBA_FLAGS)
 def run_steps(
     n_steps,
@@ -625,12 +680,13 @@ def run_steps(
 
     Velocity Verlet in its leapfrog form: the state holds x(t), the half-step velocity
     v(t - dt/2) and the forces f(t); the two half kicks between steps are one kick, so a step
-    is a single pass over the particles (kick, drift, Verlet-list check) plus the force loops.
+    is a kick and a drift (flat, vectorized loops over the components), a speed bound that
+    replaces every per-particle check, and the force loops.
     The full-step velocity is v(t - dt/2) + dt/2 a(t) (Simulation.velocities()).
     ``f``/``tq`` hold the current forces on entry and on return; ``f2``/``tq2`` are scratch.
     Returns (steps done, status, pair_i, pair_j, pair_xi): the neighbour list is rebuilt in
-    here, after the drift, whenever a particle has moved more than half the skin since the
-    last build.
+    here, after the drift, whenever a particle may have moved more than half the skin since
+    the last build.
     """
     dt = prm[P_DT]
     hdt = 0.5 * dt
@@ -645,74 +701,104 @@ def run_steps(
     tn = tq2
     status = OK
     done = 0
-    for _ in range(n_steps):
-        # running maxima instead of per-particle branches keep this loop branch-light; a NaN
-        # propagates through them and fails the checks below
-        max_speed2 = 0.0
-        max_pred2 = 0.0
-        sum_speed2 = 0.0  # NaN-sticky, where a running max is not
-        max_step2 = 0.0
-        max_moved2 = 0.0
-        # kick (a whole step: the half kicks of two steps at once) and drift
+    # The kick, drift and checks run as flat loops over the 2 n_flow velocity / position
+    # components: no branches and few arrays per loop, so LLVM vectorizes them (SIMD), and
+    # every number is computed exactly as a per-particle loop would compute it.
+    nf2 = 2 * n_flow
+    vf = v.reshape(-1)
+    xf = x.reshape(-1)
+    vbits = vf.view(np.int64)
+    inv_m2 = np.empty(nf2)  # inv_m per component
+    g2 = np.empty(nf2)  # gravity per component
+    for i in range(n_flow):
+        inv_m2[2 * i] = inv_m[i]
+        inv_m2[2 * i + 1] = inv_m[i]
+        g2[2 * i] = gx
+        g2[2 * i + 1] = gy
+    lo2 = np.empty(nf2)  # the periodic range per component: [0, L) for x, all of y
+    hi2 = np.empty(nf2)
+    for i in range(n_flow):
+        lo2[2 * i] = 0.0
+        hi2[2 * i] = length
+        lo2[2 * i + 1] = -math.inf
+        hi2[2 * i + 1] = math.inf
+    bits = np.empty(1, np.int64)  # a scalar bit cast, through memory
+    # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
+    # only widens screens; exact speeds are computed when a limit comes near)
+    speed_old = _speed_bound(vbits, nf2, bits)
+    # how far any particle may have moved since the list was built: the true distance now,
+    # then grown by each step's bound on the longest step, so the loop needs no per-particle
+    # distance test (a rebuild never changes a force: pairs beyond reach add nothing, and the
+    # list is sorted)
+    moved = 0.0
+    if CONTACT:
+        moved2 = 0.0
         for i in range(n_flow):
-            im = inv_m[i]
-            ax = fc[i, 0] * im
-            ay = fc[i, 1] * im
-            if GRAVITY:
-                ax += gx
-                ay += gy
-            vx = v[i, 0] + dt * ax
-            vy = v[i, 1] + dt * ay
-            v[i, 0] = vx
-            v[i, 1] = vy
-            sx = dt * vx
-            sy = dt * vy
-            xn = x[i, 0] + sx
-            yn = x[i, 1] + sy
+            ddx = x[i, 0] - x_build[i, 0]
+            ddy = x[i, 1] - x_build[i, 1]
+            d2 = ddx * ddx + ddy * ddy
+            moved2 = moved2 if moved2 > d2 else d2
+        moved = math.sqrt(moved2)
+    speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
+    for _ in range(n_steps):
+        # kick (a whole step: the half kicks of two steps at once), then drift
+        ff = fc.reshape(-1)
+        if GRAVITY:
+            for k in range(nf2):
+                vf[k] = vf[k] + dt * (ff[k] * inv_m2[k] + g2[k])
+        else:
+            for k in range(nf2):
+                vf[k] = vf[k] + dt * (ff[k] * inv_m2[k])
+        outside = False  # any x outside [0, L): only then look for particles to wrap
+        for k in range(nf2):
+            xn = xf[k] + dt * vf[k]
+            xf[k] = xn
             if PERIODIC:
+                outside |= (xn >= hi2[k]) | (xn < lo2[k])
+        if PERIODIC and outside:
+            for i in range(n_flow):
+                xn = x[i, 0]
                 if xn >= length:
-                    xn -= length
+                    x[i, 0] = xn - length
                     x_build[i, 0] -= length
                     image[i] += 1
                 elif xn < 0.0:
-                    xn += length
+                    x[i, 0] = xn + length
                     x_build[i, 0] += length
                     image[i] -= 1
-            x[i, 0] = xn
-            x[i, 1] = yn
-            fn_[i, 0] = 0.0
-            fn_[i, 1] = 0.0
-            if ROTATION and FRICTION:
+        fn_[:n_flow, :] = 0.0
+        if ROTATION and FRICTION:
+            for i in range(n_flow):
                 w[i] += dt * tc[i] * inv_I[i]
-                tn[i] = 0.0
-            v2 = vx * vx + vy * vy
-            max_speed2 = max_speed2 if max_speed2 > v2 else v2
-            sum_speed2 += v2
-            if ONSET:
-                px = vx + hdt * ax
-                py = vy + hdt * ay
-                p2 = px * px + py * py
-                max_pred2 = max_pred2 if max_pred2 > p2 else p2
-            if CONTACT:
-                s2 = sx * sx + sy * sy
-                max_step2 = max_step2 if max_step2 > s2 else s2
-                ddx = xn - x_build[i, 0]
-                ddy = yn - x_build[i, 1]
-                d2 = ddx * ddx + ddy * ddy
-                max_moved2 = max_moved2 if max_moved2 > d2 else d2
-        if not (max_speed2 < vmax2 and sum_speed2 == sum_speed2):  # too fast, or NaN
-            status = NOT_FINITE
-            acc[A_BAD_PARTICLE] = _worst_speed(n_flow, v)
-            break
-        if CONTACT and max_step2 > half_skin2:
-            status = TOO_FAST
-            acc[A_BAD_PARTICLE] = _worst_speed(n_flow, v)
-            break
-        need = max_moved2 > half_skin2
+            tn[:n_flow] = 0.0
+        speed_new = _speed_bound(vbits, nf2, bits)  # inf for a NaN or infinite component
+        if speed_new >= speed_check:
+            # near a limit (or not finite): the exact fastest speed decides
+            max_speed2 = 0.0
+            sum_speed2 = 0.0  # NaN-sticky, where a running max is not
+            for i in range(n_flow):
+                v2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+                max_speed2 = max_speed2 if max_speed2 > v2 else v2
+                sum_speed2 += v2
+            if not (max_speed2 < vmax2 and sum_speed2 == sum_speed2):  # too fast, or NaN
+                status = NOT_FINITE
+                acc[A_BAD_PARTICLE] = _worst_speed(n_flow, v)
+                break
+            if CONTACT and dt * dt * max_speed2 > half_skin2:  # the longest step, squared
+                status = TOO_FAST
+                acc[A_BAD_PARTICLE] = _worst_speed(n_flow, v)
+                break
+        moved += dt * speed_new
+        need = moved * moved > half_skin2
         if ONSET:
             # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
-            # (capped at half the skin, the margin of the list and of the base / wall screens)
-            prm[P_BAND] = min(dt * math.sqrt(max_pred2), 0.5 * prm[P_SKIN])
+            # (capped at half the skin, the margin of the list and of the base / wall screens).
+            # The predicted velocity v + dt/2 a = 1.5 v_new - 0.5 v_old is bounded by the
+            # fastest speeds after and before the kick, so no per-particle prediction is needed
+            # here; a looser bound only screens a few more pairs, it never changes a force.
+            bound = 1.5 * speed_new + 0.5 * speed_old
+            prm[P_BAND] = min(dt * bound, 0.5 * prm[P_SKIN])
+        speed_old = speed_new
         if CONTACT and need:
             pair_i, pair_j, pair_xi, ok = rebuild(
                 n_flow, x, rad, x_build, pair_i, pair_j, pair_xi, prm
@@ -721,6 +807,7 @@ def run_steps(
                 status = FAR_AWAY
                 break
             acc[A_REBUILDS] += 1.0
+            moved = 0.0
         elastic = 0.0
         contacts = 0
         dissipated = 0.0
