@@ -710,14 +710,13 @@ def run_steps(
     vbits = vf.view(np.int64)
     inv_m2 = np.empty(nf2)  # inv_m per component
     g2 = np.empty(nf2)  # gravity per component
+    lo2 = np.empty(nf2)  # the periodic range per component: [0, L) for x, all of y
+    hi2 = np.empty(nf2)
     for i in range(n_flow):
         inv_m2[2 * i] = inv_m[i]
         inv_m2[2 * i + 1] = inv_m[i]
         g2[2 * i] = gx
         g2[2 * i + 1] = gy
-    lo2 = np.empty(nf2)  # the periodic range per component: [0, L) for x, all of y
-    hi2 = np.empty(nf2)
-    for i in range(n_flow):
         lo2[2 * i] = 0.0
         hi2[2 * i] = length
         lo2[2 * i + 1] = -math.inf
