@@ -9,7 +9,8 @@ same steps, so every N is measured in the same phase of the flow.
     .venv/bin/python benchmarks/dem_scaling.py --sizes 1000 --steps 20000
     .venv/bin/python benchmarks/dem_scaling.py --compile        # first vs second run JIT
 
-Prints a table: N, steps/s, particle-steps/s, ns per particle-step, relative to the smallest.
+Prints a table: N, steps/s, particle-steps/s, ns per particle-step (best and median of the
+rounds, which alternate between the sizes), relative to the smallest.
 """
 
 from __future__ import annotations
@@ -31,22 +32,38 @@ def mn01(n: int):
     )
 
 
-def time_size(n: int, warm_steps: int, steps: int, seed: int = 1) -> dict:
+def time_sizes(sizes: list[int], warm_steps: int, steps: int, rounds: int, seed: int = 1):
+    """Time every size over the same steps, in rounds that alternate between the sizes, so a
+    machine that slows down for a minute slows every size alike; the best and the median round
+    of each size are reported."""
     from granflow_dem.simulation import Simulation
 
-    sim = Simulation(mn01(n), seed=seed)
-    sim.advance(warm_steps)
-    t0 = time.perf_counter()
-    sim.advance(steps)
-    wall = time.perf_counter() - t0
-    return {
-        "N": n,
-        "steps_per_s": steps / wall,
-        "particle_steps_per_s": steps * n / wall,
-        "ns_per_particle_step": wall / (steps * n) * 1e9,
-        "contacts": sim.contact_count,
-        "pairs_per_particle": sim.state.pair_i.size / n,
-    }
+    sims = {}
+    for n in sizes:
+        sims[n] = Simulation(mn01(n), seed=seed)
+        sims[n].advance(warm_steps)
+    per_round = max(1, steps // rounds)
+    walls: dict[int, list[float]] = {n: [] for n in sizes}
+    for _ in range(rounds):
+        for n, sim in sims.items():
+            t0 = time.perf_counter()
+            sim.advance(per_round)
+            walls[n].append(time.perf_counter() - t0)
+    rows = []
+    for n, sim in sims.items():
+        best, median = min(walls[n]), float(sorted(walls[n])[len(walls[n]) // 2])
+        rows.append(
+            {
+                "N": n,
+                "steps_per_s": per_round / best,
+                "particle_steps_per_s": per_round * n / best,
+                "ns_per_particle_step": best / (per_round * n) * 1e9,
+                "ns_median": median / (per_round * n) * 1e9,
+                "contacts": sim.contact_count,
+                "pairs_per_particle": sim.state.pair_i.size / n,
+            }
+        )
+    return rows
 
 
 def compile_times() -> None:
@@ -79,25 +96,29 @@ def main() -> None:
         "stretch of simulated time",
     )
     ap.add_argument("--warm", type=int, default=2000, help="warm-up steps")
+    ap.add_argument(
+        "--rounds", type=int, default=5, help="the timed steps are split into this many rounds"
+    )
     ap.add_argument("--compile", action="store_true", help="measure JIT compile times only")
     args = ap.parse_args()
     if args.compile:
         compile_times()
         return
-    rows = []
-    for n in args.sizes:
-        rows.append(time_size(n, args.warm, args.steps))
+    rows = time_sizes(args.sizes, args.warm, args.steps, args.rounds)
     base = rows[0]["ns_per_particle_step"]
+    base_median = rows[0]["ns_median"]
     print(
         f"{'N':>8} {'steps/s':>10} {'particle-steps/s':>17} {'ns/p-step':>10} "
-        f"{'x smallest':>10} {'pairs/N':>8}"
+        f"{'x smallest':>10} {'median ns':>10} {'x smallest':>10} {'pairs/N':>8}"
     )
     for r in rows:
         print(
             f"{r['N']:8d} {r['steps_per_s']:10.4g} {r['particle_steps_per_s']:17.4g} "
             f"{r['ns_per_particle_step']:10.3g} {r['ns_per_particle_step'] / base:10.2f} "
+            f"{r['ns_median']:10.3g} {r['ns_median'] / base_median:10.2f} "
             f"{r['pairs_per_particle']:8.2f}"
         )
+    print("(best and median round of each size; the rounds alternate between the sizes)")
 
 
 if __name__ == "__main__":

@@ -41,6 +41,14 @@ class RunSettings(PluginConfig):
         description="seed of the initial placement and disordered base; unset: "
         "drawn from entropy and recorded in the output",
     )
+    checkpoint_interval: float = Field(
+        0.0,
+        ge=0,
+        description="simulated time between checkpoints while running, tau: each one puts a "
+        "complete, resumable copy of the run so far at the output path (status "
+        "'checkpoint'), so a killed run continues with --resume; 0: a checkpoint only at the "
+        "end and on Ctrl-C / SIGTERM",
+    )
 
 
 class OnTheFlyProfile(PluginConfig):

@@ -20,7 +20,8 @@ P_WY = 15  # flat wall height
 P_LY = 16  # lid height
 P_VMAX = 17  # a speed above this stops the run (not finite / runaway)
 P_BAND = 18  # set by the loop each step: dt * max predicted speed (bounds the onset band)
-N_PARAMS = 19
+P_BLOCK = 19  # velocity components per block of the kick-drift loops (even)
+N_PARAMS = 20
 
 A_DISSIPATED = 0  # cumulative dissipated energy
 A_ELASTIC = 1  # elastic energy of the last force evaluation

@@ -38,6 +38,7 @@ from granflow_dem._layout import (
     NOT_FINITE,
     OK,
     P_BAND,
+    P_BLOCK,
     P_BN,
     P_BR,
     P_BS,
@@ -651,6 +652,41 @@ def _speed_bound(vbits, nf2, bits):
 
 
 @njit(**NUMBA_FLAGS)
+def _kick_drift(vb, xb, fb, mb, g2, lo2, hi2, bb, zb, dt):
+    """One block of velocity / position components (``bb`` is ``vb``'s bits): the kick, the
+    drift, the integer max of |v_k|'s bits (see ``_speed_bound``) and zeroing the next forces
+    ``zb``. Flat loops without branches, which LLVM vectorizes. Returns (any x outside
+    [0, L), the max of the magnitude bits)."""
+    m = vb.size
+    if GRAVITY:
+        for k in range(m):
+            vb[k] = vb[k] + dt * (fb[k] * mb[k] + g2[k])
+    else:
+        for k in range(m):
+            vb[k] = vb[k] + dt * (fb[k] * mb[k])
+    outside = False
+    for k in range(m):
+        xn = xb[k] + dt * vb[k]
+        xb[k] = xn
+        if PERIODIC:
+            outside |= (xn >= hi2[k]) | (xn < lo2[k])
+    top = np.int64(0)
+    for k in range(m):
+        bk = bb[k] & _ABS_BITS
+        top = bk if bk > top else top
+    zb[:] = 0.0
+    return outside, top
+
+
+@njit(**NUMBA_FLAGS)
+def _spin_kick(wb, tb, ib, zb, dt):
+    """The spin kick of one block of particles, and zeroing their next torques ``zb``."""
+    for i in range(wb.size):
+        wb[i] += dt * tb[i] * ib[i]
+    zb[:] = 0.0
+
+
+@njit(**NUMBA_FLAGS)
 def run_steps(
     n_steps,
     n_flow,
@@ -708,19 +744,30 @@ def run_steps(
     vf = v.reshape(-1)
     xf = x.reshape(-1)
     vbits = vf.view(np.int64)
-    inv_m2 = np.empty(nf2)  # inv_m per component
-    g2 = np.empty(nf2)  # gravity per component
-    lo2 = np.empty(nf2)  # the periodic range per component: [0, L) for x, all of y
-    hi2 = np.empty(nf2)
+    blk = int(prm[P_BLOCK])  # Simulation.kick_block: one block for small scenes
+    # inv_m per component; with one mass (monodisperse) one block's worth serves every block,
+    # which saves streaming a 2 N array through the kick each step
+    uniform_mass = True
     for i in range(n_flow):
-        inv_m2[2 * i] = inv_m[i]
-        inv_m2[2 * i + 1] = inv_m[i]
-        g2[2 * i] = gx
-        g2[2 * i + 1] = gy
-        lo2[2 * i] = 0.0
-        hi2[2 * i] = length
-        lo2[2 * i + 1] = -math.inf
-        hi2[2 * i + 1] = math.inf
+        uniform_mass = uniform_mass and inv_m[i] == inv_m[0]
+    if uniform_mass:
+        inv_m2 = np.full(blk, inv_m[0] if n_flow else 0.0)
+    else:
+        inv_m2 = np.empty(nf2)
+        for i in range(n_flow):
+            inv_m2[2 * i] = inv_m[i]
+            inv_m2[2 * i + 1] = inv_m[i]
+    # per-component constants repeat with period 2: one block's worth serves every block
+    g2 = np.empty(blk)  # gravity per component
+    lo2 = np.empty(blk)  # the periodic range per component: [0, L) for x, all of y
+    hi2 = np.empty(blk)
+    for k in range(0, blk, 2):
+        g2[k] = gx
+        g2[k + 1] = gy
+        lo2[k] = 0.0
+        hi2[k] = length
+        lo2[k + 1] = -math.inf
+        hi2[k + 1] = math.inf
     bits = np.empty(1, np.int64)  # a scalar bit cast, through memory
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
@@ -740,20 +787,32 @@ def run_steps(
         moved = math.sqrt(moved2)
     speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
     for _ in range(n_steps):
-        # kick (a whole step: the half kicks of two steps at once), then drift
+        # kick (a whole step: the half kicks of two steps at once), drift, the speed bound and
+        # zeroing the next forces, block by block
         ff = fc.reshape(-1)
-        if GRAVITY:
-            for k in range(nf2):
-                vf[k] = vf[k] + dt * (ff[k] * inv_m2[k] + g2[k])
-        else:
-            for k in range(nf2):
-                vf[k] = vf[k] + dt * (ff[k] * inv_m2[k])
+        fnf = fn_.reshape(-1)
         outside = False  # any x outside [0, L): only then look for particles to wrap
-        for k in range(nf2):
-            xn = xf[k] + dt * vf[k]
-            xf[k] = xn
-            if PERIODIC:
-                outside |= (xn >= hi2[k]) | (xn < lo2[k])
+        top = np.int64(0)
+        for k0 in range(0, nf2, blk):
+            k1 = min(k0 + blk, nf2)
+            out_b, top_b = _kick_drift(
+                vf[k0:k1],
+                xf[k0:k1],
+                ff[k0:k1],
+                inv_m2 if uniform_mass else inv_m2[k0:k1],
+                g2,
+                lo2,
+                hi2,
+                vbits[k0:k1],
+                fnf[k0:k1],
+                dt,
+            )
+            outside |= out_b
+            top = top if top > top_b else top_b
+            if ROTATION and FRICTION:
+                i0 = k0 // 2
+                i1 = k1 // 2
+                _spin_kick(w[i0:i1], tc[i0:i1], inv_I[i0:i1], tn[i0:i1], dt)
         if PERIODIC and outside:
             for i in range(n_flow):
                 xn = x[i, 0]
@@ -765,12 +824,12 @@ def run_steps(
                     x[i, 0] = xn + length
                     x_build[i, 0] += length
                     image[i] -= 1
-        fn_[:n_flow, :] = 0.0
-        if ROTATION and FRICTION:
-            for i in range(n_flow):
-                w[i] += dt * tc[i] * inv_I[i]
-            tn[:n_flow] = 0.0
-        speed_new = _speed_bound(vbits, nf2, bits)  # inf for a NaN or infinite component
+        # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
+        if top >= _INF_BITS:
+            speed_new = math.inf
+        else:
+            bits[0] = top
+            speed_new = bits.view(np.float64)[0] * _SQRT2_UP
         if speed_new >= speed_check:
             # near a limit (or not finite): the exact fastest speed decides
             max_speed2 = 0.0

@@ -4,6 +4,9 @@ Output file (docs/architecture.md): frames every ``run.frame_interval`` (none wh
 observables every ``run.observable_interval``, optional on-the-fly layer profiles, provenance,
 and ``/checkpoint``: the complete engine state at the last step, written at the end of every
 run and when the run is interrupted (Ctrl-C / SIGTERM), so ``--resume`` continues it exactly.
+With ``run.checkpoint_interval`` the run also puts a complete copy of itself, checkpoint
+included, at the output path every that much simulated time (``status = "checkpoint"``): a
+run killed outright (``kill -9``, a lost node) resumes from the last one.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import shutil
 import signal
 import time
@@ -76,6 +80,12 @@ class DEMEngine(Engine):
         if run is not None:
             steps = math.ceil(run.t_end / d["dt"] - 1e-9)
             lines.append(f"run to t = {run.t_end:g}: {steps} steps")
+            if run.checkpoint_interval > 0:
+                every = steps_every(run.checkpoint_interval, d["dt"])
+                lines.append(
+                    f"a resumable checkpoint at the output path every "
+                    f"{run.checkpoint_interval:g} tau ({every} steps)"
+                )
         return lines
 
     def run(
@@ -104,10 +114,33 @@ class DEMEngine(Engine):
 
 
 # ---------------------------------------------------------------------------- checkpoints
+def _put(group, name: str, arr: np.ndarray) -> None:
+    """Write ``arr`` as ``group[name]``, in place when it exists: periodic checkpoints reuse
+    their datasets (resizable along the first axis, as the neighbour list's length changes)
+    instead of deleting and recreating them, which HDF5 would not give the space back for."""
+    arr = np.asarray(arr)
+    ds = group.get(name)
+    if (
+        ds is not None
+        and ds.dtype == arr.dtype
+        and ds.ndim == arr.ndim
+        and ds.shape[1:] == arr.shape[1:]
+        and (ds.maxshape[0] is None or ds.shape == arr.shape)
+    ):
+        if ds.shape != arr.shape:
+            ds.resize(arr.shape)
+        ds[...] = arr
+        return
+    if ds is not None:
+        del group[name]
+    if arr.ndim == 0:
+        group.create_dataset(name, data=arr)
+    else:
+        group.create_dataset(name, data=arr, maxshape=(None, *arr.shape[1:]), chunks=True)
+
+
 def _write_checkpoint(f, sim, accumulator, settings_json: str) -> None:
-    if "checkpoint" in f:
-        del f["checkpoint"]
-    g = f.create_group("checkpoint")
+    g = f.require_group("checkpoint")
     g.attrs["version"] = CHECKPOINT_VERSION
     g.attrs["step"] = sim.state.step
     g.attrs["time"] = sim.time
@@ -115,16 +148,17 @@ def _write_checkpoint(f, sim, accumulator, settings_json: str) -> None:
     g.attrs["engine_config"] = json.dumps(sim.config.model_dump(mode="json"), sort_keys=True)
     g.attrs["run_settings"] = settings_json
     g.attrs["rng_state"] = json.dumps(sim.state.rng_state, default=int)
-    arrays = g.create_group("state")
-    for name, arr in sim.state.arrays().items():
-        arrays.create_dataset(name, data=arr)
+    arrays = g.require_group("state")
+    state = sim.state.arrays()
+    for name in set(arrays) - set(state):
+        del arrays[name]
+    for name, arr in state.items():
+        _put(arrays, name, arr)
     if accumulator is not None:
-        pg = g.create_group("profile")
+        pg = g.require_group("profile")
         for key, value in accumulator.state().items():
             if isinstance(value, np.ndarray):
-                pg.create_dataset(key, data=value)
-            elif isinstance(value, str):
-                pg.attrs[key] = value
+                _put(pg, key, value)
             else:
                 pg.attrs[key] = value
 
@@ -159,6 +193,22 @@ def _read_checkpoint(path: Path):
             profile_state = {k: np.asarray(v[()]) for k, v in pg.items()}
             profile_state.update({k: v for k, v in pg.attrs.items()})
     return state, meta, profile_state
+
+
+def _publish_checkpoint(f, tmp: Path, output: Path, sim, accumulator, settings_json) -> None:
+    """Put a complete, resumable copy of the run so far at ``output`` (atomically: a copy
+    beside it, then a rename), while the run goes on writing ``tmp``."""
+    _write_checkpoint(f, sim, accumulator, settings_json)
+    f.attrs["status"] = "checkpoint"
+    f.flush()  # everything written so far is on disk: a copy of the file is a valid file
+    part = output.with_name(f".{output.name}.checkpoint.tmp")
+    try:
+        shutil.copyfile(tmp, part)
+        os.replace(part, output)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            part.unlink()
+        raise
 
 
 # ---------------------------------------------------------------------------- the run
@@ -241,6 +291,9 @@ def simulate(
         run.frame_interval if run.frame_interval > 0 else run.t_end / 1000
     )
     obs_every = steps_every(obs_interval, dt)
+    checkpoint_every = (
+        steps_every(run.checkpoint_interval, dt) if run.checkpoint_interval > 0 else 0
+    )
 
     accumulator = None
     sample_every = 0
@@ -320,7 +373,7 @@ def simulate(
                 while sim.state.step < end_step:
                     step = sim.state.step
                     targets = [end_step, step + chunk]
-                    for every in (frame_every, obs_every, sample_every):
+                    for every in (frame_every, obs_every, sample_every, checkpoint_every):
                         if every:
                             targets.append((step // every + 1) * every)
                     target = min(targets)
@@ -337,6 +390,9 @@ def simulate(
                         writer.append_frame(sim.frame())
                     if sample_every and step % sample_every == 0:
                         accumulator.add(sim.frame())
+                    if checkpoint_every and step % checkpoint_every == 0 and step < end_step:
+                        writer.flush()
+                        _publish_checkpoint(f, tmp, output, sim, accumulator, settings_json)
                     wall = time.perf_counter() - t_wall0
                     steps_per_s = (step - start_step) / max(wall, 1e-9)
                     report(

@@ -29,6 +29,22 @@ from granflow_dem.scene import (
 )
 
 _EMPTY_F = np.empty(0)
+
+# The kick-drift loops run over blocks of velocity components once the arrays outgrow the
+# caches (above ONE_BLOCK components, 128 kB per array): a block stays in L1 between its
+# loops, so each array streams from memory once per step, not three times (+20 % at
+# N = 1e5). Smaller scenes run as one block: more blocks there only add loop overhead
+# (measured, docs/performance.md). Blocking never changes a number.
+ONE_BLOCK = 16384
+BLOCK = 2048  # components per block (even: x and y alternate)
+
+
+def kick_block(n_flow: int) -> int:
+    """Velocity components per block of the kick-drift loops for ``n_flow`` particles."""
+    components = 2 * n_flow
+    return max(components, 2) if components <= ONE_BLOCK else BLOCK
+
+
 _EMPTY_I = np.empty(0, np.int64)
 
 
@@ -218,6 +234,7 @@ class Simulation:
         prm[L.P_WY] = cfg.wall.y
         prm[L.P_LY] = cfg.lid.y
         prm[L.P_VMAX] = cfg.numerics.max_speed
+        prm[L.P_BLOCK] = kick_block(self.n_flow)
         return prm
 
     def _base_slots(self) -> int:

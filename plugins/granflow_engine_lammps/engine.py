@@ -118,6 +118,13 @@ class LammpsEngine(Engine):
                 source="simulate",
                 key="--resume",
             )
+        if run is not None and run.checkpoint_interval > 0:
+            raise ConfigError(
+                "the lammps engine writes no checkpoints while running (it cannot resume a "
+                "run); set run.checkpoint_interval = 0, or use kind = 'dem'",
+                source="simulate",
+                key="run.checkpoint_interval",
+            )
         return simulate(
             config, output, run=run, profile=profile, progress=progress, provenance=provenance
         )

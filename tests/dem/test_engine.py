@@ -106,6 +106,27 @@ def test_effect_order_and_assembly_do_not_change_the_trajectory():
         np.testing.assert_array_equal(other.state.w, runs[0].state.w)
 
 
+@pytest.mark.parametrize("block", [2, 6, 32])
+@pytest.mark.parametrize("polydispersity", [0.0, 0.2])
+def test_kick_drift_blocks_do_not_change_the_trajectory(block, polydispersity):
+    """Large scenes run the kick-drift loops block by block (simulation.kick_block); any block
+    size, a remainder block included, gives the one-block trajectory bit for bit, with one
+    mass (a block-sized 1/m) or many (1/m per component)."""
+    from granflow_dem import _layout as L
+    from granflow_dem.simulation import Simulation, kick_block
+
+    assert kick_block(80) == 160 and kick_block(10**5) % 2 == 0 and kick_block(0) == 2
+    cfg = small(particles={"count": 80, "polydispersity": polydispersity})
+    one, blocked = Simulation(cfg, seed=3), Simulation(cfg, seed=3)
+    assert (np.ptp(one.mass[: one.n_flow]) > 0) == (polydispersity > 0)
+    blocked.prm[L.P_BLOCK] = block
+    for sim in (one, blocked):
+        sim.advance(3000)
+    assert one.state.acc[L.A_DISSIPATED] > 0  # the particles have collided
+    for name in ("x", "v", "w", "image", "pair_xi", "base_xi"):
+        np.testing.assert_array_equal(getattr(blocked.state, name), getattr(one.state, name))
+
+
 def test_resume_is_bit_for_bit_identical_to_an_uninterrupted_run(tmp_path):
     cfg = small()
     whole = tmp_path / "whole.h5"
@@ -164,6 +185,73 @@ def test_interrupt_leaves_a_valid_file_that_resumes_exactly(tmp_path):
         np.testing.assert_array_equal(
             a["particles/all/position/value"][()], b["particles/all/position/value"][()]
         )
+
+
+@pytest.mark.filterwarnings("ignore::granflow.profiling.ProfileWarning")  # a 0.3 tau run
+def test_periodic_checkpoint_survives_a_crash_and_resumes_exactly(tmp_path):
+    """run.checkpoint_interval puts a resumable copy at the output path while running: a run
+    that dies without a chance to write anything (here an exception out of the progress
+    callback; a kill -9 alike) leaves the last one, and resuming it ends bit for bit where
+    an uninterrupted run ends, frames, observables and on-the-fly profiles included."""
+    from granflow.profiling import ProfileSettings
+
+    cfg = small()
+    profile = OnTheFlyProfile(sample_interval=0.02, settings=ProfileSettings(layer_width=1.0))
+    settings = {"t_end": 0.3, "frame_interval": 0.05, "seed": 7}
+    whole = tmp_path / "whole.h5"
+    simulate(cfg, whole, run=RunSettings(**settings), profile=profile)
+
+    def crash_after_a_while(event):
+        if event.completed >= 0.17:
+            raise RuntimeError("node lost")
+
+    cut = tmp_path / "cut.h5"
+    with pytest.raises(RuntimeError, match="node lost"):
+        simulate(
+            cfg,
+            cut,
+            run=RunSettings(**settings, checkpoint_interval=0.04),
+            profile=profile,
+            progress=crash_after_a_while,
+        )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.h5", "whole.h5"]  # no debris
+    with h5py.File(cut, "r") as f:
+        assert f.attrs["status"] == "checkpoint"
+        t_checkpoint = f["checkpoint"].attrs["time"]
+        assert 0.159 < t_checkpoint < 0.17  # the last multiple of 0.04 before the crash
+        assert f["particles/all/position/time"][-1] <= t_checkpoint + 1e-12
+    simulate(
+        cfg, cut, run=RunSettings(**settings, checkpoint_interval=0.04), profile=profile, resume=cut
+    )
+    with h5py.File(whole, "r") as a, h5py.File(cut, "r") as b:
+        assert b.attrs["status"] == "complete"
+        for key in (
+            "particles/all/position/value",
+            "particles/all/omega/value",
+            "observables/dissipated_energy/value",
+            "observables/contact_count/step",
+        ):
+            np.testing.assert_array_equal(a[key][()], b[key][()])
+        # the neighbour list (when it was last built, so x_build, the pairs, the rebuild count)
+        # depends on where the run was cut into calls; it never changes a force
+        for key in set(a["checkpoint/state"]) - {"x_build", "pair_i", "pair_j", "pair_xi", "acc"}:
+            np.testing.assert_array_equal(
+                a[f"checkpoint/state/{key}"][()], b[f"checkpoint/state/{key}"][()]
+            )
+        for key in a["profiles"]:
+            if isinstance(a[f"profiles/{key}"], h5py.Dataset):
+                np.testing.assert_array_equal(a[f"profiles/{key}"][()], b[f"profiles/{key}"][()])
+
+
+def test_periodic_checkpoints_rewrite_in_place(tmp_path):
+    """Many checkpoints do not grow the file: the state datasets are rewritten in place."""
+    sizes = {}
+    for interval in (0.0, 0.005):
+        out = tmp_path / f"run{interval}.h5"
+        run = RunSettings(t_end=0.3, frame_interval=0, seed=2, checkpoint_interval=interval)
+        simulate(small(), out, run=run)
+        sizes[interval] = out.stat().st_size
+    assert sizes[0.005] < 1.5 * sizes[0.0], sizes  # 60 checkpoints
 
 
 @pytest.mark.filterwarnings("ignore::granflow.profiling.ProfileWarning")  # a 0.4 tau run

@@ -189,6 +189,17 @@ def test_resume_is_refused(tmp_path):
         LammpsEngine().run(config(**small()), tmp_path / "run.h5", resume=True)
 
 
+def test_periodic_checkpoints_are_refused_by_name(tmp_path):
+    from granflow.run import RunSettings
+
+    with pytest.raises(ConfigError, match="checkpoint") as err:
+        LammpsEngine().run(
+            config(**small()), tmp_path / "run.h5", run=RunSettings(checkpoint_interval=1.0)
+        )
+    assert err.value.key == "run.checkpoint_interval"
+    assert not (tmp_path / "run.h5").exists()
+
+
 def test_plan_names_style_dt_and_ranks():
     from granflow_dem.engine import RunSettings
 
