@@ -5,7 +5,7 @@ The scene keeps MN01's density: L = 1.002 N with L touching base disks, N flowin
 Each size is warmed up (the initial placement falls onto the base) and then timed over the
 same steps, so every N is measured in the same phase of the flow.
 
-    .venv/bin/python benchmarks/dem_scaling.py                 # N = 1e3, 1e4, 1e5
+    .venv/bin/python benchmarks/dem_scaling.py                 # N = 1e3, 1e4, 1e5, two phases
     .venv/bin/python benchmarks/dem_scaling.py --sizes 1000 --steps 20000
     .venv/bin/python benchmarks/dem_scaling.py --compile        # first vs second run JIT
 
@@ -32,18 +32,18 @@ def mn01(n: int):
     )
 
 
-def time_sizes(sizes: list[int], warm_steps: int, steps: int, rounds: int, seed: int = 1):
+def build(sizes: list[int], seed: int = 1) -> dict:
+    from granflow_dem.simulation import Simulation
+
+    return {n: Simulation(mn01(n), seed=seed) for n in sizes}
+
+
+def time_sizes(sims: dict, steps: int, rounds: int) -> list[dict]:
     """Time every size over the same steps, in rounds that alternate between the sizes, so a
     machine that slows down for a minute slows every size alike; the best and the median round
     of each size are reported."""
-    from granflow_dem.simulation import Simulation
-
-    sims = {}
-    for n in sizes:
-        sims[n] = Simulation(mn01(n), seed=seed)
-        sims[n].advance(warm_steps)
     per_round = max(1, steps // rounds)
-    walls: dict[int, list[float]] = {n: [] for n in sizes}
+    walls: dict[int, list[float]] = {n: [] for n in sims}
     for _ in range(rounds):
         for n, sim in sims.items():
             t0 = time.perf_counter()
@@ -95,7 +95,14 @@ def main() -> None:
         help="timed steps, the same for every N so every size is timed over the same "
         "stretch of simulated time",
     )
-    ap.add_argument("--warm", type=int, default=2000, help="warm-up steps")
+    ap.add_argument(
+        "--warm",
+        type=int,
+        nargs="+",
+        default=[2000, 20000],
+        help="time after this many steps from the start (each a table): at 2000 the placed "
+        "disks are still falling (few pairs), at 20000 they have landed and flow",
+    )
     ap.add_argument(
         "--rounds", type=int, default=5, help="the timed steps are split into this many rounds"
     )
@@ -104,9 +111,21 @@ def main() -> None:
     if args.compile:
         compile_times()
         return
-    rows = time_sizes(args.sizes, args.warm, args.steps, args.rounds)
+    sims = build(args.sizes)
+    done = 0
+    for warm in sorted(args.warm):
+        for sim in sims.values():
+            sim.advance(warm - done)
+        done = warm
+        rows = time_sizes(sims, args.steps, args.rounds)
+        done += max(1, args.steps // args.rounds) * args.rounds
+        print_table(rows, f"after {warm} steps (t = {warm * sims[args.sizes[0]].dt:.3g} tau)")
+
+
+def print_table(rows: list[dict], title: str) -> None:
     base = rows[0]["ns_per_particle_step"]
     base_median = rows[0]["ns_median"]
+    print(title)
     print(
         f"{'N':>8} {'steps/s':>10} {'particle-steps/s':>17} {'ns/p-step':>10} "
         f"{'x smallest':>10} {'median ns':>10} {'x smallest':>10} {'pairs/N':>8}"
@@ -118,7 +137,7 @@ def main() -> None:
             f"{r['ns_median']:10.3g} {r['ns_median'] / base_median:10.2f} "
             f"{r['pairs_per_particle']:8.2f}"
         )
-    print("(best and median round of each size; the rounds alternate between the sizes)")
+    print("(best and median round of each size; the rounds alternate between the sizes)\n")
 
 
 if __name__ == "__main__":
