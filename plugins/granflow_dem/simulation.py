@@ -32,7 +32,7 @@ _EMPTY_F = np.empty(0)
 
 # The kick-drift loops run over blocks of velocity components once the arrays outgrow the
 # caches (above ONE_BLOCK components, 128 kB per array): a block stays in L1 between its
-# loops, so each array streams from memory once per step, not three times (+20 % at
+# loops, so each array streams from memory once per step, not three times (+14-20 % at
 # N = 1e5). Smaller scenes run as one block: more blocks there only add loop overhead
 # (measured, docs/performance.md). Blocking never changes a number.
 ONE_BLOCK = 16384
