@@ -32,25 +32,32 @@ def mn01(n: int):
     )
 
 
-def build(sizes: list[int], seed: int = 1) -> dict:
+def build(sizes: list[int], seed: int = 1) -> dict[int, list]:
+    """Identical copies of each size's run (same seed: the same trajectory, step for step), so
+    a small N's short rounds are timed several times over the same work: N = 10^3 runs a
+    round in milliseconds, where one sample is mostly the machine's noise."""
     from granflow_dem.simulation import Simulation
 
-    return {n: Simulation(mn01(n), seed=seed) for n in sizes}
+    return {n: [Simulation(mn01(n), seed=seed) for _ in range(max(1, 20_000 // n))] for n in sizes}
 
 
-def time_sizes(sims: dict, steps: int, rounds: int) -> list[dict]:
+def time_sizes(sims: dict[int, list], steps: int, rounds: int) -> list[dict]:
     """Time every size over the same steps, in rounds that alternate between the sizes, so a
-    machine that slows down for a minute slows every size alike; the best and the median round
-    of each size are reported."""
+    machine that slows down for a minute slows every size alike. A round's time is the best
+    of the size's identical copies; the best and the median round are reported."""
     per_round = max(1, steps // rounds)
     walls: dict[int, list[float]] = {n: [] for n in sims}
     for _ in range(rounds):
-        for n, sim in sims.items():
-            t0 = time.perf_counter()
-            sim.advance(per_round)
-            walls[n].append(time.perf_counter() - t0)
+        for n, copies in sims.items():
+            best = float("inf")
+            for sim in copies:
+                t0 = time.perf_counter()
+                sim.advance(per_round)
+                best = min(best, time.perf_counter() - t0)
+            walls[n].append(best)
     rows = []
-    for n, sim in sims.items():
+    for n, copies in sims.items():
+        sim = copies[0]
         best, median = min(walls[n]), float(sorted(walls[n])[len(walls[n]) // 2])
         rows.append(
             {
@@ -114,12 +121,14 @@ def main() -> None:
     sims = build(args.sizes)
     done = 0
     for warm in sorted(args.warm):
-        for sim in sims.values():
-            sim.advance(warm - done)
+        for copies in sims.values():
+            for sim in copies:
+                sim.advance(warm - done)
         done = warm
         rows = time_sizes(sims, args.steps, args.rounds)
         done += max(1, args.steps // args.rounds) * args.rounds
-        print_table(rows, f"after {warm} steps (t = {warm * sims[args.sizes[0]].dt:.3g} tau)")
+        dt = sims[args.sizes[0]][0].dt
+        print_table(rows, f"after {warm} steps (t = {warm * dt:.3g} tau)")
 
 
 def print_table(rows: list[dict], title: str) -> None:

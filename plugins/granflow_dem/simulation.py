@@ -15,6 +15,7 @@ import numpy as np
 from granflow.data import Box, Frame, SceneMeta
 from granflow.errors import NumericalError
 from granflow_dem import _layout as L
+from granflow_dem import reorder
 from granflow_dem.compose import KernelFlags, kernels_for
 from granflow_dem.config import SceneConfig
 from granflow_dem.physics import ContactNumbers, contact_numbers, disk_mass
@@ -68,6 +69,7 @@ class State:
     base_xi: np.ndarray | None = None
     wall_xi: np.ndarray | None = None  # friction + flat wall
     lid_xi: np.ndarray | None = None  # friction + lid
+    order: np.ndarray | None = None  # large scenes: the input particle in each slot (reorder)
     rng_state: dict = field(default_factory=dict)
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -80,7 +82,9 @@ class State:
 
 def _status_message(status: int, particle: int, sim: Simulation) -> str:
     x = sim.state.x[particle] if 0 <= particle < sim.n_total else None
-    where = f"particle {particle}" + (f" at ({x[0]:.4g}, {x[1]:.4g})" if x is not None else "")
+    order = sim.state.order
+    number = int(order[particle]) if order is not None and x is not None else particle
+    where = f"particle {number}" + (f" at ({x[0]:.4g}, {x[1]:.4g})" if x is not None else "")
     t = sim.time
     if status == L.NOT_FINITE:
         return (
@@ -195,6 +199,8 @@ class Simulation:
             self._prime()
         else:
             self.state = state
+            if state.order is not None:  # a renumbered run: the static arrays follow its slots
+                self._permute_static(state.order)
 
     # ------------------------------------------------------------------ setup
     def _check_box(self, source: str) -> None:
@@ -275,6 +281,8 @@ class Simulation:
                 st.wall_xi = np.zeros(n)
             if fl.lid:
                 st.lid_xi = np.zeros(n)
+        if self.n_flow >= reorder.REORDER_MIN_FLOW and fl.contact:
+            st.order = np.arange(n, dtype=np.int64)
         return st
 
     def _args(self):
@@ -342,14 +350,22 @@ class Simulation:
         return a
 
     def velocities(self) -> np.ndarray:
-        """Full-step velocities v(t) = v(t - dt/2) + dt/2 a(t) (fixed particles: 0)."""
+        """Full-step velocities v(t) = v(t - dt/2) + dt/2 a(t) (fixed particles: 0), in input
+        particle order."""
+        return self._input_order(self._slot_velocities())
+
+    def spins(self) -> np.ndarray | None:
+        """Full-step spins (None without the rotation effect), in input particle order."""
+        w = self._slot_spins()
+        return None if w is None else self._input_order(w)
+
+    def _slot_velocities(self) -> np.ndarray:
         v = self.state.v.copy()
         nf = self.n_flow
         v[:nf] += 0.5 * self.dt * self._accelerations()
         return v
 
-    def spins(self) -> np.ndarray | None:
-        """Full-step spins (None without the rotation effect)."""
+    def _slot_spins(self) -> np.ndarray | None:
         s = self.state
         if s.w is None:
             return None
@@ -365,9 +381,61 @@ class Simulation:
         return self.state.step * self.dt
 
     def advance(self, n_steps: int) -> None:
-        """Advance ``n_steps`` steps inside the compiled loop; raise on a kernel error."""
-        if n_steps <= 0:
+        """Advance ``n_steps`` steps inside the compiled loop; raise on a kernel error.
+
+        A large scene is renumbered (``reorder``) whenever it stands at a multiple of
+        ``REORDER_EVERY`` steps, before stepping on."""
+        every = reorder.REORDER_EVERY
+        while n_steps > 0:
+            chunk = n_steps
+            if self.state.order is not None:
+                if self.state.step % every == 0:
+                    self._reorder()
+                chunk = min(n_steps, every - self.state.step % every)
+            self._advance_kernel(chunk)
+            n_steps -= chunk
+
+    def _reorder(self) -> None:
+        """Renumber the flowing particles in x-column, then y, order (see ``reorder``)."""
+        s = self.state
+        nf = self.n_flow
+        cell = 2.0 * float(self.radius[:nf].max()) + self.config.numerics.skin
+        perm = reorder.spatial_permutation(s.x, nf, cell)
+        if perm is None:
             return
+        full = np.concatenate([perm, np.arange(nf, self.n_total)])
+        for name in ("x", "v", "f", "image", "x_build", "w", "tq", "wall_xi", "lid_xi", "order"):
+            arr = getattr(s, name)
+            if arr is not None:
+                setattr(s, name, np.ascontiguousarray(arr[full]))
+        for name in ("base_j", "base_xi"):  # one row per flowing particle
+            arr = getattr(s, name)
+            if arr is not None:
+                setattr(s, name, np.ascontiguousarray(arr[perm]))
+        self._permute_static(full)
+        new_index = np.empty(self.n_total, np.int64)
+        new_index[full] = np.arange(self.n_total)
+        s.pair_i, s.pair_j, pair_xi = reorder.renumber_pairs(
+            s.pair_i, s.pair_j, s.pair_xi, new_index
+        )
+        if s.pair_xi is not None:
+            s.pair_xi = pair_xi
+
+    def _permute_static(self, full: np.ndarray) -> None:
+        """Per-particle constants into slot order: slot k holds input particle full[k]."""
+        for name in ("diameter", "radius", "mass", "inv_m", "inertia", "inv_I"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[full]))
+
+    def _input_order(self, arr: np.ndarray) -> np.ndarray:
+        """A per-slot array (n_total rows) in input particle order."""
+        order = self.state.order
+        if order is None:
+            return arr
+        out = np.empty_like(arr)
+        out[order] = arr
+        return out
+
+    def _advance_kernel(self, n_steps: int) -> None:
         s = self.state
         w, tq, pair_xi, base_j, base_xi, wall_xi, lid_xi = self._args()
         f2 = np.empty_like(s.f)
@@ -410,14 +478,15 @@ class Simulation:
         return int(self.state.acc[L.A_CONTACTS])
 
     def all_positions(self) -> np.ndarray:
-        """Flowing, fixed, then regular base disks."""
+        """Flowing, fixed, then regular base disks (input particle order)."""
+        x = self._input_order(self.state.x)
         if self.regular_base is None:
-            return self.state.x.copy()
-        return np.concatenate([self.state.x, self.regular_base.positions()])
+            return x.copy()
+        return np.concatenate([x, self.regular_base.positions()])
 
     def all_static(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """diameter, mass, fixed, id of every particle written to a frame."""
-        d, m = self.diameter, self.mass.copy()
+        """diameter, mass, fixed, id of every particle written to a frame (input order)."""
+        d, m = self._input_order(self.diameter), self._input_order(self.mass).copy()
         fixed = np.arange(self.n_total) >= self.n_flow
         ids = self.ids
         if self.regular_base is not None:
@@ -475,10 +544,10 @@ class Simulation:
         s = self.state
         n = self.n_flow
         m = self.mass[:n]
-        v = self.velocities()[:n]
+        v = self._slot_velocities()[:n]
         ke = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", v, v)))
         ke_rot = 0.0
-        spins = self.spins()
+        spins = self._slot_spins()
         if spins is not None:
             ke_rot = 0.5 * float(np.sum(self.inertia[:n] * spins[:n] ** 2))
         pe = 0.0
