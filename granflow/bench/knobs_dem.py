@@ -274,7 +274,7 @@ REFERENCE_SKIN = 0.25
 def final_positions(count: int, parts, skin: float, steps: int) -> np.ndarray:
     sim = _flow_sim(count, parts, skin=skin)
     sim.advance(steps)
-    return sim.state.x[: sim.n_flow].copy()
+    return sim.all_positions()[: sim.n_flow]  # input order, whatever the memory order
 
 
 def measure_skin(settings: Sequence[float], quick: bool) -> list[Measurement]:
