@@ -78,16 +78,34 @@ def test_renumbered_run_matches_an_unrenumbered_one(renumbering, monkeypatch):
         assert renumbered.observables()[key] == pytest.approx(value, rel=1e-7, abs=1e-9)
 
 
-def test_any_renumbering_with_live_contacts_keeps_every_particle_whole(monkeypatch):
-    """A random renumbering of every particle, in the middle of a dense, frictional flow with
-    springs, base springs and torques alive, changes nothing but round-off afterwards."""
+ALL = ["gravity", "normal_contact", "tangential_friction", "rotation"]
+SCENES = {
+    "regular base": {"effects": [*ALL, "bumpy_base", "periodic_x"]},
+    # fixed disks in the neighbour list: pairs (flowing, fixed) keep their fixed end
+    "disordered base": {
+        "effects": [*ALL, "bumpy_base", "periodic_x"],
+        "base": {"layout": "disordered"},
+    },
+    "frictionless": {"effects": ["gravity", "normal_contact", "bumpy_base", "periodic_x"]},
+    # bounded in x, a flat wall and a lid: per-particle wall and lid springs
+    "wall and lid": {"effects": [*ALL, "flat_wall", "lid"], "lid": {"y": 16.0}},
+}
+
+
+@pytest.mark.parametrize("scene", sorted(SCENES))
+def test_any_renumbering_with_live_contacts_keeps_every_particle_whole(scene, monkeypatch):
+    """A random renumbering of every particle, in the middle of a dense pile with its contacts
+    (springs, base or wall springs, torques) alive, changes nothing but round-off afterwards."""
     dense = {"particles": {"count": 160, "polydispersity": 0.2}, "gravity": {"sin_theta": 0.1}}
-    cfg = SceneConfig.model_validate({**SMALL, **dense})
+    cfg = SceneConfig.model_validate({**SMALL, **dense, **SCENES[scene]})
     plain, renumbered = Simulation(cfg, seed=8), Simulation(cfg, seed=8)
     for sim in (plain, renumbered):
         sim.advance(12000)  # landed: a pile with lasting contacts
     st = renumbered.state
-    assert np.count_nonzero(st.tq) > 10 and np.any(st.base_xi != 0) and np.any(st.pair_xi != 0)
+    assert renumbered.contact_count > 10
+    if cfg.has("tangential_friction"):
+        springs = [a for a in (st.pair_xi, st.base_xi, st.wall_xi) if a is not None]
+        assert np.count_nonzero(st.tq) > 10 and all(np.any(a != 0) for a in springs)
     n = renumbered.n_flow
     perm = np.random.default_rng(0).permutation(n)
     monkeypatch.setattr(R, "spatial_permutation", lambda x, n_flow, cell: perm)
@@ -100,7 +118,8 @@ def test_any_renumbering_with_live_contacts_keeps_every_particle_whole(monkeypat
     a, b = plain.frame(), renumbered.frame()
     np.testing.assert_allclose(b.position, a.position, rtol=0, atol=1e-9)
     np.testing.assert_allclose(b.velocity, a.velocity, rtol=0, atol=1e-7)
-    np.testing.assert_allclose(b.omega, a.omega, rtol=0, atol=1e-6)
+    if a.omega is not None:
+        np.testing.assert_allclose(b.omega, a.omega, rtol=0, atol=1e-6)
     assert plain.contact_count == renumbered.contact_count
     assert renumbered.observables()["dissipated_energy"] == pytest.approx(
         plain.observables()["dissipated_energy"], rel=1e-9
