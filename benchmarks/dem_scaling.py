@@ -7,6 +7,7 @@ same steps, so every N is measured in the same phase of the flow.
 
     .venv/bin/python benchmarks/dem_scaling.py                 # N = 1e3, 1e4, 1e5, two phases
     .venv/bin/python benchmarks/dem_scaling.py --sizes 1000 --steps 20000
+    .venv/bin/python benchmarks/dem_scaling.py --threads 2      # large N on both cores
     .venv/bin/python benchmarks/dem_scaling.py --compile        # first vs second run JIT
 
 Prints a table: N, steps/s, particle-steps/s, ns per particle-step (best and median of the
@@ -23,22 +24,27 @@ import tempfile
 import time
 
 
-def mn01(n: int):
+def mn01(n: int, threads: int = 1):
     from granflow_dem.config import SceneConfig
 
     length = round(1.002 * n)
     return SceneConfig.model_validate(
-        {"domain": {"length": float(length)}, "particles": {"count": n}}
+        {
+            "domain": {"length": float(length)},
+            "particles": {"count": n},
+            "numerics": {"threads": threads},
+        }
     )
 
 
-def build(sizes: list[int], seed: int = 1) -> dict[int, list]:
+def build(sizes: list[int], seed: int = 1, threads: int = 1) -> dict[int, list]:
     """Identical copies of each size's run (same seed: the same trajectory, step for step), so
     a small N's short rounds are timed several times over the same work: N = 10^3 runs a
     round in milliseconds, where one sample is mostly the machine's noise."""
     from granflow_dem.simulation import Simulation
 
-    return {n: [Simulation(mn01(n), seed=seed) for _ in range(max(1, 20_000 // n))] for n in sizes}
+    copies = {n: max(1, 20_000 // n) for n in sizes}
+    return {n: [Simulation(mn01(n, threads), seed=seed) for _ in range(copies[n])] for n in sizes}
 
 
 def time_sizes(sims: dict[int, list], steps: int, rounds: int) -> list[dict]:
@@ -113,12 +119,18 @@ def main() -> None:
     ap.add_argument(
         "--rounds", type=int, default=5, help="the timed steps are split into this many rounds"
     )
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="numerics.threads (used from 8193 flowing disks up; smaller N run on one)",
+    )
     ap.add_argument("--compile", action="store_true", help="measure JIT compile times only")
     args = ap.parse_args()
     if args.compile:
         compile_times()
         return
-    sims = build(args.sizes)
+    sims = build(args.sizes, threads=args.threads)
     done = 0
     for warm in sorted(args.warm):
         for copies in sims.values():
@@ -128,7 +140,8 @@ def main() -> None:
         rows = time_sizes(sims, args.steps, args.rounds)
         done += max(1, args.steps // args.rounds) * args.rounds
         dt = sims[args.sizes[0]][0].dt
-        print_table(rows, f"after {warm} steps (t = {warm * dt:.3g} tau)")
+        threads = f", numerics.threads = {args.threads}" if args.threads > 1 else ""
+        print_table(rows, f"after {warm} steps (t = {warm * dt:.3g} tau){threads}")
 
 
 def print_table(rows: list[dict], title: str) -> None:

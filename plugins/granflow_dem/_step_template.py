@@ -23,9 +23,9 @@ contact plane, keeping its length (LAMMPS' rotate-and-rescale).
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
-from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._kernels import build_pairs, transfer_history
 from granflow_dem._layout import (
     A_BAD_PARTICLE,
@@ -72,6 +72,7 @@ PERIODIC = True
 CLIP = False
 LAMMPS = False
 ONSET = True
+THREADS = False
 # --- end of effect flags ---
 
 
@@ -408,8 +409,13 @@ def pair_forces(
     prm,
     pred,
     x_dt,
+    j_lo,
+    j_hi,
 ):
     """Pair forces from the Verlet list; returns (elastic, contacts, dissipated).
+
+    With THREADS only the pairs whose j lies in [j_lo, j_hi) are taken (run_steps splits the
+    list between threads by the particles each may write); otherwise every pair.
 
     ``v``/``w`` are drift velocities; the dashpots use v + pred * a_old (pred = dt/2 in a
     step, 0 when priming the forces of the initial state).
@@ -431,6 +437,9 @@ def pair_forces(
     for p in range(pair_i.size):
         i = pair_i[p]
         j = pair_j[p]
+        if THREADS:
+            if j < j_lo or j >= j_hi:
+                continue
         dx = x[i, 0] - x[j, 0]
         if PERIODIC:
             if dx > half:
@@ -608,6 +617,8 @@ def prime_forces(
             prm,
             0.0,
             0.0,
+            0,
+            _NO_END,
         )
         elastic += e
         contacts += c
@@ -633,6 +644,7 @@ def _worst_speed(n_flow, v):
 _ABS_BITS = np.int64(0x7FFFFFFFFFFFFFFF)  # every bit of a float64 but its sign
 _INF_BITS = np.int64(0x7FF0000000000000)  # +inf; a NaN's magnitude bits are above it
 _SQRT2_UP = math.sqrt(2.0) * (1.0 + 1e-12)  # sqrt(2) with a margin for rounding
+_NO_END = np.int64(2**62)  # j_hi of a pair_forces call that takes every pair
 
 
 @njit(**NUMBA_FLAGS)
@@ -686,7 +698,7 @@ def _spin_kick(wb, tb, ib, zb, dt):
     zb[:] = 0.0
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**(PARALLEL_FLAGS if THREADS else NUMBA_FLAGS))
 def run_steps(
     n_steps,
     n_flow,
@@ -769,6 +781,18 @@ def run_steps(
         lo2[k + 1] = -math.inf
         hi2[k + 1] = math.inf
     bits = np.empty(1, np.int64)  # a scalar bit cast, through memory
+    n_blocks = (nf2 + blk - 1) // blk
+    block_out = np.zeros(n_blocks, np.bool_)  # each block's results
+    block_top = np.zeros(n_blocks, np.int64)
+    # THREADS: particles [0, half) belong to part 0, [half, n_flow) to part 1; each part's
+    # forces are written by one thread only, whatever the number of threads, so the numbers
+    # never depend on it
+    half = n_flow // 2
+    part_e = np.zeros(3)
+    part_c = np.zeros(3, np.int64)
+    part_d = np.zeros(3)
+    part_st = np.zeros(2, np.int64)
+    part_bad = np.zeros(2, np.int64)
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
     speed_old = _speed_bound(vbits, nf2, bits)
@@ -793,7 +817,10 @@ def run_steps(
         fnf = fn_.reshape(-1)
         outside = False  # any x outside [0, L): only then look for particles to wrap
         top = np.int64(0)
-        for k0 in range(0, nf2, blk):
+        # prange: the blocks in parallel with THREADS (each writes its own components and
+        # result slots), a plain loop otherwise
+        for b in prange(n_blocks):
+            k0 = b * blk
             k1 = min(k0 + blk, nf2)
             out_b, top_b = _kick_drift(
                 vf[k0:k1],
@@ -807,12 +834,15 @@ def run_steps(
                 fnf[k0:k1],
                 dt,
             )
-            outside |= out_b
-            top = top if top > top_b else top_b
+            block_out[b] = out_b
+            block_top[b] = top_b
             if ROTATION and FRICTION:
                 i0 = k0 // 2
                 i1 = k1 // 2
                 _spin_kick(w[i0:i1], tc[i0:i1], inv_I[i0:i1], tn[i0:i1], dt)
+        for b in range(n_blocks):
+            outside |= block_out[b]
+            top = top if top > block_top[b] else block_top[b]
         if PERIODIC and outside:
             for i in range(n_flow):
                 xn = x[i, 0]
@@ -866,59 +896,162 @@ def run_steps(
                 break
             acc[A_REBUILDS] += 1.0
             moved = 0.0
-        elastic = 0.0
-        contacts = 0
-        dissipated = 0.0
-        if BASE or WALL or LID:
-            e, c, d, st, bad = external_forces(
-                n_flow,
-                x,
-                v,
-                w,
-                fc,
-                tc,
-                fn_,
-                tn,
-                inv_m,
-                inv_I,
-                rad,
-                base_j,
-                base_xi,
-                wall_xi,
-                lid_xi,
-                prm,
-                hdt,
-                dt,
-            )
-            elastic += e
-            contacts += c
-            dissipated += d
-            if st != OK:
-                status = st
-                acc[A_BAD_PARTICLE] = bad
-        if CONTACT:
-            e, c, d = pair_forces(
-                n_flow,
-                x,
-                v,
-                w,
-                fc,
-                tc,
-                fn_,
-                tn,
-                inv_m,
-                inv_I,
-                rad,
-                pair_i,
-                pair_j,
-                pair_xi,
-                prm,
-                hdt,
-                dt,
-            )
-            elastic += e
-            contacts += c
-            dissipated += d
+        if THREADS:
+            # two parts, each on one thread: the base / wall / lid forces of its particles and
+            # the pairs with both ends in it; the pairs between the parts after, in one thread
+            n_lo = np.searchsorted(pair_i, half) if CONTACT else 0  # pairs with i < half
+            for t in prange(2):
+                i0 = 0 if t == 0 else half
+                i1 = half if t == 0 else n_flow
+                e = 0.0
+                c = 0
+                d = 0.0
+                st = OK
+                bad = -1
+                if BASE or WALL or LID:
+                    e, c, d, st, bad = external_forces(
+                        i1 - i0,
+                        x[i0:i1],
+                        v[i0:i1],
+                        w[i0:i1],
+                        fc[i0:i1],
+                        tc[i0:i1],
+                        fn_[i0:i1],
+                        tn[i0:i1],
+                        inv_m[i0:i1],
+                        inv_I[i0:i1],
+                        rad[i0:i1],
+                        base_j[i0:i1],
+                        base_xi[i0:i1],
+                        wall_xi[i0:i1],
+                        lid_xi[i0:i1],
+                        prm,
+                        hdt,
+                        dt,
+                    )
+                if CONTACT:
+                    p0 = 0 if t == 0 else n_lo
+                    p1 = n_lo if t == 0 else pair_i.size
+                    e2, c2, d2 = pair_forces(
+                        n_flow,
+                        x,
+                        v,
+                        w,
+                        fc,
+                        tc,
+                        fn_,
+                        tn,
+                        inv_m,
+                        inv_I,
+                        rad,
+                        pair_i[p0:p1],
+                        pair_j[p0:p1],
+                        pair_xi[p0:p1] if FRICTION else pair_xi,
+                        prm,
+                        hdt,
+                        dt,
+                        0,
+                        half if t == 0 else _NO_END,
+                    )
+                    e += e2
+                    c += c2
+                    d += d2
+                part_e[t] = e
+                part_c[t] = c
+                part_d[t] = d
+                part_st[t] = st
+                part_bad[t] = i0 + bad
+            part_e[2] = 0.0
+            part_c[2] = 0
+            part_d[2] = 0.0
+            if CONTACT:
+                e, c, d = pair_forces(
+                    n_flow,
+                    x,
+                    v,
+                    w,
+                    fc,
+                    tc,
+                    fn_,
+                    tn,
+                    inv_m,
+                    inv_I,
+                    rad,
+                    pair_i[:n_lo],
+                    pair_j[:n_lo],
+                    pair_xi[:n_lo] if FRICTION else pair_xi,
+                    prm,
+                    hdt,
+                    dt,
+                    half,
+                    _NO_END,
+                )
+                part_e[2] = e
+                part_c[2] = c
+                part_d[2] = d
+            elastic = part_e[0] + part_e[1] + part_e[2]
+            contacts = part_c[0] + part_c[1] + part_c[2]
+            dissipated = part_d[0] + part_d[1] + part_d[2]
+            for t in range(2):
+                if part_st[t] != OK:
+                    status = part_st[t]
+                    acc[A_BAD_PARTICLE] = part_bad[t]
+        else:
+            elastic = 0.0
+            contacts = 0
+            dissipated = 0.0
+            if BASE or WALL or LID:
+                e, c, d, st, bad = external_forces(
+                    n_flow,
+                    x,
+                    v,
+                    w,
+                    fc,
+                    tc,
+                    fn_,
+                    tn,
+                    inv_m,
+                    inv_I,
+                    rad,
+                    base_j,
+                    base_xi,
+                    wall_xi,
+                    lid_xi,
+                    prm,
+                    hdt,
+                    dt,
+                )
+                elastic += e
+                contacts += c
+                dissipated += d
+                if st != OK:
+                    status = st
+                    acc[A_BAD_PARTICLE] = bad
+            if CONTACT:
+                e, c, d = pair_forces(
+                    n_flow,
+                    x,
+                    v,
+                    w,
+                    fc,
+                    tc,
+                    fn_,
+                    tn,
+                    inv_m,
+                    inv_I,
+                    rad,
+                    pair_i,
+                    pair_j,
+                    pair_xi,
+                    prm,
+                    hdt,
+                    dt,
+                    0,
+                    _NO_END,
+                )
+                elastic += e
+                contacts += c
+                dissipated += d
         fc, fn_ = fn_, fc
         tc, tn = tn, tc
         acc[A_DISSIPATED] += dissipated

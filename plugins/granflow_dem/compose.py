@@ -41,6 +41,7 @@ class KernelFlags:
     clip: bool
     lammps: bool
     onset: bool = True
+    threads: bool = False  # the time loop of a large scene, split between two threads
 
     def key(self) -> str:
         return "".join("1" if f else "0" for f in astuple(self))

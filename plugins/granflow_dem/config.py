@@ -219,6 +219,14 @@ class NumericsConfig(PluginConfig):
     max_speed: float = Field(
         1e6, gt=0, description="a particle faster than this stops the run with an error"
     )
+    threads: int = Field(
+        1,
+        ge=1,
+        le=1024,
+        description="threads for a scene of at least 8193 flowing disks (two halves of the "
+        "particles, each on one thread; the numbers do not depend on the count); smaller "
+        "scenes always run on one, where a parallel region costs more than it saves",
+    )
 
 
 class SceneConfig(PluginConfig):

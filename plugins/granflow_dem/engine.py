@@ -27,6 +27,7 @@ from granflow.errors import ConfigError, InputFileError
 from granflow.plugin import Engine, PluginConfig
 from granflow.progress import ProgressCallback, report
 from granflow.run import OnTheFlyProfile, RunSettings, steps_every
+from granflow_dem import reorder
 from granflow_dem.config import SceneConfig
 
 __all__ = ["DEMEngine", "OnTheFlyProfile", "RunSettings", "simulate"]
@@ -72,6 +73,12 @@ class DEMEngine(Engine):
             f"dt = {d['dt']:.6g} = t_c / {d['steps_per_contact']:.4g} "
             f"(shortest contact t_c = {d['t_c_min']:.6g})",
         ]
+        if sim.flags.threads:
+            lines.append(
+                f"large scene: particles renumbered in space order every "
+                f"{reorder.REORDER_EVERY} steps; time loop in two halves on {sim.threads} "
+                "thread(s) (numerics.threads; the numbers do not depend on it)"
+            )
         for name, p in d["pair_types"].items():
             lines.append(
                 f"  {name}: m_eff = {p['m_eff']:.4g}, gamma_n = {p['gamma_n']:.5g}, "

@@ -174,7 +174,9 @@ class Simulation:
             clip=cfg.contact.clip_normal_force,
             lammps=cfg.contact.damping_convention == "lammps",
             onset=cfg.contact.onset_quadrature,
+            threads=self.n_flow >= reorder.REORDER_MIN_FLOW and cfg.has("normal_contact"),
         )
+        self.threads = self._thread_count(source)
         self._check_box(source)
         self.kernels = kernels_for(self.flags)
         self.prm = self._params()
@@ -203,6 +205,26 @@ class Simulation:
                 self._permute_static(state.order)
 
     # ------------------------------------------------------------------ setup
+    def _thread_count(self, source: str) -> int:
+        """numerics.threads for a threaded (large) scene, else 1; checked against numba's
+        limit (NUMBA_NUM_THREADS)."""
+        import numba
+
+        from granflow.errors import ConfigError
+
+        wanted = self.config.numerics.threads
+        if not self.flags.threads:
+            return 1
+        limit = numba.config.NUMBA_NUM_THREADS
+        if wanted > limit:
+            raise ConfigError(
+                f"numerics.threads = {wanted}, but numba may start at most {limit} here "
+                "(NUMBA_NUM_THREADS, default the number of cores)",
+                source=source,
+                key="engine.numerics.threads",
+            )
+        return wanted
+
     def _check_box(self, source: str) -> None:
         from granflow.errors import ConfigError
 
@@ -436,6 +458,10 @@ class Simulation:
         return out
 
     def _advance_kernel(self, n_steps: int) -> None:
+        if self.flags.threads:
+            import numba
+
+            numba.set_num_threads(self.threads)
         s = self.state
         w, tq, pair_xi, base_j, base_xi, wall_xi, lid_xi = self._args()
         f2 = np.empty_like(s.f)
