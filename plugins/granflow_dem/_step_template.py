@@ -657,6 +657,12 @@ def _speed_bound(vbits, nf2, bits):
     for k in range(nf2):
         b = vbits[k] & _ABS_BITS
         top = b if b > top else top
+    return _bits_to_speed(top, bits)
+
+
+@njit(**NUMBA_FLAGS)
+def _bits_to_speed(top, bits):
+    """sqrt(2) times the float whose magnitude bits are ``top``; inf for a NaN or inf."""
     if top >= _INF_BITS:
         return math.inf
     bits[0] = top
@@ -855,11 +861,7 @@ def run_steps(
                     x_build[i, 0] += length
                     image[i] -= 1
         # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
-        if top >= _INF_BITS:
-            speed_new = math.inf
-        else:
-            bits[0] = top
-            speed_new = bits.view(np.float64)[0] * _SQRT2_UP
+        speed_new = _bits_to_speed(top, bits)
         if speed_new >= speed_check:
             # near a limit (or not finite): the exact fastest speed decides
             max_speed2 = 0.0

@@ -30,6 +30,7 @@ from granflow_dem.scene import (
 )
 
 _EMPTY_F = np.empty(0)
+_EMPTY_I = np.empty(0, np.int64)
 
 # The kick-drift loops run over blocks of velocity components once the arrays outgrow the
 # caches (above ONE_BLOCK components, 128 kB per array): a block stays in L1 between its
@@ -44,9 +45,6 @@ def kick_block(n_flow: int) -> int:
     """Velocity components per block of the kick-drift loops for ``n_flow`` particles."""
     components = 2 * n_flow
     return max(components, 2) if components <= ONE_BLOCK else BLOCK
-
-
-_EMPTY_I = np.empty(0, np.int64)
 
 
 @dataclass
@@ -303,7 +301,7 @@ class Simulation:
                 st.wall_xi = np.zeros(n)
             if fl.lid:
                 st.lid_xi = np.zeros(n)
-        if self.n_flow >= reorder.REORDER_MIN_FLOW and fl.contact:
+        if fl.threads:  # the large scenes: renumbered, and split between threads
             st.order = np.arange(n, dtype=np.int64)
         return st
 
