@@ -80,22 +80,27 @@ def time_sizes(sims: dict[int, list], steps: int, rounds: int) -> list[dict]:
 
 
 def compile_times() -> None:
-    """Build the MN01 kernels twice in fresh processes sharing one new, empty cache."""
-    code = (
-        "import time; t0 = time.perf_counter();"
-        "from granflow_dem.config import SceneConfig;"
-        "from granflow_dem.simulation import Simulation;"
-        "s = Simulation(SceneConfig.model_validate({'domain': {'length': 100.0},"
-        " 'particles': {'count': 100}}), seed=1); s.advance(1);"
-        "print(time.perf_counter() - t0)"
-    )
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "GRANFLOW_KERNEL_CACHE": cache}
-        for label in ("first run (compile)", "second run (cached)"):
-            out = subprocess.run(
-                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
-            )
-            print(f"{label:22s} {float(out.stdout.strip()):7.2f} s to a ready scene")
+    """Build the MN01 kernels twice in fresh processes sharing one new, empty cache: the
+    one-thread kernel (N = 100) and the threaded one of the large scenes (N = 10^4)."""
+    for n in (100, 10_000):
+        code = (
+            "import time; t0 = time.perf_counter();"
+            "from granflow_dem.config import SceneConfig;"
+            "from granflow_dem.simulation import Simulation;"
+            f"s = Simulation(SceneConfig.model_validate({{'domain': {{'length': {n}.0}},"
+            f" 'particles': {{'count': {n}}}}}), seed=1); s.advance(1);"
+            "print(time.perf_counter() - t0)"
+        )
+        kernel = "threaded kernel" if n > 8192 else "one-thread kernel"
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "GRANFLOW_KERNEL_CACHE": cache}
+            for label in ("first run (compile)", "second run (cached)"):
+                command = [sys.executable, "-c", code]
+                out = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
+                print(
+                    f"N = {n:6d}, {kernel:17s} {label:22s} "
+                    f"{float(out.stdout.strip()):7.2f} s to a ready scene"
+                )
 
 
 def main() -> None:
