@@ -132,7 +132,7 @@ def _put(group, name: str, arr: np.ndarray) -> None:
         and ds.dtype == arr.dtype
         and ds.ndim == arr.ndim
         and ds.shape[1:] == arr.shape[1:]
-        and (ds.maxshape[0] is None or ds.shape == arr.shape)
+        and (ds.shape == arr.shape or ds.maxshape[:1] == (None,))  # (a scalar: maxshape ())
     ):
         if ds.shape != arr.shape:
             ds.resize(arr.shape)
