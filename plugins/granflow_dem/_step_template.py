@@ -151,9 +151,11 @@ def external_forces(
     prm,
     pred,
     x_dt,
+    visit,
 ):
     """Forces of the regular base, the flat wall and the lid on every flowing particle, in one
     pass (one call per step: a call per particle would pay numba's array-argument overhead).
+    ``visit`` is scratch for the particles to visit (n_flow long; THREADS only).
     Returns (elastic, contacts, dissipated, status, bad particle)."""
     gx = prm[P_GX]
     gy = prm[P_GY]
@@ -174,7 +176,55 @@ def external_forces(
     bad = -1
     band = prm[P_BAND]  # bounds dt |v_n| / 2 of every contact (ONSET only)
     inv_spacing = 1.0 / prm[P_BS] if BASE else 1.0
-    for i in range(n_flow):
+    n_visit = n_flow
+    if THREADS:
+        # A large scene streams its particles from L3 or memory, where a branch that goes
+        # either way (a particle of the first layer is near the base about half the time)
+        # waits on a load each time it is mispredicted: a screen with branches costs 5.3 ns
+        # a particle at N = 10^5 against 1.2 at 10^4. So the large scenes list, in two
+        # branch-free passes, the particles the loop below would do anything for: those near
+        # the base, wall or lid (a light pass over every particle), and of those the ones
+        # within reach of the nearest base disk, of the wall or of the lid, or holding a
+        # spring to drop (a held base spring is always in slot 0). The loop visits only
+        # those; small scenes, whose state is in L1, visit every particle (cheaper there).
+        band_or_0 = band if ONSET else 0.0
+        n_near = 0
+        for i in range(n_flow):
+            near = False
+            if BASE:
+                near = near | (x[i, 1] - rad[i] < near_base)
+            if WALL:
+                near = near | (x[i, 1] - rad[i] < near_wall)
+            if LID:
+                near = near | (x[i, 1] + rad[i] > near_lid)
+            visit[n_near] = i
+            n_near += near
+        n_visit = 0
+        for k in range(n_near):
+            i = visit[k]
+            yi = x[i, 1]
+            ri = rad[i]
+            take = False
+            if BASE:
+                dyb = yi - prm[P_BY]
+                screen_b = ri + prm[P_BR] + band_or_0
+                jn = np.floor((x[i, 0] - prm[P_BX0]) * inv_spacing + 0.5)
+                dxn = x[i, 0] - (prm[P_BX0] + jn * prm[P_BS])
+                take = dxn * dxn + dyb * dyb < screen_b * screen_b
+                if FRICTION:
+                    take = take | (base_j[i, 0] >= 0)
+            if WALL:
+                take = take | (prm[P_WY] + ri - yi > -band_or_0)
+                if FRICTION:
+                    take = take | (wall_xi[i] != 0.0)
+            if LID:
+                take = take | (yi + ri - prm[P_LY] > -band_or_0)
+                if FRICTION:
+                    take = take | (lid_xi[i] != 0.0)
+            visit[n_visit] = i  # n_visit <= k: never overwrites an entry still to be read
+            n_visit += take
+    for k in range(n_visit):
+        i = visit[k] if THREADS else k
         yi = x[i, 1]
         ri = rad[i]
         near = False
@@ -198,7 +248,8 @@ def external_forces(
             if dyb < screen_b:
                 # all base disks sit at one height, so the nearest in x is the nearest of all:
                 # out of its reach, out of every disk's (most particles in the first layer)
-                jn = math.floor((x[i, 0] - prm[P_BX0]) * inv_spacing + 0.5)
+                # (a float floor: no round trip through an integer)
+                jn = np.floor((x[i, 0] - prm[P_BX0]) * inv_spacing + 0.5)
                 dxn = x[i, 0] - (prm[P_BX0] + jn * prm[P_BS])
                 reach_base = dxn * dxn + dyb * dyb < screen_b * screen_b
             reach_any = reach_base
@@ -209,8 +260,8 @@ def external_forces(
         if not reach_any:
             if FRICTION:  # out of reach: any contact has ended, and its history goes with it
                 if BASE:
-                    for s in range(base_j.shape[1]):
-                        if base_j[i, s] >= 0:
+                    if base_j[i, 0] >= 0:  # slot 0 holds a spring whenever any slot does
+                        for s in range(base_j.shape[1]):
                             base_j[i, s] = -1
                             base_xi[i, s] = 0.0
                 if WALL:
@@ -332,6 +383,15 @@ def external_forces(
                         if not (used >> s) & 1 and base_j[i, s] >= 0:
                             base_j[i, s] = -1  # contact ended: its history goes with it
                             base_xi[i, s] = 0.0
+                    # keep a held spring in slot 0, so the out-of-reach test above reads one slot
+                    if base_j[i, 0] < 0:
+                        for s in range(1, base_j.shape[1]):
+                            if base_j[i, s] >= 0:
+                                base_j[i, 0] = base_j[i, s]
+                                base_xi[i, 0] = base_xi[i, s]
+                                base_j[i, s] = -1
+                                base_xi[i, s] = 0.0
+                                break
             elif FRICTION:
                 for s in range(base_j.shape[1]):
                     if base_j[i, s] >= 0:
@@ -435,8 +495,8 @@ def pair_forces(
     dissipated = 0.0
     contacts = 0
     for p in range(pair_i.size):
-        i = pair_i[p]
-        j = pair_j[p]
+        i = np.uint32(pair_i[p])  # unsigned: no negative-index wraparound on every access
+        j = np.uint32(pair_j[p])
         if THREADS:
             if j < j_lo or j >= j_hi:
                 continue
@@ -595,6 +655,7 @@ def prime_forces(
             prm,
             0.0,
             0.0,
+            np.empty(n_flow, np.int32),
         )
         elastic += e
         contacts += c
@@ -667,6 +728,18 @@ def _bits_to_speed(top, bits):
         return math.inf
     bits[0] = top
     return bits.view(np.float64)[0] * _SQRT2_UP
+
+
+@njit(**NUMBA_FLAGS)
+def _largest_displacement(n_flow, x, x_build):
+    """The largest distance any flowing particle has moved since the list was built."""
+    moved2 = 0.0
+    for i in range(n_flow):
+        ddx = x[i, 0] - x_build[i, 0]
+        ddy = x[i, 1] - x_build[i, 1]
+        d2 = ddx * ddx + ddy * ddy
+        moved2 = moved2 if moved2 > d2 else d2
+    return math.sqrt(moved2)
 
 
 @njit(**NUMBA_FLAGS)
@@ -787,6 +860,7 @@ def run_steps(
         lo2[k + 1] = -math.inf
         hi2[k + 1] = math.inf
     bits = np.empty(1, np.int64)  # a scalar bit cast, through memory
+    visit = np.empty(n_flow if THREADS else 0, np.int32)  # external_forces' scratch
     n_blocks = (nf2 + blk - 1) // blk
     block_out = np.zeros(n_blocks, np.bool_)  # each block's results
     block_top = np.zeros(n_blocks, np.int64)
@@ -806,15 +880,7 @@ def run_steps(
     # then grown by each step's bound on the longest step, so the loop needs no per-particle
     # distance test (a rebuild never changes a force: pairs beyond reach add nothing, and the
     # list is sorted)
-    moved = 0.0
-    if CONTACT:
-        moved2 = 0.0
-        for i in range(n_flow):
-            ddx = x[i, 0] - x_build[i, 0]
-            ddy = x[i, 1] - x_build[i, 1]
-            d2 = ddx * ddx + ddy * ddy
-            moved2 = moved2 if moved2 > d2 else d2
-        moved = math.sqrt(moved2)
+    moved = _largest_displacement(n_flow, x, x_build) if CONTACT else 0.0
     speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
     for _ in range(n_steps):
         # kick (a whole step: the half kicks of two steps at once), drift, the speed bound and
@@ -890,6 +956,11 @@ def run_steps(
             prm[P_BAND] = min(dt * bound, 0.5 * prm[P_SKIN])
         speed_old = speed_new
         if CONTACT and need:
+            # the bound says some particle may have moved half the skin; the true largest
+            # displacement since the build decides (it costs a hundredth of a rebuild)
+            moved = _largest_displacement(n_flow, x, x_build)
+            need = moved * moved > half_skin2
+        if CONTACT and need:
             pair_i, pair_j, pair_xi, ok = rebuild(
                 n_flow, x, rad, x_build, pair_i, pair_j, pair_xi, prm
             )
@@ -930,6 +1001,7 @@ def run_steps(
                         prm,
                         hdt,
                         dt,
+                        visit[i0:i1],
                     )
                 if CONTACT:
                     p0 = 0 if t == 0 else n_lo
@@ -1022,6 +1094,7 @@ def run_steps(
                     prm,
                     hdt,
                     dt,
+                    visit,
                 )
                 elastic += e
                 contacts += c

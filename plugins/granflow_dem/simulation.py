@@ -31,6 +31,8 @@ from granflow_dem.scene import (
 
 _EMPTY_F = np.empty(0)
 _EMPTY_I = np.empty(0, np.int64)
+#: the step loop reads neighbour-list indices as unsigned 32-bit integers (_step_template)
+MAX_PARTICLES = 2**32 - 1
 
 # The kick-drift loops run over blocks of velocity components once the arrays outgrow the
 # caches (above ONE_BLOCK components, 128 kB per array): a block stays in L1 between its
@@ -76,6 +78,21 @@ class State:
             for f in fields(self)
             if isinstance(getattr(self, f.name), np.ndarray)
         }
+
+
+def compact_base_slots(base_j: np.ndarray, base_xi: np.ndarray) -> None:
+    """Move each particle's held base springs to its first slots, in place, keeping their order.
+
+    The step loop keeps a held spring in slot 0 (it reads only that slot to tell whether a
+    particle out of the base's reach still has history to drop); a state written by an earlier
+    version may not, so a loaded state is put in that form. Which slot holds a spring never
+    changes a force."""
+    free = base_j < 0
+    if not (free[:, 0] & ~free[:, 1:].all(axis=1)).any():  # already in that form
+        return
+    order = np.argsort(free, axis=1, kind="stable")
+    base_j[:] = np.take_along_axis(base_j, order, axis=1)
+    base_xi[:] = np.take_along_axis(base_xi, order, axis=1)
 
 
 def _status_message(status: int, particle: int, sim: Simulation) -> str:
@@ -147,6 +164,15 @@ class Simulation:
             raise ValueError("fixed particles need the normal_contact effect")
         self.ids = np.concatenate([parts.ids, parts.ids.size + np.arange(fixed_d.size)])
         self.n_total = x0.shape[0]
+        if self.n_total > MAX_PARTICLES:
+            from granflow.errors import ConfigError
+
+            raise ConfigError(
+                f"{self.n_total} particles (flowing and fixed); the engine takes at most "
+                f"{MAX_PARTICLES} (its neighbour list indexes them with 32-bit integers)",
+                source=source,
+                key="engine.particles",
+            )
         self.diameter = diameter
         self.radius = diameter / 2
         self.mass = disk_mass(diameter, cfg.particles.density)
@@ -199,6 +225,8 @@ class Simulation:
             self._prime()
         else:
             self.state = state
+            if state.base_j is not None:
+                compact_base_slots(state.base_j, state.base_xi)
             if state.order is not None:  # a renumbered run: the static arrays follow its slots
                 self._permute_static(state.order)
 

@@ -1,0 +1,123 @@
+"""The step loop's bookkeeping: when the neighbour list is rebuilt, where base springs are kept,
+and the particle-count limit of its 32-bit neighbour indices. None of it may change a number."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from granflow_dem import _layout as L
+from granflow_dem import reorder as R
+from granflow_dem import simulation as S
+from granflow_dem.config import SceneConfig
+from granflow_dem.simulation import Simulation
+
+from granflow.errors import ConfigError
+
+from .conftest import particles, scene
+
+
+def test_the_list_is_rebuilt_when_a_particle_has_truly_moved_half_the_skin():
+    # one disk in free flight along x, far from the other: the speed bound of the loop,
+    # sqrt(2) max |v_k|, overestimates its speed by sqrt(2); the true displacement decides
+    skin = 0.3
+    cfg = scene(["normal_contact", "periodic_x"], numerics={"skin": skin})
+    sim = Simulation(cfg, particles=particles([[10.0, 5.0], [60.0, 5.0]], v=[[1.0, 0.0], [0, 0]]))
+    start = sim.state.acc[L.A_REBUILDS]
+    steps = round(30.0 / sim.dt)  # 30 sigma of flight
+    sim.advance(steps)
+    rebuilds = sim.state.acc[L.A_REBUILDS] - start
+    # a rebuild each time it has moved skin / 2 since the last: 30 / 0.15 = 200 (the bound
+    # alone would give sqrt(2) times more, 283)
+    assert rebuilds == pytest.approx(30.0 / (skin / 2), abs=2)
+    assert sim.state.x[0, 0] == pytest.approx(10.0 + steps * sim.dt, abs=1e-9)
+
+
+def _pile_on_the_base(sin_theta=0.45, onset=True):
+    """60 disks settled on a level base (most resting in its pockets, on two disks each), then
+    put on a slope of ``sin_theta``: contacts with the base end and start all the time."""
+    contact = {"k_n": 2e4, "onset_quadrature": onset}
+    level = {"domain": {"length": 30.0}, "particles": {"count": 60}, "contact": contact}
+    settled = Simulation(SceneConfig.model_validate({**level, "gravity": {"sin_theta": 0.0}}), 2)
+    settled.advance(20000)
+    sloped = SceneConfig.model_validate({**level, "gravity": {"sin_theta": sin_theta}})
+    return Simulation(sloped, seed=2, state=settled.state)
+
+
+@pytest.fixture(params=["small-scene loop", "large-scene loop"])
+def kernel(request, monkeypatch):
+    """Both time loops: the large scenes' one (THREADS: renumbered, split between threads,
+    its base pass screens without branches) is forced on the small pile."""
+    if request.param == "large-scene loop":
+        monkeypatch.setattr(R, "REORDER_MIN_FLOW", 1)
+    return request.param
+
+
+def test_a_held_base_spring_sits_in_slot_0_and_belongs_to_a_live_contact(kernel):
+    # without the onset band a spring lives exactly while its disks overlap, so a screen that
+    # skipped a particle the step its last base contact ended would leave the spring behind
+    sim = _pile_on_the_base(onset=False)
+    assert sim.flags.threads == (kernel == "large-scene loop")
+    base = sim.regular_base.positions()
+    reach = sim.radius[: sim.n_flow] + sim.regular_base.diameter / 2
+    # a spring is kept while its disks overlap at the last force evaluation (the positions
+    # of the state)
+    live_within = reach
+    two_slots = 0
+    for _ in range(100):
+        sim.advance(20)
+        held = sim.state.base_j >= 0
+        two_slots += int((held.sum(axis=1) >= 2).sum())
+        assert np.all(held[:, 0] | ~held.any(axis=1))
+        assert np.all(sim.state.base_xi[~held] == 0.0)
+        rows, slots = np.nonzero(held)
+        x = sim.state.x[rows]
+        disk = base[sim.state.base_j[rows, slots]]
+        dx = (x[:, 0] - disk[:, 0] + sim.config.domain.length / 2) % sim.config.domain.length
+        gap = np.hypot(dx - sim.config.domain.length / 2, x[:, 1] - disk[:, 1])
+        assert np.all(gap < live_within[rows])
+    assert two_slots > 100  # many particles on two base disks at once were checked
+
+
+def test_a_loaded_state_with_springs_out_of_slot_0_is_put_in_order():
+    # a state written by an earlier version may hold a spring in a later slot only; the loop
+    # reads slot 0 alone, so loading must move it there, or the spring of a particle that has
+    # left the base would never be dropped
+    sim = _pile_on_the_base()
+    sim.advance(200)
+    st = sim.state
+    last = st.base_j.shape[1] - 1
+    one_spring = np.flatnonzero((st.base_j >= 0).sum(axis=1) == 1)
+    assert one_spring.size >= 4
+    kept, lifted = int(one_spring[0]), int(one_spring[1])
+    moved = copy.deepcopy(st)
+    for row in (kept, lifted):
+        s = int(np.flatnonzero(moved.base_j[row] >= 0)[0])
+        moved.base_j[row, last], moved.base_xi[row, last] = st.base_j[row, s], st.base_xi[row, s]
+        if s != last:
+            moved.base_j[row, s], moved.base_xi[row, s] = -1, 0.0
+    spring = moved.base_j[kept, last], moved.base_xi[kept, last]
+    # the same states, springs in other slots: the same run, bit for bit
+    a = Simulation(sim.config, seed=2, state=copy.deepcopy(st))
+    b = Simulation(sim.config, seed=2, state=copy.deepcopy(moved))
+    assert (b.state.base_j[kept, 0], b.state.base_xi[kept, 0]) == spring
+    a.advance(50)
+    b.advance(50)
+    np.testing.assert_array_equal(a.state.x, b.state.x)
+    np.testing.assert_array_equal(a.state.w, b.state.w)
+    # lifted clear of the base (still within the skin of it): its spring must go at once
+    for state in (st, moved):
+        state.x[lifted, 1] += 0.1
+        state.v[lifted] = 0.0
+    c = Simulation(sim.config, seed=2, state=moved)
+    c.advance(1)
+    assert np.all(c.state.base_j[lifted] < 0) and np.all(c.state.base_xi[lifted] == 0.0)
+
+
+def test_more_particles_than_32_bit_neighbour_indices_is_a_config_error(monkeypatch):
+    monkeypatch.setattr(S, "MAX_PARTICLES", 50)
+    cfg = SceneConfig.model_validate({"domain": {"length": 30.0}, "particles": {"count": 60}})
+    with pytest.raises(ConfigError, match="at most 50") as err:
+        Simulation(cfg, seed=1)
+    assert err.value.key == "engine.particles"
