@@ -106,6 +106,21 @@ def test_effect_order_and_assembly_do_not_change_the_trajectory():
         np.testing.assert_array_equal(other.state.w, runs[0].state.w)
 
 
+def test_another_step_loop_version_gets_a_module_of_its_own():
+    """benchmarks/dem_ab.py compiles another version of the step loop beside the installed
+    one: the same text gives the same cached module, any other text a module of its own."""
+    from pathlib import Path
+
+    from granflow_dem import compose
+    from granflow_dem.simulation import Simulation
+
+    sim = Simulation(small(), seed=3)
+    text = (Path(compose.__file__).parent / "_step_template.py").read_text()
+    assert compose.kernels_for(sim.flags, template=text).__name__ == sim.kernels.__name__
+    other = compose.kernels_for(sim.flags, template=text + "\n# another version\n")
+    assert other.__name__ != sim.kernels.__name__ and other is not sim.kernels
+
+
 @pytest.mark.parametrize("block", [2, 6, 32])
 @pytest.mark.parametrize("polydispersity", [0.0, 0.2])
 def test_kick_drift_blocks_do_not_change_the_trajectory(block, polydispersity):

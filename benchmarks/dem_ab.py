@@ -1,0 +1,143 @@
+"""Paired A/B of DEM step loops: the working tree's against other git revisions', in one process.
+
+    .venv/bin/python benchmarks/dem_ab.py --rev HEAD                 # MN01, N = 1000, per-pair
+    .venv/bin/python benchmarks/dem_ab.py --rev 3eb8cf2 --convention lammps --warm 100000
+    .venv/bin/python benchmarks/dem_ab.py --rev HEAD --n 100000 --warm 20000 --steps 256 --rounds 16
+
+Each version's ``plugins/granflow_dem/_step_template.py`` (``git show REV:...``) is compiled
+into its own kernel module (``granflow_dem.compose.kernels_for(..., template=...)``) and run
+on the same scene from the same seed; everything else (Simulation, neighbour search, layout)
+is the working tree's, so an old template must still fit today's call signatures.
+
+The versions take turns in rounds of ``--steps`` steps, in ABBA order (so a machine that slows
+down during a round pair slows both sides alike). Reported per version: the best and median
+round in ns per particle-step, and the working tree's speed-up over it: the median over
+rounds of the ratio of the two neighbouring runs' times, with a bootstrap 90 % interval. On a
+shared machine whose speed moves by ±20 % from minute to minute this ratio is steady to about
+±1 %, where two separate runs of a benchmark are not. Last, whether each version ends on the
+working tree's positions bit for bit: a change that should move no number must say "same".
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import functools
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+TEMPLATE = "plugins/granflow_dem/_step_template.py"
+
+
+def template_at(rev: str) -> str:
+    try:
+        return subprocess.run(
+            ["git", "show", f"{rev}:{TEMPLATE}"],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+    except subprocess.CalledProcessError as err:
+        raise SystemExit(
+            f"dem_ab: cannot read {TEMPLATE} at {rev!r}: {err.stderr.strip()}"
+        ) from None
+
+
+def scene(n: int, convention: str):
+    from granflow_dem.config import SceneConfig
+
+    contact = {}
+    if convention == "lammps":  # as benchmarks/dem_vs_lammps.py sets granflow for LAMMPS
+        contact = {"damping_convention": "lammps", "onset_quadrature": False}
+    return SceneConfig.model_validate(
+        {
+            "domain": {"length": float(round(1.002 * n))},
+            "particles": {"count": n},
+            "contact": contact,
+        }
+    )
+
+
+@contextlib.contextmanager
+def step_loop(template: str | None):
+    """Simulations built inside use ``template`` (None: the working tree's)."""
+    import granflow_dem.simulation as sim_module
+    from granflow_dem import compose
+
+    saved = sim_module.kernels_for
+    if template is not None:
+        sim_module.kernels_for = functools.partial(compose.kernels_for, template=template)
+    try:
+        yield
+    finally:
+        sim_module.kernels_for = saved
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rev", action="append", default=[], help="git revision (repeatable)")
+    parser.add_argument("--n", type=int, default=1000, help="flowing disks (L = 1.002 N)")
+    parser.add_argument("--convention", choices=("per-pair", "lammps"), default="per-pair")
+    parser.add_argument("--warm", type=int, default=20000, help="steps before timing")
+    parser.add_argument("--steps", type=int, default=1000, help="steps per round")
+    parser.add_argument("--rounds", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+    if not args.rev:
+        parser.error("give at least one --rev to compare the working tree against")
+    if min(args.n, args.steps, args.rounds) < 1 or args.warm < 0:
+        parser.error("--n, --steps and --rounds must be >= 1, --warm >= 0")
+
+    from granflow_dem.simulation import Simulation
+
+    versions = [("working tree", None)] + [(rev, template_at(rev)) for rev in args.rev]
+    cfg = scene(args.n, args.convention)
+    sims = []
+    for name, template in versions:
+        with step_loop(template):
+            t0 = time.perf_counter()
+            sim = Simulation(cfg, seed=args.seed, source="benchmarks/dem_ab.py")
+            sim.advance(args.warm)
+            print(
+                f"{name}: set up and {args.warm} warm-up steps in {time.perf_counter() - t0:.1f} s"
+            )
+        sims.append(sim)
+    times = np.zeros((args.rounds, len(sims)))
+    for r in range(args.rounds):
+        order = range(len(sims)) if r % 2 == 0 else reversed(range(len(sims)))
+        for k in order:
+            t0 = time.perf_counter()
+            sims[k].advance(args.steps)
+            times[r, k] = time.perf_counter() - t0
+    n = sims[0].n_flow
+    rng = np.random.default_rng(0)
+    print(
+        f"\nMN01-type scene, N = {n}, {args.convention} convention, from step {args.warm}: "
+        f"{args.rounds} rounds of {args.steps} steps (ABBA)"
+    )
+    print(
+        f"{'version':>16} {'best ns/p-step':>15} {'median':>8} {'tree speed-up':>14} "
+        f"{'90 % interval':>17}  positions"
+    )
+    ref = sims[0].state.x
+    for k, (name, _) in enumerate(versions):
+        speed = times[:, k] / times[:, 0]  # > 1: the working tree runs faster than this version
+        boot = np.median(rng.choice(speed, (2000, speed.size)), axis=1)
+        lo, hi = np.percentile(boot, [5, 95])
+        same = "same" if np.array_equal(sims[k].state.x, ref) else "DIFFER"
+        print(
+            f"{name:>16} {1e9 * times[:, k].min() / (args.steps * n):15.2f} "
+            f"{1e9 * np.median(times[:, k]) / (args.steps * n):8.2f} {np.median(speed):14.3f} "
+            f"[{lo:.3f}, {hi:.3f}]{'':>2}  {same}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
