@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from granflow.fitting import (
@@ -28,6 +28,7 @@ from granflow.fitting import (
     n=st.integers(4, 30),
     seed=st.integers(0, 2**31),
 )
+@example(a=0.0, b=0.0, n=4, seed=155)  # 1.5e-8 off: over the old 1e-8 tolerance
 def test_straight_line_matches_the_closed_form(a, b, n, seed):
     """Weighted linear regression: values and covariance (XᵀWX)⁻¹ are known exactly."""
     rng = np.random.default_rng(seed)
@@ -40,7 +41,10 @@ def test_straight_line_matches_the_closed_form(a, b, n, seed):
     X = np.column_stack([np.ones(n), x]) / sigma[:, None]
     cov = np.linalg.inv(X.T @ X)
     coef = cov @ X.T @ (y / sigma)
-    assert res.values == pytest.approx(coef, abs=1e-8 * (1 + np.abs(coef).max()))
+    # least_squares steers with 2-point finite-difference Jacobians (relative error ~sqrt(eps),
+    # 1.5e-8), so its minimum sits that far from the exact one, times the residuals' size:
+    # with 4 points and no trend a value came out 1.5e-8 off
+    assert res.values == pytest.approx(coef, abs=1e-7 * (1 + np.abs(coef).max()))
     assert res.covariance == pytest.approx(cov, rel=1e-5, abs=1e-12)
     assert res.dof == n - 2
 
