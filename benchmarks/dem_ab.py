@@ -50,18 +50,11 @@ def template_at(rev: str) -> str:
 
 
 def scene(n: int, convention: str):
-    from granflow_dem.config import SceneConfig
+    from dem_scaling import mn01  # this folder: the same scene as the scaling benchmark
 
-    contact = {}
-    if convention == "lammps":  # as benchmarks/dem_vs_lammps.py sets granflow for LAMMPS
-        contact = {"damping_convention": "lammps", "onset_quadrature": False}
-    return SceneConfig.model_validate(
-        {
-            "domain": {"length": float(round(1.002 * n))},
-            "particles": {"count": n},
-            "contact": contact,
-        }
-    )
+    # as benchmarks/dem_vs_lammps.py sets granflow for LAMMPS's gran/hooke/history
+    lammps = {"damping_convention": "lammps", "onset_quadrature": False}
+    return mn01(n, contact=lammps if convention == "lammps" else None)
 
 
 @contextlib.contextmanager

@@ -24,7 +24,8 @@ import tempfile
 import time
 
 
-def mn01(n: int, threads: int = 1):
+def mn01(n: int, threads: int = 1, contact: dict | None = None):
+    """The MN01 scene at N flowing disks (L = 1.002 N); ``contact`` overrides that section."""
     from granflow_dem.config import SceneConfig
 
     length = round(1.002 * n)
@@ -33,6 +34,7 @@ def mn01(n: int, threads: int = 1):
             "domain": {"length": float(length)},
             "particles": {"count": n},
             "numerics": {"threads": threads},
+            "contact": contact or {},
         }
     )
 
