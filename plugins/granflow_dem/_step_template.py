@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.cpython.unsafe.numbers import trailing_zeros  # (numba's own, for its gcd)
 
 from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._kernels import build_pairs, transfer_history
@@ -74,6 +75,14 @@ LAMMPS = False
 ONSET = True
 THREADS = False
 # --- end of effect flags ---
+# The large-scene kernel (THREADS) zeroes forces and kicks spins only where a force was
+# written (run_steps): its state streams from L3 or memory, where the dense passes cost more
+# than marking. Small scenes keep the dense passes, which are SIMD loops over L1 there (the
+# marks made MN01 at N = 10^3 5 % slower).
+SPARSE_FORCES = THREADS
+# particles per block of a THREADS step (run_steps): the block's state stays in L2 from its
+# force passes to its kick; smaller blocks pay more per-call overhead (256: 10 % slower)
+FUSED_BLOCK = 1024
 
 
 @njit(**NUMBA_FLAGS)
@@ -132,6 +141,12 @@ def contact_law(
 
 
 @njit(**NUMBA_FLAGS)
+def _mark(mark, k):
+    """Set bit k of the bit set ``mark`` (64 particles a word; see run_steps)."""
+    mark[k >> 6] |= np.uint64(1) << np.uint64(k & 63)
+
+
+@njit(**NUMBA_FLAGS)
 def external_forces(
     n_flow,
     x,
@@ -152,10 +167,14 @@ def external_forces(
     pred,
     x_dt,
     visit,
+    first,
+    mark,
 ):
     """Forces of the regular base, the flat wall and the lid on every flowing particle, in one
     pass (one call per step: a call per particle would pay numba's array-argument overhead).
-    ``visit`` is scratch for the particles to visit (n_flow long; THREADS only).
+    ``visit`` is scratch for the particles to visit (n_flow long; THREADS only). The arrays
+    may be a slice of the particles from number ``first`` on; each particle whose force is
+    written is marked in ``mark`` (by its number in the whole scene; see run_steps).
     Returns (elastic, contacts, dissipated, status, bad particle)."""
     gx = prm[P_GX]
     gy = prm[P_GY]
@@ -447,6 +466,8 @@ def external_forces(
         fout[i, 1] += fy
         if FRICTION and ROTATION:
             tout[i] += torque
+        if SPARSE_FORCES:
+            _mark(mark, first + i)
     return elastic, contacts, dissipated, status, bad
 
 
@@ -471,8 +492,10 @@ def pair_forces(
     x_dt,
     j_lo,
     j_hi,
+    mark,
 ):
-    """Pair forces from the Verlet list; returns (elastic, contacts, dissipated).
+    """Pair forces from the Verlet list; returns (elastic, contacts, dissipated). Each
+    particle whose force is written is marked in ``mark`` (see run_steps).
 
     With THREADS only the pairs whose j lies in [j_lo, j_hi) are taken (run_steps splits the
     list between threads by the particles each may write); otherwise every pair.
@@ -574,9 +597,13 @@ def pair_forces(
         fy = fn * ny + ft * nx
         fout[i, 0] += fx
         fout[i, 1] += fy
+        if SPARSE_FORCES:
+            _mark(mark, i)
         if flow_j:
             fout[j, 0] -= fx
             fout[j, 1] -= fy
+            if SPARSE_FORCES:
+                _mark(mark, j)
         if FRICTION:
             pair_xi[p] = xi_new
             if ROTATION:
@@ -635,6 +662,7 @@ def prime_forces(
     contacts = 0
     zero = np.zeros_like(f)
     zt = np.zeros_like(tq)
+    mark = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
     if BASE or WALL or LID:
         e, c, _, _, _ = external_forces(
             n_flow,
@@ -656,6 +684,8 @@ def prime_forces(
             0.0,
             0.0,
             np.empty(n_flow, np.int32),
+            0,
+            mark,
         )
         elastic += e
         contacts += c
@@ -680,6 +710,7 @@ def prime_forces(
             0.0,
             0,
             _NO_END,
+            mark,
         )
         elastic += e
         contacts += c
@@ -777,6 +808,35 @@ def _spin_kick(wb, tb, ib, zb, dt):
     zb[:] = 0.0
 
 
+@njit(**NUMBA_FLAGS)
+def _spin_marked(w, tq, inv_I, mark, lo, hi, dt):
+    """The spin kick of the particles in [lo, hi) (lo a multiple of 64) whose bit is set in
+    ``mark``: the only ones whose torque is not zero. A step with few contacts reads a bit a
+    particle and does the kick for the set bits only."""
+    for q in range(lo >> 6, (hi + 63) >> 6):
+        bits = mark[q]
+        while bits != 0:
+            k = (q << 6) + trailing_zeros(bits)
+            bits &= bits - np.uint64(1)
+            w[k] += dt * tq[k] * inv_I[k]
+
+
+@njit(**NUMBA_FLAGS)
+def _retire_marked(f, tq, mark, lo, hi):
+    """Zero the forces (and torques) of the particles in [lo, hi) (lo a multiple of 64) whose
+    bit is set in ``mark``, the only ones not zero, and clear their bits."""
+    for q in range(lo >> 6, (hi + 63) >> 6):
+        bits = mark[q]
+        while bits != 0:
+            k = (q << 6) + trailing_zeros(bits)
+            bits &= bits - np.uint64(1)
+            f[k, 0] = 0.0
+            f[k, 1] = 0.0
+            if ROTATION and FRICTION:
+                tq[k] = 0.0
+        mark[q] = 0
+
+
 @njit(**(PARALLEL_FLAGS if THREADS else NUMBA_FLAGS))
 def run_steps(
     n_steps,
@@ -836,23 +896,24 @@ def run_steps(
     xf = x.reshape(-1)
     vbits = vf.view(np.int64)
     blk = int(prm[P_BLOCK])  # Simulation.kick_block: one block for small scenes
+    span = max(blk, 2 * FUSED_BLOCK) if THREADS else blk  # components a kick may take at once
     # inv_m per component; with one mass (monodisperse) one block's worth serves every block,
     # which saves streaming a 2 N array through the kick each step
     uniform_mass = True
     for i in range(n_flow):
         uniform_mass = uniform_mass and inv_m[i] == inv_m[0]
     if uniform_mass:
-        inv_m2 = np.full(blk, inv_m[0] if n_flow else 0.0)
+        inv_m2 = np.full(span, inv_m[0] if n_flow else 0.0)
     else:
         inv_m2 = np.empty(nf2)
         for i in range(n_flow):
             inv_m2[2 * i] = inv_m[i]
             inv_m2[2 * i + 1] = inv_m[i]
     # per-component constants repeat with period 2: one block's worth serves every block
-    g2 = np.empty(blk)  # gravity per component
-    lo2 = np.empty(blk)  # the periodic range per component: [0, L) for x, all of y
-    hi2 = np.empty(blk)
-    for k in range(0, blk, 2):
+    g2 = np.empty(span)  # gravity per component
+    lo2 = np.empty(span)  # the periodic range per component: [0, L) for x, all of y
+    hi2 = np.empty(span)
+    for k in range(0, span, 2):
         g2[k] = gx
         g2[k + 1] = gy
         lo2[k] = 0.0
@@ -866,13 +927,16 @@ def run_steps(
     block_top = np.zeros(n_blocks, np.int64)
     # THREADS: particles [0, half) belong to part 0, [half, n_flow) to part 1; each part's
     # forces are written by one thread only, whatever the number of threads, so the numbers
-    # never depend on it
-    half = n_flow // 2
+    # never depend on it. (half is a multiple of 64: the parts never share a word of the
+    # force marks below)
+    half = n_flow // 2 // 64 * 64
     part_e = np.zeros(3)
     part_c = np.zeros(3, np.int64)
     part_d = np.zeros(3)
     part_st = np.zeros(2, np.int64)
     part_bad = np.zeros(2, np.int64)
+    part_out = np.zeros(2, np.bool_)  # each part's kick: any x outside [0, L), max |v_k| bits
+    part_top = np.zeros(2, np.int64)
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
     speed_old = _speed_bound(vbits, nf2, bits)
@@ -882,39 +946,73 @@ def run_steps(
     # list is sorted)
     moved = _largest_displacement(n_flow, x, x_build) if CONTACT else 0.0
     speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
-    for _ in range(n_steps):
-        # kick (a whole step: the half kicks of two steps at once), drift, the speed bound and
-        # zeroing the next forces, block by block
-        ff = fc.reshape(-1)
-        fnf = fn_.reshape(-1)
-        outside = False  # any x outside [0, L): only then look for particles to wrap
-        top = np.int64(0)
-        # prange: the blocks in parallel with THREADS (each writes its own components and
-        # result slots), a plain loop otherwise
-        for b in prange(n_blocks):
-            k0 = b * blk
-            k1 = min(k0 + blk, nf2)
-            out_b, top_b = _kick_drift(
-                vf[k0:k1],
-                xf[k0:k1],
-                ff[k0:k1],
-                inv_m2 if uniform_mass else inv_m2[k0:k1],
-                g2,
-                lo2,
-                hi2,
-                vbits[k0:k1],
-                fnf[k0:k1],
-                dt,
-            )
-            block_out[b] = out_b
-            block_top[b] = top_b
-            if ROTATION and FRICTION:
-                i0 = k0 // 2
-                i1 = k1 // 2
-                _spin_kick(w[i0:i1], tc[i0:i1], inv_I[i0:i1], tn[i0:i1], dt)
-        for b in range(n_blocks):
-            outside |= block_out[b]
-            top = top if top > block_top[b] else block_top[b]
+    # Contact forces are sparse: in a dilute flow a particle touches something a few steps in
+    # a hundred. So the force passes mark each particle whose force (and torque) they write,
+    # in a bit set per force buffer (buffer 0 is the f / tq passed in, 1 the scratch f2 /
+    # tq2; ``cur`` is the one the kick reads), and the step loop zeroes a buffer, and
+    # kicks the spins, only where a mark is set, not for every particle: elsewhere the torque
+    # is exactly zero and the kick would add +0.0 to a spin that is never -0.0 after the first
+    # kick. At N = 10^5 that saves streaming, every step, the two arrays zeroed and the spin
+    # kick's four (spins, torques, 1/I). A buffer whose contents came from outside this call
+    # (``dense``), or any buffer of a kernel without SPARSE_FORCES, is zeroed and spin-kicked
+    # whole.
+    marks = np.zeros((2, (n_flow + 63) // 64), np.uint64)
+    dense = np.ones(2, np.bool_)
+    cur = 0
+    spin = ROTATION and FRICTION
+    # THREADS: the force pass of a step also does the next step's kick and drift, block by
+    # block, while the block is in L2 (see below); only the first step of a call runs them as
+    # a pass of their own
+    kicked = False
+    outside = False  # any x outside [0, L): only then look for particles to wrap
+    top = np.int64(0)  # the max of |v_k|'s bits after the kick
+    for step in range(n_steps):
+        new = 1 - cur
+        if not kicked:
+            # kick (a whole step: the half kicks of two steps at once), drift, the speed bound
+            # and zeroing the next forces, block by block
+            ff = fc.reshape(-1)
+            fnf = fn_.reshape(-1)
+            outside = False
+            top = np.int64(0)
+            zero_dense = dense[new]
+            spin_dense = dense[cur]
+            # prange: the blocks in parallel with THREADS (each writes its own components and
+            # result slots), a plain loop otherwise
+            for b in prange(n_blocks):
+                k0 = b * blk
+                k1 = min(k0 + blk, nf2)
+                out_b, top_b = _kick_drift(
+                    vf[k0:k1],
+                    xf[k0:k1],
+                    ff[k0:k1],
+                    inv_m2 if uniform_mass else inv_m2[k0:k1],
+                    g2,
+                    lo2,
+                    hi2,
+                    vbits[k0:k1],
+                    fnf[k0:k1] if zero_dense else fnf[k0:k0],
+                    dt,
+                )
+                block_out[b] = out_b
+                block_top[b] = top_b
+                if spin:
+                    i0 = k0 // 2
+                    i1 = k1 // 2
+                    if spin_dense:
+                        tz = tn[i0:i1] if zero_dense else tn[i0:i0]
+                        _spin_kick(w[i0:i1], tc[i0:i1], inv_I[i0:i1], tz, dt)
+                    elif zero_dense:
+                        tn[i0:i1] = 0.0
+            for b in range(n_blocks):
+                outside |= block_out[b]
+                top = top if top > block_top[b] else block_top[b]
+            if spin and not spin_dense:
+                _spin_marked(w, tc, inv_I, marks[cur], 0, n_flow, dt)
+            if not zero_dense:
+                _retire_marked(fn_, tn, marks[new], 0, n_flow)
+            dense[new] = not SPARSE_FORCES
+        kicked = False
         if PERIODIC and outside:
             for i in range(n_flow):
                 xn = x[i, 0]
@@ -970,42 +1068,90 @@ def run_steps(
             acc[A_REBUILDS] += 1.0
             moved = 0.0
         if THREADS:
-            # two parts, each on one thread: the base / wall / lid forces of its particles and
-            # the pairs with both ends in it; the pairs between the parts after, in one thread
-            n_lo = np.searchsorted(pair_i, half) if CONTACT else 0  # pairs with i < half
+            # Two parts, each on one thread: particles [0, half) and [half, n_flow). The pairs
+            # between the parts come first, in this thread. Then each part goes through its
+            # particles in blocks of FUSED_BLOCK: the block's base / wall / lid forces, the
+            # pairs of its rows (i in the block, j > i in the part), and, as every force on a
+            # particle of the block is then summed (a pair (i', i) has i' < i, so it came in
+            # this block or an earlier one), the next step's kick and drift of the block,
+            # while what the force passes read of it is still in L2. After the part's last
+            # block its spins are kicked and its old forces zeroed (nothing reads them again
+            # this step). Not in the last step of a call (which hands back x(t), v(t - dt/2)
+            # and f(t)). A particle's forces are summed in an order that is a function of the
+            # numbering and the list only: never of the thread count, nor of where a run is
+            # cut into calls.
+            fuse = step + 1 < n_steps
+            n_lo = np.searchsorted(pair_i, half)  # pairs with i < half
+            part_e[2], part_c[2], part_d[2] = pair_forces(
+                n_flow,
+                x,
+                v,
+                w,
+                fc,
+                tc,
+                fn_,
+                tn,
+                inv_m,
+                inv_I,
+                rad,
+                pair_i[:n_lo],
+                pair_j[:n_lo],
+                pair_xi[:n_lo] if FRICTION else pair_xi,
+                prm,
+                hdt,
+                dt,
+                half,
+                _NO_END,
+                marks[new],
+            )
+            ff = fc.reshape(-1)
+            fnf = fn_.reshape(-1)
+            kb = FUSED_BLOCK
             for t in prange(2):
                 i0 = 0 if t == 0 else half
                 i1 = half if t == 0 else n_flow
+                p = 0 if t == 0 else n_lo  # the part's rows are pair_i[p:p_end]
+                p_end = n_lo if t == 0 else pair_i.size
                 e = 0.0
                 c = 0
                 d = 0.0
                 st = OK
                 bad = -1
-                if BASE or WALL or LID:
-                    e, c, d, st, bad = external_forces(
-                        i1 - i0,
-                        x[i0:i1],
-                        v[i0:i1],
-                        w[i0:i1],
-                        fc[i0:i1],
-                        tc[i0:i1],
-                        fn_[i0:i1],
-                        tn[i0:i1],
-                        inv_m[i0:i1],
-                        inv_I[i0:i1],
-                        rad[i0:i1],
-                        base_j[i0:i1],
-                        base_xi[i0:i1],
-                        wall_xi[i0:i1],
-                        lid_xi[i0:i1],
-                        prm,
-                        hdt,
-                        dt,
-                        visit[i0:i1],
-                    )
-                if CONTACT:
-                    p0 = 0 if t == 0 else n_lo
-                    p1 = n_lo if t == 0 else pair_i.size
+                out_t = False
+                top_t = np.int64(0)
+                for b0 in range(i0, i1, kb):
+                    b1 = min(b0 + kb, i1)
+                    if BASE or WALL or LID:
+                        e1, c1, d1, st1, bad1 = external_forces(
+                            b1 - b0,
+                            x[b0:b1],
+                            v[b0:b1],
+                            w[b0:b1],
+                            fc[b0:b1],
+                            tc[b0:b1],
+                            fn_[b0:b1],
+                            tn[b0:b1],
+                            inv_m[b0:b1],
+                            inv_I[b0:b1],
+                            rad[b0:b1],
+                            base_j[b0:b1],
+                            base_xi[b0:b1],
+                            wall_xi[b0:b1],
+                            lid_xi[b0:b1],
+                            prm,
+                            hdt,
+                            dt,
+                            visit[b0:b1],
+                            b0,
+                            marks[new],
+                        )
+                        e += e1
+                        c += c1
+                        d += d1
+                        if st1 != OK and st == OK:
+                            st = st1
+                            bad = b0 + bad1
+                    q = p + np.searchsorted(pair_i[p:p_end], b1)  # the block's rows end at q
                     e2, c2, d2 = pair_forces(
                         n_flow,
                         x,
@@ -1018,51 +1164,60 @@ def run_steps(
                         inv_m,
                         inv_I,
                         rad,
-                        pair_i[p0:p1],
-                        pair_j[p0:p1],
-                        pair_xi[p0:p1] if FRICTION else pair_xi,
+                        pair_i[p:q],
+                        pair_j[p:q],
+                        pair_xi[p:q] if FRICTION else pair_xi,
                         prm,
                         hdt,
                         dt,
                         0,
                         half if t == 0 else _NO_END,
+                        marks[new],
                     )
+                    p = q
                     e += e2
                     c += c2
                     d += d2
+                    # (after a failed base pass nothing more is kicked: the run stops with an
+                    # error after this step, and its state is not kept)
+                    if fuse and st == OK:
+                        k0 = 2 * b0
+                        k1 = 2 * b1
+                        out_b, top_b = _kick_drift(
+                            vf[k0:k1],
+                            xf[k0:k1],
+                            fnf[k0:k1],
+                            inv_m2 if uniform_mass else inv_m2[k0:k1],
+                            g2,
+                            lo2,
+                            hi2,
+                            vbits[k0:k1],
+                            ff[k0:k0],
+                            dt,
+                        )
+                        out_t |= out_b
+                        top_t = top_t if top_t > top_b else top_b
+                if fuse and st == OK:
+                    # the part's spin kick (its torques are now whole), and its old forces
+                    # zeroed: the next step writes them
+                    if spin:
+                        if SPARSE_FORCES:
+                            _spin_marked(w, tn, inv_I, marks[new], i0, i1, dt)
+                        else:
+                            _spin_kick(w[i0:i1], tn[i0:i1], inv_I[i0:i1], tn[i0:i0], dt)
+                    if dense[cur]:
+                        fc[i0:i1] = 0.0
+                        if spin:
+                            tc[i0:i1] = 0.0
+                    else:
+                        _retire_marked(fc, tc, marks[cur], i0, i1)
                 part_e[t] = e
                 part_c[t] = c
                 part_d[t] = d
                 part_st[t] = st
-                part_bad[t] = i0 + bad
-            part_e[2] = 0.0
-            part_c[2] = 0
-            part_d[2] = 0.0
-            if CONTACT:
-                e, c, d = pair_forces(
-                    n_flow,
-                    x,
-                    v,
-                    w,
-                    fc,
-                    tc,
-                    fn_,
-                    tn,
-                    inv_m,
-                    inv_I,
-                    rad,
-                    pair_i[:n_lo],
-                    pair_j[:n_lo],
-                    pair_xi[:n_lo] if FRICTION else pair_xi,
-                    prm,
-                    hdt,
-                    dt,
-                    half,
-                    _NO_END,
-                )
-                part_e[2] = e
-                part_c[2] = c
-                part_d[2] = d
+                part_bad[t] = bad
+                part_out[t] = out_t
+                part_top[t] = top_t
             elastic = part_e[0] + part_e[1] + part_e[2]
             contacts = part_c[0] + part_c[1] + part_c[2]
             dissipated = part_d[0] + part_d[1] + part_d[2]
@@ -1070,6 +1225,11 @@ def run_steps(
                 if part_st[t] != OK:
                     status = part_st[t]
                     acc[A_BAD_PARTICLE] = part_bad[t]
+            if fuse and status == OK:
+                kicked = True
+                dense[cur] = not SPARSE_FORCES
+                outside = part_out[0] | part_out[1]
+                top = part_top[0] if part_top[0] > part_top[1] else part_top[1]
         else:
             elastic = 0.0
             contacts = 0
@@ -1095,6 +1255,8 @@ def run_steps(
                     hdt,
                     dt,
                     visit,
+                    0,
+                    marks[new],
                 )
                 elastic += e
                 contacts += c
@@ -1123,12 +1285,14 @@ def run_steps(
                     dt,
                     0,
                     _NO_END,
+                    marks[new],
                 )
                 elastic += e
                 contacts += c
                 dissipated += d
         fc, fn_ = fn_, fc
         tc, tn = tn, tc
+        cur = new
         acc[A_DISSIPATED] += dissipated
         acc[A_ELASTIC] = elastic
         acc[A_CONTACTS] = contacts

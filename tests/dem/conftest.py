@@ -6,6 +6,7 @@ the suite pays the JIT compile."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from granflow_dem.config import SceneConfig
 from granflow_dem.scene import Particles
 
@@ -25,3 +26,15 @@ def particles(x, v=None, omega=None, diameter=None, n_flow=None) -> Particles:
     omega = np.zeros(n) if omega is None else np.asarray(omega, float)
     diameter = np.ones(n) if diameter is None else np.asarray(diameter, float)
     return Particles(x, v, omega, diameter, n if n_flow is None else n_flow, np.arange(n))
+
+
+def assert_same_to_round_off(reference, other) -> None:
+    """Two simulations of one scene whose loops sum forces in different orders: positions,
+    velocities, spins, contact count and observables agree to round-off."""
+    a, b = reference.frame(), other.frame()
+    np.testing.assert_allclose(b.position, a.position, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.velocity, a.velocity, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(b.omega, a.omega, rtol=0, atol=1e-6)
+    assert other.contact_count == reference.contact_count > 10
+    for key, value in reference.observables().items():
+        assert other.observables()[key] == pytest.approx(value, rel=1e-7, abs=1e-9)

@@ -1,5 +1,5 @@
 """Large scenes run their time loop on numerics.threads threads (the THREADS kernel): two halves
-of the particles, each written by one thread, the pairs between them after. The numbers must
+of the particles, each written by one thread, the pairs between them first. The numbers must
 not depend on the thread count, must match the one-thread kernel to round-off, keep Newton's
 third law, and resume bit for bit.
 
@@ -17,6 +17,8 @@ from granflow_dem.config import SceneConfig
 from granflow_dem.simulation import Simulation
 
 from granflow.errors import ConfigError
+
+from .conftest import assert_same_to_round_off
 
 PILE = {
     "domain": {"length": 40.0},
@@ -60,13 +62,7 @@ def test_threaded_loop_matches_the_one_thread_loop(threaded, monkeypatch):
     serial.state.order = np.arange(serial.n_total)
     for sim in (two, serial):
         sim.advance(12000)
-    a, b = serial.frame(), two.frame()
-    np.testing.assert_allclose(b.position, a.position, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b.velocity, a.velocity, rtol=0, atol=1e-7)
-    np.testing.assert_allclose(b.omega, a.omega, rtol=0, atol=1e-6)
-    assert two.contact_count == serial.contact_count > 10
-    for key, value in serial.observables().items():
-        assert two.observables()[key] == pytest.approx(value, rel=1e-7, abs=1e-9)
+    assert_same_to_round_off(serial, two)
 
 
 def test_threaded_forces_sum_to_zero(threaded):
