@@ -174,7 +174,8 @@ def external_forces(
     pass (one call per step: a call per particle would pay numba's array-argument overhead).
     ``visit`` is scratch for the particles to visit (n_flow long; THREADS only). The arrays
     may be a slice of the particles from number ``first`` on; each particle whose force is
-    written is marked in ``mark`` (by its number in the whole scene; see run_steps).
+    written is marked in ``mark`` (by its number in the whole scene) in a SPARSE_FORCES kernel
+    (see run_steps).
     Returns (elastic, contacts, dissipated, status, bad particle)."""
     gx = prm[P_GX]
     gy = prm[P_GY]
@@ -495,7 +496,8 @@ def pair_forces(
     mark,
 ):
     """Pair forces from the Verlet list; returns (elastic, contacts, dissipated). Each
-    particle whose force is written is marked in ``mark`` (see run_steps).
+    particle whose force is written is marked in ``mark`` in a SPARSE_FORCES kernel (see
+    run_steps).
 
     With THREADS only the pairs whose j lies in [j_lo, j_hi) are taken (run_steps splits the
     list between threads by the particles each may write); otherwise every pair.
