@@ -2,6 +2,21 @@
 
 Every user-facing failure derives from :class:`GranflowError`; the CLI prints ``str(err)`` and
 exits with ``err.exit_code``. Internal bugs are not wrapped, so they still show a traceback.
+
+The exit codes, one table for every command (the README repeats it):
+
+====  =====================================================================================
+code  meaning
+====  =====================================================================================
+0     success
+1     any other failure the user can act on (:class:`GranflowError`)
+2     bad input: a config key, an input file, an output path, an unknown plugin
+3     a fit that did not converge or cannot be trusted (:class:`FitError`)
+4     a numerical failure detected early (:class:`NumericalError`: divergent series,
+      an unresolved contact, a run that blew up)
+130   interrupted by SIGINT (Ctrl-C); a run leaves a valid, resumable file
+143   interrupted by SIGTERM; likewise
+====  =====================================================================================
 """
 
 
@@ -45,7 +60,30 @@ class PluginNotFoundError(GranflowError):
     exit_code = 2
 
 
+class OutputPathError(GranflowError):
+    """An output path that cannot be written (checked before any work starts)."""
+
+    exit_code = 2
+
+    def __init__(self, path, message: str):
+        self.path = str(path)
+        super().__init__(f"{path}: {message}")
+
+
 class NumericalError(GranflowError):
     """A numerical problem detected early (divergent series, ill-posed fit, unresolved contact)."""
 
     exit_code = 4
+
+
+class FitError(NumericalError):
+    """A fit that did not converge, or whose result cannot be trusted (too few data, no error
+    bars, a runaway parameter). Bad input to a fit (a missing field, a file with fewer layers
+    than parameters) is a :class:`ConfigError` / :class:`InputFileError` instead, exit 2."""
+
+    exit_code = 3
+
+
+#: exit status of a run stopped by a signal: 128 + the signal number, as shells report it
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143

@@ -18,11 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from granflow.errors import NumericalError
-
-
-class FitError(NumericalError):
-    """A fit that cannot give a trustworthy answer (too few data, no error bars, runaway...)."""
+from granflow.errors import FitError, NumericalError
 
 
 @dataclass(frozen=True)
