@@ -166,7 +166,7 @@ def run_variant(variant: str, path: Path) -> dict:
         from granflow_reader_lammps import LammpsDumpConfig, LammpsDumpReader
 
         # warm the numba kernel (cached on disk after the first run) outside the timing
-        from granflow_reader_lammps._kernels import parse_block
+        from granflow.reading import parse_block
 
         parse_block(b"1 2\n", 1, 2, np.arange(2), 2)
         frames = LammpsDumpReader().frames([path], LammpsDumpConfig(base_types=[2], dt=1e-4))

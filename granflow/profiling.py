@@ -178,6 +178,7 @@ class LayerAccumulator:
         self._samples = 0.0
         self._samples_above = 0.0  # ... and above the last layer (with a fixed y_max)
         self._t_seen = (math.inf, -math.inf)  # time span of every frame offered, in or out
+        self._deferred: list[tuple[float, float]] = []  # (time, area) of empty leading frames
 
     # ------------------------------------------------------------------ adding frames
     def _in_window(self, t: float) -> bool:
@@ -363,6 +364,10 @@ class LayerAccumulator:
             raise ProfilingError(
                 f"frame at step {frame.step}: contact stresses appear or disappear between frames"
             )
+        self._check_box(frame)
+
+    @staticmethod
+    def _check_box(frame: Frame) -> None:
         lx = float(frame.box.length[0])
         if not (math.isfinite(lx) and lx > 0):
             raise ProfilingError(
@@ -379,24 +384,37 @@ class LayerAccumulator:
             self._n_skipped += 1
             return False
         if self._origin_lab is None:
+            if frame.n_particles == 0:
+                # a file written before the first insertion (MercuryDPM's Chute, LAMMPS with
+                # fix pour): the layer grid needs particles, so these frames wait for the
+                # first one that has some and then join as the empty frames they are
+                self._check_box(frame)
+                self._deferred.append((t, float(frame.box.length[0]) * self.settings.layer_width))
+                return True
             self._setup(frame)
+            empty = np.zeros((self._n_layers, NQ))
+            for t_empty, area in self._deferred:
+                self._accumulate(empty, t_empty, area)
+            self._deferred.clear()
         self._check_frame(frame)
         sums = self._frame_sums(frame)
-        area = float(frame.box.length[0]) * self.settings.layer_width
+        self._accumulate(sums, t, float(frame.box.length[0]) * self.settings.layer_width)
+        return True
+
+    def _accumulate(self, sums: np.ndarray, t: float, area: float) -> None:
         if self._pending_frames == 0:
             self._pending = sums
         else:
             self._pending = combine(self._pending, sums)
-        self._pending_time += float(frame.time)
+        self._pending_time += t
         self._pending_frames += 1
         self._pending_area += area
         if self._n_frames == 0:
-            self._t_first = float(frame.time)
-        self._t_last = float(frame.time)
+            self._t_first = t
+        self._t_last = t
         self._n_frames += 1
         if self._pending_frames == self._bin_size:
             self._flush_pending()
-        return True
 
     def _flush_pending(self) -> None:
         n = self._series.shape[0]
@@ -436,7 +454,7 @@ class LayerAccumulator:
     def state(self) -> dict[str, Any]:
         """Everything needed to continue exactly where this accumulator is (arrays, scalars)."""
         nan = math.nan
-        return {
+        state = {
             "state_version": STATE_VERSION,
             "settings_json": self._settings_json(),
             "origin_lab": nan if self._origin_lab is None else self._origin_lab,
@@ -463,6 +481,9 @@ class LayerAccumulator:
             "samples_above": self._samples_above,
             "t_seen": np.array(self._t_seen),
         }
+        if self._deferred:  # only before the first frame with particles (files, not engines)
+            state["deferred"] = np.array(self._deferred, float).reshape(-1, 2)
+        return state
 
     @classmethod
     def from_state(
@@ -515,6 +536,8 @@ class LayerAccumulator:
             acc._samples_above = scalar("samples_above")
             t_seen = np.asarray(state["t_seen"], float).reshape(2)
             acc._t_seen = (float(t_seen[0]), float(t_seen[1]))
+            deferred = np.asarray(state.get("deferred", np.zeros((0, 2))), float).reshape(-1, 2)
+            acc._deferred = [(float(t), float(a)) for t, a in deferred]
         except KeyError as exc:
             raise ProfilingError(f"profile accumulator state lacks {exc}") from None
         n_bins = acc._series.shape[0]
@@ -534,6 +557,11 @@ class LayerAccumulator:
     def result(self, source: dict[str, Any] | None = None) -> ProfileSet:
         """The profiles of every frame added so far."""
         s = self.settings
+        if self._n_frames == 0 and self._deferred:
+            raise ProfilingError(
+                f"no particles to profile: all {len(self._deferred)} frames in the time window "
+                "are empty"
+            )
         if self._n_frames == 0:
             window = (
                 f"[{s.t_start if s.t_start is not None else '-inf'}, "

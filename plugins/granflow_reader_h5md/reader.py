@@ -22,6 +22,7 @@ from pydantic import model_validator
 from granflow.data import Box, Frame, ProfileSet, SceneMeta
 from granflow.errors import InputFileError, SchemaVersionError
 from granflow.plugin import PluginConfig, Reader
+from granflow.reading import FLAT_TOLERANCE, first_populated, flatness_problem
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 SUPPORTED_H5MD_MAJOR = 1
@@ -114,7 +115,10 @@ class H5MDConfig(PluginConfig):
     time_unit: float = PydanticField(1.0, gt=0, description="τ in the file's time units")
     mass_unit: float = PydanticField(1.0, gt=0, description="m in the file's mass units")
     flat_tolerance: float = PydanticField(
-        1e-6, ge=0, description="largest out-of-plane spread (file units) accepted as 2D"
+        FLAT_TOLERANCE,
+        ge=0,
+        description="largest spread normal to the plane, in median particle diameters, that is "
+        "still 2D (quasi-2D) data",
     )
 
     @model_validator(mode="after")
@@ -285,7 +289,7 @@ class _H5MDBase(Reader):
             L, T, M = self._units(config)
             steps = pos.step
             times = pos.time if pos.time is not None else np.full(pos.n_frames, math.nan)
-            flat_tol = getattr(config, "flat_tolerance", 1e-6)
+            flat_tol = getattr(config, "flat_tolerance", FLAT_TOLERANCE)
             for i in range(pos.n_frames):
                 p = pos.at(i)
                 n = p.shape[0]
@@ -294,19 +298,15 @@ class _H5MDBase(Reader):
                     raise InputFileError(
                         path, f"frame {i}: velocity shape {v.shape} differs from position {p.shape}"
                     )
-                if dim == 3:
-                    (ic,) = {0, 1, 2} - {ia, ib}
-                    spread = float(np.ptp(p[:, ic])) if n else 0.0
-                    if spread > flat_tol:
-                        raise InputFileError(
-                            path,
-                            f"frame {i}: 3D data (axis {ic} spreads over {spread:g}); granflow "
-                            "profiles 2D flows (choose the plane with reader.axes)",
-                        )
                 if diam_el is not None:
                     d = diam_el.at(i).astype(float) * (2.0 if diam_name == "radius" else 1.0)
                 else:
                     d = np.full(n, float(config.diameter))
+                if dim == 3:
+                    (ic,) = {0, 1, 2} - {ia, ib}
+                    problem = flatness_problem(p[:, ic], d, flat_tol)
+                    if problem is not None:
+                        raise InputFileError(path, f"frame {i}: axis {'xyz'[ic]} {problem}")
                 m = (
                     mass_el.at(i).astype(float)
                     if mass_el is not None
@@ -471,5 +471,5 @@ class H5MDReader(_H5MDBase):
         if config.sin_theta is None:
             return None
         with contextlib.closing(self.frames(paths[:1], config)) as frames:
-            frame = next(frames, None)
+            frame = first_populated(frames)
         return SceneMeta.from_frame(frame, sin_theta=config.sin_theta, g=config.g)

@@ -24,6 +24,7 @@ from pydantic import model_validator
 from granflow.data import Box, Frame, SceneMeta
 from granflow.errors import InputFileError
 from granflow.plugin import PluginConfig, Reader
+from granflow.reading import FLAT_TOLERANCE, first_populated, flatness_problem
 
 GZIP_MAGIC = b"\x1f\x8b"
 CHUNK = 1 << 22  # bytes read at a time
@@ -61,7 +62,10 @@ class LammpsDumpConfig(PluginConfig):
     time_unit: float = PydanticField(1.0, gt=0, description="τ in the dump's time units")
     mass_unit: float = PydanticField(1.0, gt=0, description="m in the dump's mass units")
     flat_tolerance: float = PydanticField(
-        1e-6, ge=0, description="largest out-of-plane spread (σ) accepted as 2D data"
+        FLAT_TOLERANCE,
+        ge=0,
+        description="largest spread normal to the plane, in median particle diameters, that is "
+        "still 2D (quasi-2D) data",
     )
 
     @model_validator(mode="after")
@@ -124,7 +128,7 @@ class _Stream:
     def parse_rows(self, n_rows: int, n_cols: int, col_map: np.ndarray, n_out: int):
         """Parse the next ``n_rows`` lines in place (no copy of the block). Returns (status,
         row, column, line number of the problem or of the first row, values)."""
-        from granflow_reader_lammps._kernels import OK, parse_block
+        from granflow.reading import RowStatus, parse_block
 
         first = self.line
         need = int(self.bytes_per_line * n_rows * 1.1) + 1024
@@ -135,7 +139,7 @@ class _Stream:
                 self.buf, n_rows, n_cols, col_map, n_out, start=self.pos, check_trailing=False
             )
             end = self.pos + offset
-            complete = status == OK and (end <= len(self.buf) or self.eof)
+            complete = status == RowStatus.OK and (end <= len(self.buf) or self.eof)
             if complete:
                 break
             # a failure (or a last row without its newline) at the end of the buffer may only
@@ -143,7 +147,7 @@ class _Stream:
             if not self.eof and self.buf.count(b"\n", self.pos) < n_rows:
                 need = 2 * max(need, len(self.buf) - self.pos)
                 continue
-            if status == OK:
+            if status == RowStatus.OK:
                 break
             return status, row, col, first + self.buf.count(b"\n", self.pos, end), values
         if n_rows:
@@ -289,7 +293,7 @@ class LammpsDumpReader(Reader):
         if config.sin_theta is None:
             return None
         with contextlib.closing(self._frames_of(Path(paths[0]), config)) as frames:
-            frame = next(frames, None)
+            frame = first_populated(frames)
         return SceneMeta.from_frame(frame, sin_theta=config.sin_theta, g=config.g)
 
     def frames(self, paths: Sequence[Path], config: LammpsDumpConfig) -> Iterator[Frame]:
@@ -331,12 +335,7 @@ class LammpsDumpReader(Reader):
         return 0
 
     def _frames_of(self, path: Path, cfg: LammpsDumpConfig) -> Iterator[Frame]:
-        from granflow_reader_lammps._kernels import (
-            OK,
-            TOO_FEW_ROWS,
-            TOO_FEW_TOKENS,
-            TOO_MANY_TOKENS,
-        )
+        from granflow.reading import RowStatus
 
         with _open(path) as fh:
             s = _Stream(fh, path)
@@ -426,9 +425,11 @@ class LammpsDumpReader(Reader):
                 status, row, col, line_no, values = s.parse_rows(
                     n_atoms, len(names), col_map, len(slots)
                 )
-                if status != OK:
+                if status != RowStatus.OK:
                     at_end = s.eof and s.buf.count(b"\n", s.pos) < n_atoms
-                    if status == TOO_FEW_ROWS or (at_end and status == TOO_FEW_TOKENS):
+                    if status == RowStatus.TOO_FEW_ROWS or (
+                        at_end and status == RowStatus.TOO_FEW_TOKENS
+                    ):
                         raise InputFileError(
                             path,
                             f"truncated: the frame at step {step} declares {n_atoms} atoms but "
@@ -436,11 +437,11 @@ class LammpsDumpReader(Reader):
                             line=line_no,
                         )
                     columns = f"'ITEM: ATOMS {' '.join(names)}'"
-                    if status == TOO_FEW_TOKENS:
+                    if status == RowStatus.TOO_FEW_TOKENS:
                         message = (
                             f"{col} values, expected {len(names)} (one per column of {columns})"
                         )
-                    elif status == TOO_MANY_TOKENS:
+                    elif status == RowStatus.TOO_MANY_TOKENS:
                         message = f"more than {len(names)} values (one per column of {columns})"
                     else:
                         k = line_no - s.line  # the stream has not moved past the block
@@ -485,24 +486,18 @@ class LammpsDumpReader(Reader):
                         line=first_line,
                     )
                 pos[:, out] = lo3[i] + pos[:, out] * (hi3[i] - lo3[i])
-        if "pos_out" in how and n:
-            third = col(how["pos_out"])
-            spread = float(np.max(third) - np.min(third))
-            if how["pos_out"].endswith(("s", "su")):
-                (ic,) = {0, 1, 2} - {ia, ib}
-                spread *= hi3[ic] - lo3[ic]
-            if spread > cfg.flat_tolerance * cfg.length_unit:
-                raise InputFileError(
-                    path,
-                    f"3D data: column {how['pos_out']} spreads over {spread:g}; granflow "
-                    "profiles 2D flows (give the in-plane axes with reader.axes, or raise "
-                    "reader.flat_tolerance for a thin slab)",
-                    line=first_line,
-                )
         if "diameter" in how:
             diameter = col(how["diameter"]) * (2.0 if how["diameter"] == "radius" else 1.0)
         else:
             diameter = np.full(n, float(cfg.diameter))
+        if "pos_out" in how and n:
+            third = col(how["pos_out"])
+            if how["pos_out"].endswith(("s", "su")):
+                (ic,) = {0, 1, 2} - {ia, ib}
+                third = third * (hi3[ic] - lo3[ic])
+            problem = flatness_problem(third, diameter, cfg.flat_tolerance)
+            if problem is not None:
+                raise InputFileError(path, f"column {how['pos_out']} {problem}", line=first_line)
         if "mass" in how:
             mass = col("mass")
         elif cfg.mass is not None:

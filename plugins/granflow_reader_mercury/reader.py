@@ -9,7 +9,10 @@ ymax zmax`` in 3D) followed by N particle lines:
 The file holds no masses (give ``density``, mass per area of a disk, or ``mass``) and no fixed
 flag: pick the base by species (``base_species``) or by height (``base_below``: particles whose
 normal coordinate is below this value, in file units). MercuryDPM's 3D ``Chute`` has z normal
-to the slope: use ``axes = ["x", "z"]``. Rows are parsed with the LAMMPS reader's numba kernel.
+to the slope: use ``axes = ["x", "z"]``; its quasi-2D chutes (one diameter wide, a tiny jitter
+across) are read as 2D data (``flat_tolerance``). A file written before the first insertion
+starts with empty frames; they are read (and profiled) as frames without particles. Rows are
+parsed by :func:`granflow.reading.parse_block`.
 """
 
 from __future__ import annotations
@@ -28,6 +31,13 @@ from pydantic import model_validator
 from granflow.data import Box, Frame, SceneMeta
 from granflow.errors import InputFileError
 from granflow.plugin import PluginConfig, Reader
+from granflow.reading import (
+    FLAT_TOLERANCE,
+    RowStatus,
+    first_populated,
+    flatness_problem,
+    parse_block,
+)
 
 CHUNK = 1 << 22
 Axis = Literal["x", "y", "z"]
@@ -74,7 +84,12 @@ class MercuryDataConfig(PluginConfig):
     periodic: tuple[bool, bool] = PydanticField(
         (True, False), description="periodicity of the slope frame's x and y (not in the file)"
     )
-    flat_tolerance: float = PydanticField(1e-6, ge=0, description="out-of-plane spread for 2D")
+    flat_tolerance: float = PydanticField(
+        FLAT_TOLERANCE,
+        ge=0,
+        description="largest spread normal to the plane, in median particle diameters, that is "
+        "still 2D (quasi-2D) data",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> MercuryDataConfig:
@@ -138,7 +153,7 @@ class MercuryDataReader(Reader):
         if config.sin_theta is None:
             return None
         with contextlib.closing(self.frames(paths[:1], config)) as frames:
-            frame = next(frames, None)
+            frame = first_populated(frames)
         return SceneMeta.from_frame(frame, sin_theta=config.sin_theta, g=config.g)
 
     def frames(self, paths: Sequence[Path], config: MercuryDataConfig) -> Iterator[Frame]:
@@ -169,8 +184,6 @@ class MercuryDataReader(Reader):
             return 0.0
 
     def _frames_of(self, path: Path, cfg: MercuryDataConfig) -> Iterator[Frame]:
-        from granflow_reader_lammps._kernels import BAD_NUMBER, OK, TOO_FEW_ROWS, parse_block
-
         with _open(path) as fh:
             buf, pos, line_no, eof, index = b"", 0, 1, False, 0
             dim = None
@@ -230,9 +243,9 @@ class MercuryDataReader(Reader):
                     start=pos,
                     check_trailing=False,
                 )
-                if status != OK:
+                if status != RowStatus.OK:
                     bad_line = line_no + buf.count(b"\n", pos, pos + offset)
-                    if status == TOO_FEW_ROWS:
+                    if status == RowStatus.TOO_FEW_ROWS:
                         raise InputFileError(
                             path,
                             f"truncated: the frame at t = {t} declares {n} particles but only "
@@ -241,7 +254,7 @@ class MercuryDataReader(Reader):
                         )
                     what = (
                         "a value that is not a number"
-                        if status == BAD_NUMBER
+                        if status == RowStatus.BAD_NUMBER
                         else (f"not {layout['n_cols']} values (the {dim}D .data layout)")
                     )
                     raise InputFileError(path, f"particle line with {what}", line=bad_line)
@@ -258,22 +271,17 @@ class MercuryDataReader(Reader):
         lo, hi = np.array(bounds[:dim]), np.array(bounds[dim:])
         pos = values[:, [layout["pos"][ia], layout["pos"][ib]]]
         vel = values[:, [layout["vel"][ia], layout["vel"][ib]]]
+        diameter = 2.0 * values[:, layout["radius"]]
         if dim == 3:
             (ic,) = {0, 1, 2} - {ia, ib}
-            third = values[:, layout["pos"][ic]]
-            if third.size and float(np.ptp(third)) > cfg.flat_tolerance:
-                raise InputFileError(
-                    path,
-                    f"3D data (axis {'xyz'[ic]} spreads over {np.ptp(third):g}); granflow profiles "
-                    "2D flows (choose the plane with reader.axes)",
-                    line=line,
-                )
+            problem = flatness_problem(values[:, layout["pos"][ic]], diameter, cfg.flat_tolerance)
+            if problem is not None:
+                raise InputFileError(path, f"axis {'xyz'[ic]} {problem}", line=line)
             omega = values[:, layout["omega"][ic]]
         else:
             omega = values[:, layout["omega"][2]]
         if (ia, ib) in ((1, 0), (2, 1), (0, 2)):
             omega = -omega
-        diameter = 2.0 * values[:, layout["radius"]]
         if cfg.mass is not None:
             mass = np.full(values.shape[0], cfg.mass)
         else:
@@ -285,7 +293,8 @@ class MercuryDataReader(Reader):
         if cfg.base_below is not None:
             fixed |= pos[:, 1] < cfg.base_below
         for label, arr in (("position", pos), ("velocity", vel), ("spin", omega)):
-            bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
+            finite = np.isfinite(arr)
+            bad = ~finite.all(axis=1) if finite.ndim == 2 else ~finite
             if bad.any():
                 raise InputFileError(
                     path, f"non-finite {label}", line=line + 1 + int(np.argmax(bad))

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from granflow_reader_h5md import GranflowRunConfig, GranflowRunReader
 from granflow_reader_lammps import LammpsDumpConfig, LammpsDumpReader
-from granflow_reader_lammps._kernels import parse_block
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reader_writers import LAMMPS_FIXTURES, write_granflow_run, write_lammps_dump
@@ -18,6 +17,7 @@ from reader_writers import LAMMPS_FIXTURES, write_granflow_run, write_lammps_dum
 from granflow.data import SceneMeta
 from granflow.errors import InputFileError
 from granflow.profiling import ProfileSettings, ProfileWarning, profile_frames
+from granflow.reading import parse_block
 
 META = json.loads((LAMMPS_FIXTURES / "fixtures.json").read_text())
 SCENE = SceneMeta(sin_theta=0.45)

@@ -1,4 +1,5 @@
-"""numba kernel: the rows of a LAMMPS ``ITEM: ATOMS`` block, parsed in bulk from a bytes buffer.
+"""numba kernel behind :func:`granflow.reading.parse_block`: rows of whitespace-separated
+numbers (a LAMMPS ``ITEM: ATOMS`` block, a MercuryDPM ``.data`` frame), parsed in bulk from bytes.
 
 One pass over the bytes: each token is split and converted at once. Numbers with a mantissa
 below 2^53 and a decimal exponent within ±22 (everything LAMMPS writes with its default
@@ -18,7 +19,7 @@ from numba.extending import intrinsic
 
 NUMBA_FLAGS = {"cache": True, "nogil": True}
 
-# status codes returned by parse_rows
+# status codes returned by parse_rows (granflow.reading.RowStatus names them)
 OK, TOO_FEW_TOKENS, TOO_MANY_TOKENS, BAD_NUMBER, TOO_FEW_ROWS, TRAILING_TEXT = 0, 1, 2, 3, 4, 5
 
 POW10 = np.array([10.0**k for k in range(23)])
@@ -161,32 +162,3 @@ def parse_rows(buf, n_rows, n_cols, col_map, out, pow10, scratch, endp, check_tr
             return TRAILING_TEXT, n_rows, 0, pos
         pos += 1
     return OK, n_rows, 0, pos
-
-
-def parse_block(
-    block: bytes,
-    n_rows: int,
-    n_cols: int,
-    col_map: np.ndarray,
-    n_out: int,
-    start: int = 0,
-    check_trailing: bool = True,
-):
-    """Python entry point: parse ``n_rows`` rows of ``block`` from byte ``start``; returns
-    (status, row, column, offset relative to start, values (n_rows, n_out))."""
-    out = np.empty((n_rows, n_out))
-    buf = np.frombuffer(block, dtype=np.uint8)[start:]
-    scratch = np.zeros(SCRATCH, dtype=np.uint8)
-    endp = np.zeros(1, dtype=np.int64)
-    status, row, col, offset = parse_rows(
-        buf,
-        n_rows,
-        n_cols,
-        np.asarray(col_map, np.int64),
-        out,
-        POW10,
-        scratch,
-        endp,
-        check_trailing,
-    )
-    return int(status), int(row), int(col), int(offset), out
