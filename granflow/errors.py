@@ -84,6 +84,10 @@ class FitError(NumericalError):
     exit_code = 3
 
 
+class InputWarning(UserWarning):
+    """Input that is read, but not as written: says what was taken how, naming file and line."""
+
+
 #: exit status of a run stopped by a signal: 128 + the signal number, as shells report it
 EXIT_SIGINT = 130
 EXIT_SIGTERM = 143

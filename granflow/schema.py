@@ -28,6 +28,7 @@ import json
 import math
 import re
 import shutil
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ import numpy as np
 
 from granflow.atomic import atomic_output
 from granflow.data import CSV_FIELDS, FIELD_SPECS, Field, FitResult, ProfileSet, SceneMeta
-from granflow.errors import InputFileError, SchemaVersionError
+from granflow.errors import InputFileError, InputWarning, SchemaVersionError
 
 SCHEMA_NAME = "granflow.profiles"
 SCHEMA_VERSION = "1.1"  # 1.1: the sweep container (docs/sweep.md)
@@ -397,6 +398,77 @@ def write_profiles_csv(path: str | Path, profiles: ProfileSet) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
+def _csv_values(p: Path, header: list[str], rows: list[tuple[int, list[str]]]) -> np.ndarray:
+    """The cells as floats (empty cells NaN). A ``nan`` cell is read as an empty one, with a
+    warning naming its lines (granflow writes empty layers as empty cells, never ``nan``);
+    ``inf`` is an error."""
+    data = np.full((len(rows), len(header)), np.nan)
+    nan_lines: list[int] = []
+    for i, (lineno, cells) in enumerate(rows):
+        if len(cells) != len(header):
+            raise InputFileError(
+                p,
+                f"{len(cells)} values, expected {len(header)} (one per header column)",
+                line=lineno,
+            )
+        for j, cell in enumerate(cells):
+            cell = cell.strip()
+            if cell == "":
+                continue
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputFileError(
+                    p, f"column {header[j]!r}: {cell!r} is not a number", line=lineno
+                ) from None
+            if math.isnan(value) and header[j] != "y":
+                if not nan_lines or nan_lines[-1] != lineno:
+                    nan_lines.append(lineno)
+                continue
+            if math.isinf(value):
+                raise InputFileError(
+                    p, f"column {header[j]!r}: {cell!r} is not a finite number", line=lineno
+                )
+            data[i, j] = value
+    if nan_lines:
+        shown = ", ".join(map(str, nan_lines[:10]))
+        more = f" and {len(nan_lines) - 10} more" if len(nan_lines) > 10 else ""
+        warnings.warn(
+            f"{p}: 'nan' cells on line{'s' if len(nan_lines) > 1 else ''} {shown}{more} are "
+            "read as empty cells (no data for that field in that layer)",
+            InputWarning,
+            stacklevel=3,
+        )
+    return data
+
+
+#: allowed ranges of the numeric CSV metadata: key -> (test, what is allowed)
+_META_RANGES = {
+    "sin_theta": (lambda v: -1 < v < 1, "between -1 and 1"),
+    "g": (lambda v: v > 0, "positive"),
+    "diameter": (lambda v: v > 0, "positive"),
+    "mass": (lambda v: v > 0, "positive"),
+    "layer_width": (lambda v: v > 0, "positive"),
+    "n_frames": (lambda v: v >= 0, "zero or more"),
+}
+
+
+def _csv_meta_value(p: Path, key: str, raw: str, lineno: int) -> Any:
+    kind = CSV_META[key]
+    try:
+        value = kind(raw)
+    except ValueError:
+        raise InputFileError(
+            p, f"{key} = {raw!r} is not a valid {kind.__name__}", line=lineno
+        ) from None
+    if kind is float and not math.isfinite(value) and key not in ("t_start", "t_end"):
+        raise InputFileError(p, f"{key} = {raw!r} is not a finite number", line=lineno)
+    check = _META_RANGES.get(key)
+    if check is not None and not check[0](value):
+        raise InputFileError(p, f"{key} = {raw!r} must be {check[1]}", line=lineno)
+    return value
+
+
 _META_LINE = re.compile(r"#\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
 
 
@@ -427,12 +499,7 @@ def read_profiles_csv(
                         f"unknown metadata key {key!r}; known keys: {', '.join(CSV_META)}",
                         line=lineno,
                     )
-                try:
-                    meta[key] = CSV_META[key](raw)
-                except ValueError:
-                    raise InputFileError(
-                        p, f"{key} = {raw!r} is not a valid {CSV_META[key].__name__}", line=lineno
-                    ) from None
+                meta[key] = _csv_meta_value(p, key, raw, lineno)
             continue
         cells = next(csv.reader([stripped]))
         if header is None:
@@ -460,29 +527,20 @@ def read_profiles_csv(
     orphans = [c for c in header if c.endswith("_err") and c[:-4] not in header]
     if orphans:
         raise InputFileError(p, f"{orphans[0]!r} without its value column", line=header_line)
-    data = np.full((len(rows), len(header)), np.nan)
-    for i, (lineno, cells) in enumerate(rows):
-        if len(cells) != len(header):
-            raise InputFileError(
-                p,
-                f"{len(cells)} values, expected {len(header)} (one per header column)",
-                line=lineno,
-            )
-        for j, cell in enumerate(cells):
-            cell = cell.strip()
-            if cell == "":
-                continue
-            try:
-                data[i, j] = float(cell)
-            except ValueError:
-                raise InputFileError(
-                    p, f"column {header[j]!r}: {cell!r} is not a number", line=lineno
-                ) from None
+    if not rows:
+        raise InputFileError(
+            p, "a header but no data rows: expected one row per layer after it", line=header_line
+        )
+    data = _csv_values(p, header, rows)
     col = {name: data[:, j] for j, name in enumerate(header)}
-    if not np.all(np.isfinite(col["y"])):
-        raise InputFileError(p, "every row needs a finite y")
+    missing_y = np.flatnonzero(~np.isfinite(col["y"]))
+    if missing_y.size:
+        raise InputFileError(
+            p, "every row needs a finite y (layer centre)", line=rows[int(missing_y[0])][0]
+        )
     if len(rows) > 1 and np.any(np.diff(col["y"]) <= 0):
-        raise InputFileError(p, "y must increase strictly from row to row")
+        k = int(np.flatnonzero(np.diff(col["y"]) <= 0)[0]) + 1
+        raise InputFileError(p, "y must increase strictly from row to row", line=rows[k][0])
     fields = {}
     for name in CSV_FIELDS:
         if name in col:

@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from granflow.data import CSV_FIELDS, Field, ProfileSet, SceneMeta
-from granflow.errors import InputFileError
+from granflow.errors import InputFileError, InputWarning
 from granflow.schema import (
     profiles_to_csv_text,
     read_profiles,
@@ -93,3 +93,46 @@ def test_bad_csv_names_file_and_line(tmp_path, text, match):
 
 def test_header_is_the_documented_one(profile_set):
     assert HEADER in profiles_to_csv_text(profile_set).splitlines()
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("# sin_theta = 0.45\ny,u\n", r"in\.csv:2: a header but no data rows"),
+        ("# sin_theta = 0.45\ny,u\n0.5,1\n,2\n", r"in\.csv:4: every row needs a finite y"),
+        ("# sin_theta = 0.45\ny,u\n0.5,1\nnan,2\n", r"in\.csv:4: every row needs a finite y"),
+        ("# sin_theta = 0.45\ny,u\n0.5,1\n1.5,inf\n", r"in\.csv:4: column 'u': 'inf' is not a fin"),
+        ("# sin_theta = 0.45\ny,u\n0.5,1\n2.5,1\n1.5,1\n", r"in\.csv:5: y must increase"),
+        ("# sin_theta = 1.5\ny,u\n0.5,1\n", r"in\.csv:1: sin_theta = '1.5' must be between"),
+        ("# sin_theta = 0.4\n# g = nan\ny,u\n0.5,1\n", r"in\.csv:2: g = 'nan' is not a finite"),
+        ("# sin_theta = 0.4\n# mass = -1\ny,u\n0.5,1\n", r"in\.csv:2: mass = '-1' must be pos"),
+    ],
+)
+def test_more_bad_csv_names_file_and_line(tmp_path, text, match):
+    with pytest.raises(InputFileError, match=match):
+        read_profiles_csv_text(tmp_path, text)
+
+
+def test_nan_cells_warn_with_their_line_numbers(tmp_path):
+    text = "# sin_theta = 0.45\ny,n,u\n0.5,0.3,1.0\n1.5,nan,NaN\n2.5,0.1,2.0\n3.5,0.05,nan\n"
+    with pytest.warns(InputWarning, match=r"in\.csv: 'nan' cells on lines 4, 6 are read as empty"):
+        ps = read_profiles_csv_text(tmp_path, text)
+    assert ps.valid("n").tolist() == [True, False, True, True]
+    assert ps.valid("u").tolist() == [True, False, True, False]
+    many = "# sin_theta = 0.45\ny,u\n" + "".join(f"{k + 0.5},nan\n" for k in range(12))
+    with pytest.warns(InputWarning, match=r"lines 3, 4, .*, 12 and 2 more"):
+        read_profiles_csv_text(tmp_path, many)
+
+
+def test_csv_with_a_header_and_no_rows_exits_2_through_the_cli(tmp_path):
+    from click.testing import CliRunner
+
+    from granflow.cli import main
+
+    path = tmp_path / "empty.csv"
+    path.write_text("# sin_theta = 0.45\ny,n,n_err,u,u_err\n")
+    for args in (["fit", path, "--model", "density"], ["compare-models", path]):
+        r = CliRunner().invoke(main, [*map(str, args)])
+        assert r.exit_code == 2, r.output
+        assert f"{path}:2: a header but no data rows" in r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.csv"]
