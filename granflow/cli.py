@@ -33,10 +33,7 @@ class GranflowGroup(click.Group):
             from granflow.commands._common import console
 
             # escape: messages quote config keys like [profile], which are not rich markup
-            # soft_wrap: one line however long (a log or a pipe sees no inserted line breaks)
-            console.print(
-                f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False, soft_wrap=True
-            )
+            console.print(f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False)
             ctx.exit(exc.exit_code)
 
 
@@ -51,11 +48,7 @@ def _show_warnings_through_rich(show_location: bool) -> None:
 
     def show(message, category, filename, lineno, file=None, line=None):
         where = f" ({filename}:{lineno})" if show_location else ""
-        console.print(
-            f"[yellow]warning:[/yellow] {escape(str(message))}{where}",
-            highlight=False,
-            soft_wrap=True,
-        )
+        console.print(f"[yellow]warning:[/yellow] {escape(str(message))}{where}", highlight=False)
 
     warnings.showwarning = show
 

@@ -111,13 +111,14 @@ def run(
 ) -> list[KnobResult]:
     """Measure the named knobs (all when ``names`` is empty)."""
     from granflow.bench import knobs as _  # noqa: F401  (registers the knobs)
-    from granflow.errors import GranflowError
+    from granflow.errors import ConfigError
 
     names = list(names or KNOBS)
     unknown = [n for n in names if n not in KNOBS]
     if unknown:
-        raise GranflowError(
-            f"unknown knob(s) {', '.join(unknown)}; knobs: {', '.join(sorted(KNOBS))}"
+        raise ConfigError(
+            f"unknown knob(s) {', '.join(unknown)}; knobs: {', '.join(sorted(KNOBS))}",
+            source="KNOBS",
         )
     results = []
     for i, name in enumerate(names):

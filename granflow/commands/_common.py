@@ -13,7 +13,9 @@ from rich.console import Console
 from granflow.config import to_toml
 from granflow.progress import ProgressCallback, ProgressEvent
 
-console = Console(stderr=True, highlight=False)  # messages and progress go to stderr
+# messages and progress go to stderr; soft_wrap: a message stays one line however long (a log
+# or a pipe gets no line breaks inserted at 80 columns)
+console = Console(stderr=True, highlight=False, soft_wrap=True)
 stdout = Console(highlight=False, soft_wrap=True)  # results (tables, JSON, TOML) go to stdout
 
 
@@ -82,19 +84,26 @@ def progress_bar(task: str) -> Iterator[ProgressCallback]:
     ) as bar:
         tasks: dict[str, Any] = {}
         last = [0.0]
+        latest: dict[str, ProgressEvent] = {}  # the newest event of each task, drawn at the end
 
-        def callback(event: ProgressEvent) -> None:
-            if event.task not in tasks:
-                tasks[event.task] = bar.add_task(event.task, total=event.total, info="")
-            now = time.monotonic()
-            finished = event.total is not None and event.completed >= event.total
-            if now - last[0] < 0.1 and not finished:  # redraw at most ten times a second
-                return
-            last[0] = now
+        def draw(event: ProgressEvent) -> None:
             info = "  ".join(
                 f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
                 for k, v in event.info.items()
             )
             bar.update(tasks[event.task], completed=event.completed, total=event.total, info=info)
 
+        def callback(event: ProgressEvent) -> None:
+            if event.task not in tasks:
+                tasks[event.task] = bar.add_task(event.task, total=event.total, info="")
+            latest[event.task] = event
+            now = time.monotonic()
+            finished = event.total is not None and event.completed >= event.total
+            if now - last[0] < 0.1 and not finished:  # redraw at most ten times a second
+                return
+            last[0] = now
+            draw(event)
+
         yield callback
+        for event in latest.values():  # the bar ends showing where the work ended
+            draw(event)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from granflow.atomic import check_output_dir
 from granflow.commands._common import console, progress_bar, stdout
 
 
@@ -15,7 +16,7 @@ from granflow.commands._common import console, progress_bar, stdout
 @click.argument("knobs", nargs=-1)
 @click.option("--quick", is_flag=True, help="A short smoke run (under 2 minutes); checks shapes.")
 @click.option(
-    "-o", "--output", type=click.Path(file_okay=False, path_type=Path), default=None,
+    "-o", "--output", type=click.Path(path_type=Path), default=None,
     help="Directory for bench.json and the error-versus-time plots (PNG and PDF).",
 )  # fmt: skip
 @click.option("--list", "list_only", is_flag=True, help="List the knobs and exit.")
@@ -32,6 +33,8 @@ def command(knobs, quick, output, list_only, as_json):
     from granflow.bench import report
     from granflow.errors import GranflowError
 
+    if output is not None:
+        check_output_dir(output)
     if list_only:
         for name, knob in sorted(bench.KNOBS.items()):
             stdout.print(f"{name:24s} {knob.description} (default {knob.default:g})")

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import click
 
+from granflow.atomic import check_output_dir
 from granflow.commands._common import config_options, console, dry_run_exit, stdout
 from granflow.comparison import SHOWN
 
@@ -59,7 +60,7 @@ def _fmt(value: float, err: float) -> str:
     "-o",
     "--output",
     "output",
-    type=click.Path(path_type=Path, file_okay=False),
+    type=click.Path(path_type=Path),
     default=None,
     help="Directory for figures and comparison.json (default: <PROFILES stem>_compare/).",
 )
@@ -90,6 +91,7 @@ def command(
         raise ConfigError(f"--models names a model twice: {models}", source="--models")
     chosen, resolved = _resolve(names, overrides)
     out_dir = output if output is not None else profiles.with_name(profiles.stem + "_compare")
+    check_output_dir(out_dir)
     if dry_run:
         plan = [f"read profiles from {profiles}", "fit density (h, T)"]
         plan += [f"fit {m}" for m in names]

@@ -119,9 +119,10 @@ def command(
     dry_run: bool,
 ) -> None:
     """Fit a continuum model to layer profiles (density first, then the flow model)."""
+    from granflow.atomic import check_output_file
     from granflow.config import to_toml
     from granflow.errors import ConfigError
-    from granflow.schema import read_profiles
+    from granflow.schema import is_hdf5, read_profiles
 
     extra: dict[str, Any] = {}
     if parameters is not None:
@@ -133,6 +134,8 @@ def command(
             "micropolar)",
             source="--parameters",
         )
+    if not no_store and is_hdf5(profiles):
+        check_output_file(profiles)  # the fit is stored in it: copy, modify, rename
     if dry_run:
         plan = [f"read profiles from {profiles}"]
         if model_name != "density":

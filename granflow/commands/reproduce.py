@@ -6,12 +6,13 @@ from pathlib import Path
 
 import click
 
+from granflow.atomic import check_output_dir
 from granflow.commands._common import config_options, console, dry_run_exit, progress_bar, stdout
 
 
 @click.command("reproduce")
 @click.option(
-    "-o", "--output", type=click.Path(file_okay=False, path_type=Path), default=Path("results"),
+    "-o", "--output", type=click.Path(path_type=Path), default=Path("results"),
     show_default=True, help="Directory for the run, profiles, figures and the report.",
 )  # fmt: skip
 @click.option(
@@ -32,6 +33,7 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
     from granflow.reproduce.pipeline import preset_path, resolve_preset, run_pipeline
 
     preset = "quick" if quick else "paper"
+    check_output_dir(output)
     if dry_run:
         engine_cls, engine_cfg, run, profile, resolved = resolve_preset(preset, overrides)
         plan = [f"preset {preset}: {preset_path(preset)}"]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import click
 
+from granflow.atomic import check_output_file
 from granflow.commands._common import config_options, console, dry_run_exit, progress_bar
 from granflow.run import resolve_scene
 
@@ -53,6 +54,7 @@ def command(
     if engine_name is not None:  # last, so it wins over a --set engine.kind=...
         overrides = (*overrides, f"engine.kind={engine_name}")
     engine_cls, engine_cfg, run, profile, resolved = resolve_scene(scene, overrides)
+    check_output_file(output)
     engine = engine_cls()
     if dry_run:
         plan = engine.plan(engine_cfg, run)

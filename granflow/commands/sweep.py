@@ -13,6 +13,7 @@ from pathlib import Path
 
 import click
 
+from granflow.atomic import check_output_dir
 from granflow.commands._common import config_options, console, progress_bar, stdout, verbosity
 
 
@@ -80,7 +81,7 @@ def _table(plan, outcome, summary):
 @click.option(
     "-o",
     "--output",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     default=None,
     help="Output directory (default: <SWEEP stem>_sweep/ beside the sweep file); its cache/ "
     "holds finished runs, so rerunning resumes.",
@@ -122,6 +123,7 @@ def command(
         )
     out_dir = output if output is not None else sweep_file.with_name(sweep_file.stem + "_sweep")
     plan = build_plan(sweep_file, out_dir, overrides)
+    check_output_dir(out_dir)
     if dry_run:
         dry_run_exit(plan.resolved, _plan_lines(plan))
 
