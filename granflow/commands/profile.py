@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import click
 
-from granflow.commands._common import config_options, console, dry_run_exit, progress_bar
+from granflow.atomic import check_output_file
+from granflow.commands._common import (
+    config_options,
+    console,
+    dry_run_exit,
+    progress_bar,
+    verbosity,
+)
 
 
 def _detect_reader(paths: list[Path]) -> str:
@@ -43,14 +50,25 @@ def _detect_reader(paths: list[Path]) -> str:
     return chosen
 
 
+class Resolved(NamedTuple):
+    settings: Any  # granflow.profiling.ProfileSettings
+    reader_cls: type
+    reader_cfg: Any
+    resolved: dict[str, Any]  # the resolved config, as plain data
+    user_profile_keys: tuple[str, ...]  # [profile] keys given by -c / --set
+    defaults_source: str | None  # where the run's own [profile] defaults came from
+
+
 def resolve(
     inputs: list[Path],
     config_path: Path | None,
     overrides: tuple[str, ...],
     reader_name: str | None,
     sin_theta: float | None,
-):
-    """Validated (ProfileSettings, reader class, reader config, resolved dict)."""
+) -> Resolved:
+    """Validated settings, reader class and config. A reader that knows the profile settings
+    its files were made with (a granflow run's [profile] section) supplies the defaults, which
+    -c and --set override."""
     from granflow.config import (
         apply_overrides,
         dump_model,
@@ -75,7 +93,6 @@ def resolve(
     data = load_toml(config_path) if config_path else {}
     data = apply_overrides(data, overrides)
     top = validate(ProfileCommandConfig, data, source=source)
-    settings = validate(ProfileSettings, top.profile, source=source, prefix="profile")
     section = dict(top.reader)
     if reader_name:
         section["kind"] = reader_name
@@ -92,11 +109,31 @@ def resolve(
     reader_cls, reader_cfg = resolve_plugin_section(
         "reader", section, source=source, prefix="reader"
     )
+    defaults, defaults_source = {}, None
+    if hasattr(reader_cls, "profile_defaults"):
+        defaults, defaults_source = reader_cls().profile_defaults(inputs)
+    settings = validate(
+        ProfileSettings,
+        {**defaults, **top.profile},
+        source=source if not defaults_source else f"{source} over {defaults_source}",
+        prefix="profile",
+    )
     resolved = {
         "profile": dump_model(settings),
         "reader": {"kind": reader_cls.name, **dump_model(reader_cfg)},
     }
-    return settings, reader_cls, reader_cfg, resolved
+    return Resolved(settings, reader_cls, reader_cfg, resolved, tuple(top.profile), defaults_source)
+
+
+def _ignored_settings_warning(keys: tuple[str, ...], path: Path, stored, asked: bool) -> str:
+    window = f"[{stored.t_start:g}, {stored.t_end:g})"
+    why = "reader.profiles = 'stored'" if asked else "the file holds no trajectory to profile"
+    return (
+        f"{', '.join(f'profile.{k}' for k in keys)} ignored: the on-the-fly profiles stored in "
+        f"{path} are used as they are ({why}); they were made with layers "
+        f"{stored.layer_width:g} sigma wide over the window {window}, the run's own [profile] "
+        "settings"
+    )
 
 
 @click.command("profile")
@@ -137,16 +174,19 @@ def command(inputs, output, csv_path, reader_name, config_path, sin_theta, overr
     (layer_width, origin, t_start, t_end, y_max, cg_width, ...) and --set reader.KEY=VALUE
     (see docs/profiles.md).
     """
-    from granflow.errors import ConfigError, GranflowError
+    from rich.markup import escape
+
+    from granflow.errors import ConfigError
     from granflow.profiling import ProfileWarning, profile_frames
 
     paths = [Path(p) for p in inputs]
-    settings, reader_cls, reader_cfg, resolved = resolve(
-        paths, config_path, overrides, reader_name, sin_theta
-    )
+    r = resolve(paths, config_path, overrides, reader_name, sin_theta)
+    settings, reader_cls, reader_cfg, resolved = r.settings, r.reader_cls, r.reader_cfg, r.resolved
     for target in [output, csv_path]:
         if target is not None and any(target.resolve() == p.resolve() for p in paths):
             raise ConfigError(f"{target} is also an input; refusing to overwrite it", key="output")
+        if target is not None:
+            check_output_file(target)
     reader = reader_cls()
     if dry_run:
         s = settings
@@ -156,6 +196,11 @@ def command(inputs, output, csv_path, reader_name, config_path, sin_theta, overr
             f"read {len(paths)} file(s) with reader {reader_cls.name}: "
             + ", ".join(map(str, paths)),
             f"layers {s.layer_width} sigma wide, origin {s.origin!r}, time window {window}",
+            *(
+                [f"profile settings: the run's own ({r.defaults_source}), then -c / --set"]
+                if r.defaults_source
+                else []
+            ),
             "coarse graining: "
             + (f"Gaussian, sd {s.cg_width} sigma" if s.cg_width else "none (bins)"),
             f"write {output}" + (f" and {csv_path}" if csv_path else ""),
@@ -174,14 +219,37 @@ def command(inputs, output, csv_path, reader_name, config_path, sin_theta, overr
             stored = reader.stored_profiles(paths, reader_cfg)
         if stored is not None:
             profiles = stored
-            console.print(f"using the on-the-fly profiles stored in {paths[0]}")
+            if r.user_profile_keys:
+                warnings.warn(
+                    _ignored_settings_warning(
+                        r.user_profile_keys,
+                        paths[0],
+                        stored,
+                        asked=getattr(reader_cfg, "profiles", None) == "stored",
+                    ),
+                    UserWarning,
+                    stacklevel=1,
+                )
+            if verbosity() >= 0:
+                console.print(f"using the on-the-fly profiles stored in {paths[0]}")
         else:
+            if r.defaults_source and verbosity() >= 0:
+                s = settings
+                window = f"[{s.t_start if s.t_start is not None else '-inf'}, "
+                window += f"{s.t_end if s.t_end is not None else 'inf'})"
+                console.print(
+                    f"profile settings from the run's own [profile] section (window {window}); "
+                    "--set profile.KEY=VALUE overrides them",
+                    highlight=False,
+                    markup=False,
+                )
             scene = reader.scene(paths, reader_cfg)
             if scene is not None and sin_theta is not None:
                 scene.sin_theta = sin_theta
             if scene is None:
-                raise GranflowError(
-                    "the inputs do not give the inclination: pass --sin-theta (fits need it)"
+                raise ConfigError(
+                    "the inputs do not give the inclination: pass --sin-theta (fits need it)",
+                    source="--sin-theta",
                 )
             source = {
                 "kind": "reader",
@@ -203,7 +271,9 @@ def command(inputs, output, csv_path, reader_name, config_path, sin_theta, overr
                 tmp.write_text(csv_text, encoding="utf-8")
     for w in caught:
         if issubclass(w.category, UserWarning):
-            console.print(f"[yellow]warning:[/yellow] {w.message}", markup=True, highlight=False)
+            console.print(
+                f"[yellow]warning:[/yellow] {escape(str(w.message))}", markup=True, highlight=False
+            )
     n_layers = int(profiles.y.size)
     occupied = int((profiles.fields["n"].count > 0).sum()) if "n" in profiles.fields else n_layers
     console.print(

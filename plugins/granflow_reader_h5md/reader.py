@@ -410,6 +410,32 @@ class GranflowRunReader(_H5MDBase):
                     values[key] = float(attrs[key])
             return SceneMeta(**values)
 
+    def profile_defaults(self, paths: Sequence[Path]) -> tuple[dict[str, Any], str | None]:
+        """The ``[profile]`` settings the run was made with (its window, layer width, origin,
+        ...; without ``sample_interval``) and where they were found, so that profiling the run
+        again measures what the run itself measured. ``({}, None)`` when the run had none.
+
+        Looked up in the scene TOML of ``/parameters`` (``scene_toml``), then in the resolved
+        config of ``/provenance`` (``config_toml``, what ``granflow simulate`` ran)."""
+        import tomllib
+
+        path = Path(paths[0])
+        with self._open(path) as f:
+            for group, attr in (("parameters", "scene_toml"), ("provenance", "config_toml")):
+                text = f[group].attrs.get(attr) if group in f else None
+                if isinstance(text, bytes):
+                    text = text.decode("utf-8", "replace")
+                if not isinstance(text, str):
+                    continue
+                try:
+                    section = tomllib.loads(text).get("profile")
+                except tomllib.TOMLDecodeError:
+                    continue
+                if isinstance(section, dict):
+                    section = {k: v for k, v in section.items() if k != "sample_interval"}
+                    return section, f"{path} /{group} {attr} [profile]"
+        return {}, None
+
     def stored_profiles(
         self, paths: Sequence[Path], config: GranflowRunConfig
     ) -> ProfileSet | None:

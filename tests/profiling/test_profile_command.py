@@ -118,3 +118,75 @@ def test_bad_input_gives_a_clear_error_and_no_output(tmp_path, setup, extra, mes
     assert message in " ".join(r.output.split()), r.output  # rich wraps long lines
     assert not out.exists() and not csv.exists()
     assert not list(tmp_path.glob(".out*"))  # no temporary files left either
+
+
+TINY_RUN = [
+    "--set", "engine.particles.count=40", "--set", "engine.domain.length=20",
+    "--set", "run.t_end=12", "--set", "run.checkpoint_interval=0", "--set", "run.seed=3",
+    "--set", "profile.t_start=8", "--set", "profile.t_end=12",
+]  # fmt: skip
+SCENE = HERE.parent.parent / "examples" / "mn01.toml"
+
+
+@pytest.fixture(scope="module")
+def dem_runs(tmp_path_factory):
+    """Two tiny runs of the MN01 scene (40 disks, L = 20) whose [profile] window is
+    8 <= t < 12: one storing a frame at every profile sample (0.5), one storing no frames."""
+    d = tmp_path_factory.mktemp("runs")
+    runs = {}
+    for name, frames in (("frames", "0.5"), ("profiles_only", "0")):
+        path = d / f"{name}.h5"
+        r = run("simulate", SCENE, "-o", path, *TINY_RUN, "--set", f"run.frame_interval={frames}")
+        assert r.exit_code == 0, r.output
+        runs[name] = path
+    return runs
+
+
+def test_a_run_is_profiled_with_its_own_profile_settings(dem_runs, tmp_path):
+    out = tmp_path / "p.h5"
+    r = CliRunner().invoke(main, ["profile", str(dem_runs["frames"]), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "profile settings from the run's own [profile] section (window [8.0, 12.0))" in r.output
+    again, stored = read_profiles(out), read_profiles(dem_runs["frames"])
+    # the frames stored at the sampling times, profiled again with the run's settings, give
+    # the very profiles the run accumulated on the fly
+    assert (again.t_start, again.t_end, again.n_frames) == (8.0, 12.0, stored.n_frames) == (
+        8.0, 12.0, 8,
+    )  # fmt: skip
+    for name in ("n", "u", "omega", "T"):
+        for part in ("mean", "stderr"):
+            np.testing.assert_array_equal(
+                getattr(again.fields[name], part), getattr(stored.fields[name], part)
+            )
+    # --set still wins over the run's own settings
+    out2 = tmp_path / "p2.h5"
+    r = run("profile", dem_runs["frames"], "-o", out2, "--set", "profile.t_start=10")
+    assert r.exit_code == 0, r.output
+    assert read_profiles(out2).n_frames == 4
+
+
+def test_settings_that_cannot_apply_to_stored_profiles_are_named(dem_runs, tmp_path):
+    path = dem_runs["profiles_only"]
+    out = tmp_path / "p.h5"
+    r = CliRunner().invoke(main, ["profile", str(path), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "warning" not in r.output  # nothing asked, nothing ignored
+    r = CliRunner().invoke(
+        main,
+        ["profile", str(path), "-o", str(out), "--set", "profile.layer_width=2",
+         "--set", "profile.t_start=9"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    (line,) = [x for x in r.output.splitlines() if x.startswith("warning:")]
+    assert "profile.layer_width, profile.t_start ignored" in line
+    assert "the file holds no trajectory to profile" in line and "[8, 12)" in line
+    stored = read_profiles(path)
+    np.testing.assert_array_equal(read_profiles(out).fields["n"].mean, stored.fields["n"].mean)
+    # asking for the stored profiles of a file with frames: the same warning, its own reason
+    r = CliRunner().invoke(
+        main,
+        ["profile", str(dem_runs["frames"]), "-o", str(out), "--set", "reader.profiles=stored",
+         "--set", "profile.cg_width=1.0"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "profile.cg_width ignored" in r.output and "reader.profiles = 'stored'" in r.output
