@@ -66,8 +66,10 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     ctx.ensure_object(dict)
     ctx.obj["verbosity"] = -1 if quiet else verbose
     _show_warnings_through_rich(show_location=verbose > 0)
+    # libraries' INFO lines (Dask's scheduler logs 34 for a two-run sweep) only with -v
+    level = {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)
     logging.basicConfig(
-        level=logging.WARNING if quiet else (logging.DEBUG if verbose > 1 else logging.INFO),
+        level=logging.ERROR if quiet else level,
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )

@@ -129,9 +129,20 @@ def command(
 
     from granflow.sweep.execute import run_sweep
 
+    if verbosity() <= 0:  # Dask's INFO lines and shutdown tracebacks: only with -v
+        from granflow.sweep.cluster import silence_cluster_logs
+
+        silence_cluster_logs()
+
     try:
         with progress_bar("sweep") as progress:
-            outcome = run_sweep(plan, scheduler=scheduler, workers=workers, progress=progress)
+            outcome = run_sweep(
+                plan,
+                scheduler=scheduler,
+                workers=workers,
+                progress=progress,
+                verbose=verbosity() > 0,
+            )
     except KeyboardInterrupt:
         console.print(
             f"interrupted: the finished runs are in {out_dir / 'cache'}; run the same command "

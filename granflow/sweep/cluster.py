@@ -30,12 +30,55 @@ def default_workers(n_runs: int) -> int:
     return max(1, min(os.cpu_count() or 1, n_runs))
 
 
+#: loggers whose chatter a sweep hides unless --verbose: the scheduler's and nannies' INFO lines
+#: (34 of them for a two-run sweep), and the CommClosedError tracebacks that asyncio and
+#: tornado log when a cluster shuts down with connections still closing
+CLUSTER_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+def silence_cluster_logs() -> list[tuple[logging.Logger, int]]:
+    """Silence the cluster's loggers; returns (logger, old level) pairs. The sweep command calls
+    it for the whole process (tracebacks of connections closing can come after the cluster)."""
+    _distributed()  # importing it configures its loggers: do that first, then override
+    saved = [(logging.getLogger(name), logging.getLogger(name).level) for name in CLUSTER_LOGGERS]
+    for lg, _ in saved:
+        lg.setLevel(logging.CRITICAL + 1)
+    return saved
+
+
+@contextlib.contextmanager
+def quiet_cluster_logs(verbose: bool) -> Iterator[None]:
+    """Silence the cluster's own logging for the duration (nothing changes with ``verbose``).
+    What matters to the user, a run that failed or a worker that was lost, the sweep reports
+    itself."""
+    if verbose:
+        yield
+        return
+    saved = silence_cluster_logs()
+    try:
+        yield
+    finally:
+        for lg, level in saved:
+            lg.setLevel(level)
+
+
 @contextlib.contextmanager
 def open_client(
-    *, scheduler: str | None = None, workers: int | None = None, n_runs: int = 1
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    n_runs: int = 1,
+    verbose: bool = False,
 ) -> Iterator[object]:
     """A ``distributed.Client``: connected to ``scheduler``, or to a fresh local cluster of
-    ``workers`` processes (closed again on exit)."""
+    ``workers`` processes (closed again on exit). Its logging is shown only when ``verbose``."""
+    with quiet_cluster_logs(verbose):
+        with _open_client(scheduler, workers, n_runs, verbose) as client:
+            yield client
+
+
+@contextlib.contextmanager
+def _open_client(scheduler, workers, n_runs, verbose) -> Iterator[object]:
     distributed = _distributed()
     if scheduler is not None:
         if workers is not None:
@@ -61,7 +104,8 @@ def open_client(
         threads_per_worker=1,
         processes=True,
         dashboard_address=":0",  # a free port: never collide with another cluster
-        silence_logs=logging.ERROR,
+        # the worker processes' own logging: errors only, or whatever -v asked of the root
+        silence_logs=False if verbose else logging.CRITICAL,
     )
     with cluster, distributed.Client(cluster) as client:
         yield client

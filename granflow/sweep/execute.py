@@ -7,7 +7,9 @@ record with its error; the others go on.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from granflow.progress import ProgressCallback, report
@@ -58,10 +60,15 @@ def run_sweep(
     scheduler: str | None = None,
     workers: int | None = None,
     progress: ProgressCallback | None = None,
+    verbose: bool = False,
 ) -> SweepOutcome:
     """Execute the unfinished runs of ``plan``. ``client``: an existing ``distributed.Client``
-    (tests, notebooks); otherwise one is opened on ``scheduler`` or a new local cluster."""
-    import contextlib
+    (tests, notebooks); otherwise one is opened on ``scheduler`` or a new local cluster, whose
+    logging is shown only when ``verbose``.
+
+    A worker that dies (killed, out of memory) does not lose its runs: Dask gives its tasks to
+    the other workers (and the local cluster's nanny starts a new one); a task that kills
+    ``distributed.scheduler.allowed-failures`` + 1 workers (default 4) fails with a record."""
     import uuid
 
     from granflow.sweep.cluster import check_shared_directory, open_client
@@ -95,7 +102,7 @@ def run_sweep(
         ctx = (
             contextlib.nullcontext(client)
             if client is not None
-            else open_client(scheduler=scheduler, workers=workers, n_runs=total)
+            else open_client(scheduler=scheduler, workers=workers, n_runs=total, verbose=verbose)
         )
         with ctx as c:
             from distributed import as_completed
@@ -135,5 +142,20 @@ def run_sweep(
                 for future in futures:
                     future.cancel()
                 raise
+        remove_orphans(plan.out_dir / "cache")
     outcome.records = [records[i] for i in range(len(plan.runs))]
     return outcome
+
+
+def remove_orphans(cache: Path) -> list[Path]:
+    """Remove the temporary files that a worker killed while writing left in ``cache``
+    (``.NAME.XXXXXXXX.tmp``, granflow.atomic's names) once ``NAME`` itself exists, i.e. once
+    the run was finished elsewhere; returns what was removed."""
+    removed = []
+    for tmp in cache.glob(".*.*.tmp"):
+        final = tmp.with_name(tmp.name[1:].rsplit(".", 2)[0])
+        if final.exists():
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+                removed.append(tmp)
+    return removed
