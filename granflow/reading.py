@@ -14,13 +14,15 @@ first frame that holds particles. Public, so a third-party reader can use them t
 
 from __future__ import annotations
 
+import contextlib
 import enum
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from typing import NamedTuple
 
 import numpy as np
 
 from granflow.data import Frame
+from granflow.errors import GranflowError, InputFileError
 
 #: default of the readers' ``flat_tolerance``: the largest spread normal to the plane, in median
 #: particle diameters, that is still 2D data. At 0.1 d two touching disks seen in the plane are
@@ -102,6 +104,27 @@ def flatness_problem(
         "diameters: 3D data; granflow profiles 2D and quasi-2D flows (choose the plane with "
         "reader.axes, or raise reader.flat_tolerance for a thin slab)"
     )
+
+
+#: what h5py and numpy raise on a damaged HDF5 file: a bad superblock or B-tree (OSError,
+#: RuntimeError), a missing or mistyped object (KeyError, TypeError), data of the wrong shape
+#: (ValueError, IndexError), undecodable names or attributes (UnicodeDecodeError)
+HDF5_DAMAGE = (OSError, RuntimeError, KeyError, TypeError, ValueError, IndexError)
+
+
+@contextlib.contextmanager
+def hdf5_errors(path) -> Iterator[None]:
+    """Turn what a damaged HDF5 file makes h5py raise into an InputFileError naming the file
+    (exit 2). Wrap the reading code of an HDF5 reader, generators included."""
+    try:
+        yield
+    except GranflowError:
+        raise
+    except HDF5_DAMAGE as exc:
+        what = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        raise InputFileError(
+            path, f"damaged or not a readable HDF5 file ({type(exc).__name__}: {what})"
+        ) from None
 
 
 def first_populated(frames: Iterable[Frame]) -> Frame | None:

@@ -334,7 +334,9 @@ def read_profiles(path: str | Path, scene_overrides: dict[str, float] | None = N
         f = h5py.File(p, "r")
     except OSError as exc:
         raise InputFileError(p, f"cannot open as HDF5 ({exc})") from None
-    with f:
+    from granflow.reading import hdf5_errors
+
+    with hdf5_errors(p), f:
         profiles = read_profile_root(find_profile_root(f, p), p)
     for key, value in (scene_overrides or {}).items():
         if value is not None:

@@ -198,12 +198,14 @@ def iter_frames(
     """Yield the frames of a granflow trajectory in time order, one at a time."""
     import h5py
 
+    from granflow.reading import hdf5_errors
+
     path = Path(path)
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise InputFileError(path, f"cannot open as HDF5 ({exc})") from None
-    with f:
+    with hdf5_errors(path), f:
         _check_header(f, path)
         part = f[PARTICLES]
         box = read_box(f)

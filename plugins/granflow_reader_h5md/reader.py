@@ -22,7 +22,7 @@ from pydantic import model_validator
 from granflow.data import Box, Frame, ProfileSet, SceneMeta
 from granflow.errors import InputFileError, SchemaVersionError
 from granflow.plugin import PluginConfig, Reader
-from granflow.reading import FLAT_TOLERANCE, first_populated, flatness_problem
+from granflow.reading import FLAT_TOLERANCE, first_populated, flatness_problem, hdf5_errors
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 SUPPORTED_H5MD_MAJOR = 1
@@ -202,15 +202,20 @@ class _H5MDBase(Reader):
         except Exception:
             return 0.0
 
-    def _open(self, path: Path):
+    @contextlib.contextmanager
+    def _open(self, path: Path) -> Iterator[Any]:
+        """The open file; whatever a damaged file makes h5py raise while it is read (also
+        between the frames a generator yields) is an InputFileError naming it."""
         import h5py
 
         if not _is_hdf5(path):
             raise InputFileError(path, "not an HDF5 file")
         try:
-            return h5py.File(path, "r")
+            f = h5py.File(path, "r")
         except OSError as exc:
             raise InputFileError(path, f"cannot open as HDF5 ({exc})") from None
+        with hdf5_errors(path), f:
+            yield f
 
     # hooks -------------------------------------------------------------------------------
     def _axes(self, config) -> tuple[int, int]:
@@ -240,8 +245,7 @@ class _H5MDBase(Reader):
         return None, None
 
     def _frames_of(self, path: Path, config) -> Iterator[Frame]:
-        f = self._open(path)
-        with f:
+        with self._open(path) as f:
             if "h5md" not in f or "particles" not in f:
                 raise InputFileError(path, "not an H5MD file (no /h5md and /particles groups)")
             self._check_version(f, path)
@@ -391,7 +395,7 @@ class GranflowRunReader(_H5MDBase):
     def has_trajectory(self, path: Path) -> bool:
         import h5py
 
-        with h5py.File(path, "r") as f:
+        with self._open(path) as f:
             return "particles" in f and any(
                 "position" in g for g in f["particles"].values() if isinstance(g, h5py.Group)
             )

@@ -13,6 +13,7 @@ import contextlib
 import gzip
 import math
 import warnings
+import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Literal
@@ -99,7 +100,7 @@ class _Stream:
             return False
         try:
             data = self.fh.read(CHUNK)
-        except (OSError, EOFError) as exc:  # corrupt or truncated gzip stream
+        except (OSError, EOFError, zlib.error) as exc:  # corrupt or truncated gzip stream
             raise InputFileError(self.path, f"cannot read ({exc})", line=self.line) from None
         if not data:
             self.eof = True

@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import gzip
 import math
+import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Literal
@@ -180,7 +181,7 @@ class MercuryDataReader(Reader):
             with _open(path) as fh:
                 parsed = _header(fh.readline())
             return parsed[1] if parsed else 0.0
-        except OSError:
+        except (OSError, EOFError, zlib.error):  # the reading proper says what is wrong
             return 0.0
 
     def _frames_of(self, path: Path, cfg: MercuryDataConfig) -> Iterator[Frame]:
@@ -194,7 +195,7 @@ class MercuryDataReader(Reader):
                     return False
                 try:
                     data = fh.read(CHUNK)
-                except (OSError, EOFError) as exc:
+                except (OSError, EOFError, zlib.error) as exc:
                     raise InputFileError(path, f"cannot read ({exc})", line=line_no) from None
                 if not data:
                     eof = True
