@@ -13,6 +13,7 @@ from pathlib import Path
 
 import click
 
+from granflow.atomic import check_output_dir
 from granflow.commands._common import config_options, console, progress_bar, stdout, verbosity
 
 
@@ -80,7 +81,7 @@ def _table(plan, outcome, summary):
 @click.option(
     "-o",
     "--output",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     default=None,
     help="Output directory (default: <SWEEP stem>_sweep/ beside the sweep file); its cache/ "
     "holds finished runs, so rerunning resumes.",
@@ -122,14 +123,26 @@ def command(
         )
     out_dir = output if output is not None else sweep_file.with_name(sweep_file.stem + "_sweep")
     plan = build_plan(sweep_file, out_dir, overrides)
+    check_output_dir(out_dir)
     if dry_run:
         dry_run_exit(plan.resolved, _plan_lines(plan))
 
     from granflow.sweep.execute import run_sweep
 
+    if verbosity() <= 0:  # Dask's INFO lines and shutdown tracebacks: only with -v
+        from granflow.sweep.cluster import silence_cluster_logs
+
+        silence_cluster_logs()
+
     try:
         with progress_bar("sweep") as progress:
-            outcome = run_sweep(plan, scheduler=scheduler, workers=workers, progress=progress)
+            outcome = run_sweep(
+                plan,
+                scheduler=scheduler,
+                workers=workers,
+                progress=progress,
+                verbose=verbosity() > 0,
+            )
     except KeyboardInterrupt:
         console.print(
             f"interrupted: the finished runs are in {out_dir / 'cache'}; run the same command "

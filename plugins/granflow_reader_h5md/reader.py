@@ -22,6 +22,7 @@ from pydantic import model_validator
 from granflow.data import Box, Frame, ProfileSet, SceneMeta
 from granflow.errors import InputFileError, SchemaVersionError
 from granflow.plugin import PluginConfig, Reader
+from granflow.reading import FLAT_TOLERANCE, first_populated, flatness_problem, hdf5_errors
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 SUPPORTED_H5MD_MAJOR = 1
@@ -114,7 +115,10 @@ class H5MDConfig(PluginConfig):
     time_unit: float = PydanticField(1.0, gt=0, description="τ in the file's time units")
     mass_unit: float = PydanticField(1.0, gt=0, description="m in the file's mass units")
     flat_tolerance: float = PydanticField(
-        1e-6, ge=0, description="largest out-of-plane spread (file units) accepted as 2D"
+        FLAT_TOLERANCE,
+        ge=0,
+        description="largest spread normal to the plane, in median particle diameters, that is "
+        "still 2D (quasi-2D) data",
     )
 
     @model_validator(mode="after")
@@ -198,15 +202,20 @@ class _H5MDBase(Reader):
         except Exception:
             return 0.0
 
-    def _open(self, path: Path):
+    @contextlib.contextmanager
+    def _open(self, path: Path) -> Iterator[Any]:
+        """The open file; whatever a damaged file makes h5py raise while it is read (also
+        between the frames a generator yields) is an InputFileError naming it."""
         import h5py
 
         if not _is_hdf5(path):
             raise InputFileError(path, "not an HDF5 file")
         try:
-            return h5py.File(path, "r")
+            f = h5py.File(path, "r")
         except OSError as exc:
             raise InputFileError(path, f"cannot open as HDF5 ({exc})") from None
+        with hdf5_errors(path), f:
+            yield f
 
     # hooks -------------------------------------------------------------------------------
     def _axes(self, config) -> tuple[int, int]:
@@ -236,8 +245,7 @@ class _H5MDBase(Reader):
         return None, None
 
     def _frames_of(self, path: Path, config) -> Iterator[Frame]:
-        f = self._open(path)
-        with f:
+        with self._open(path) as f:
             if "h5md" not in f or "particles" not in f:
                 raise InputFileError(path, "not an H5MD file (no /h5md and /particles groups)")
             self._check_version(f, path)
@@ -285,7 +293,7 @@ class _H5MDBase(Reader):
             L, T, M = self._units(config)
             steps = pos.step
             times = pos.time if pos.time is not None else np.full(pos.n_frames, math.nan)
-            flat_tol = getattr(config, "flat_tolerance", 1e-6)
+            flat_tol = getattr(config, "flat_tolerance", FLAT_TOLERANCE)
             for i in range(pos.n_frames):
                 p = pos.at(i)
                 n = p.shape[0]
@@ -294,19 +302,15 @@ class _H5MDBase(Reader):
                     raise InputFileError(
                         path, f"frame {i}: velocity shape {v.shape} differs from position {p.shape}"
                     )
-                if dim == 3:
-                    (ic,) = {0, 1, 2} - {ia, ib}
-                    spread = float(np.ptp(p[:, ic])) if n else 0.0
-                    if spread > flat_tol:
-                        raise InputFileError(
-                            path,
-                            f"frame {i}: 3D data (axis {ic} spreads over {spread:g}); granflow "
-                            "profiles 2D flows (choose the plane with reader.axes)",
-                        )
                 if diam_el is not None:
                     d = diam_el.at(i).astype(float) * (2.0 if diam_name == "radius" else 1.0)
                 else:
                     d = np.full(n, float(config.diameter))
+                if dim == 3:
+                    (ic,) = {0, 1, 2} - {ia, ib}
+                    problem = flatness_problem(p[:, ic], d, flat_tol)
+                    if problem is not None:
+                        raise InputFileError(path, f"frame {i}: axis {'xyz'[ic]} {problem}")
                 m = (
                     mass_el.at(i).astype(float)
                     if mass_el is not None
@@ -391,7 +395,7 @@ class GranflowRunReader(_H5MDBase):
     def has_trajectory(self, path: Path) -> bool:
         import h5py
 
-        with h5py.File(path, "r") as f:
+        with self._open(path) as f:
             return "particles" in f and any(
                 "position" in g for g in f["particles"].values() if isinstance(g, h5py.Group)
             )
@@ -409,6 +413,32 @@ class GranflowRunReader(_H5MDBase):
                 if key in attrs:
                     values[key] = float(attrs[key])
             return SceneMeta(**values)
+
+    def profile_defaults(self, paths: Sequence[Path]) -> tuple[dict[str, Any], str | None]:
+        """The ``[profile]`` settings the run was made with (its window, layer width, origin,
+        ...; without ``sample_interval``) and where they were found, so that profiling the run
+        again measures what the run itself measured. ``({}, None)`` when the run had none.
+
+        Looked up in the scene TOML of ``/parameters`` (``scene_toml``), then in the resolved
+        config of ``/provenance`` (``config_toml``, what ``granflow simulate`` ran)."""
+        import tomllib
+
+        path = Path(paths[0])
+        with self._open(path) as f:
+            for group, attr in (("parameters", "scene_toml"), ("provenance", "config_toml")):
+                text = f[group].attrs.get(attr) if group in f else None
+                if isinstance(text, bytes):
+                    text = text.decode("utf-8", "replace")
+                if not isinstance(text, str):
+                    continue
+                try:
+                    section = tomllib.loads(text).get("profile")
+                except tomllib.TOMLDecodeError:
+                    continue
+                if isinstance(section, dict):
+                    section = {k: v for k, v in section.items() if k != "sample_interval"}
+                    return section, f"{path} /{group} {attr} [profile]"
+        return {}, None
 
     def stored_profiles(
         self, paths: Sequence[Path], config: GranflowRunConfig
@@ -471,5 +501,5 @@ class H5MDReader(_H5MDBase):
         if config.sin_theta is None:
             return None
         with contextlib.closing(self.frames(paths[:1], config)) as frames:
-            frame = next(frames, None)
+            frame = first_populated(frames)
         return SceneMeta.from_frame(frame, sin_theta=config.sin_theta, g=config.g)
