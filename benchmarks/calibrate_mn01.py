@@ -63,7 +63,7 @@ RUNS: dict[str, tuple[str, list[str]]] = {
 def measure(name: str, overrides: list[str], t_end: float, window: float, workdir: Path) -> dict:
     from granflow_model_density import DensityConfig, DensityModel
 
-    from granflow.run import resolve_scene as resolve
+    from granflow.scene import resolve_scene as resolve
     from granflow.schema import read_profiles
 
     sets = [

@@ -1,7 +1,8 @@
 """Configuration files: TOML in, pydantic models, messages that say exactly what is wrong.
 
 Two-stage validation: a command's top-level model checks the shape of the file; a section that
-selects a plugin (``kind = "dem"``) is then validated by that plugin's own ``Config``. Every
+selects a plugin (``kind = "dem"``) is then validated by that plugin's own ``Config``
+(:func:`granflow.plugin.resolve_plugin_section`, the registry's half). Every
 error is a :class:`ConfigError` naming the file, the key path (``engine.contact.e_n``), the bad
 value and what is allowed.
 """
@@ -15,11 +16,19 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from granflow.errors import ConfigError
 
 M = TypeVar("M", bound=BaseModel)
+
+
+class StrictModel(BaseModel):
+    """The project-wide base of every config model (command files, scene sections, plugin
+    ``Config`` s): unknown keys are errors, never silently ignored, and defaults are
+    validated too. Plugins know it as :class:`granflow.plugin.PluginConfig`."""
+
+    model_config = ConfigDict(extra="forbid", validate_default=True)
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -161,32 +170,6 @@ def validate(model: type[M], data: Mapping[str, Any], *, source: str, prefix: st
         key, _, message = first.partition(": ")
         extra = "".join(f"\n  also {line}" for line in rest)
         raise ConfigError(message + extra, source=source, key=key) from None
-
-
-def resolve_plugin_section(
-    kind: str, section: Mapping[str, Any], *, source: str, prefix: str
-) -> tuple[type, BaseModel]:
-    """Stage two: ``section["kind"]`` picks a plugin of ``kind``; its ``Config`` validates the
-    rest of the section. Returns the plugin class and its validated config."""
-    from granflow import plugin as registry
-    from granflow.errors import PluginNotFoundError
-
-    if not isinstance(section, Mapping):
-        raise ConfigError(f"expected a table, got {section!r}", source=source, key=prefix)
-    name = section.get("kind")
-    if not isinstance(name, str):
-        installed = ", ".join(sorted(registry.available(kind))) or "none"
-        raise ConfigError(
-            f"missing 'kind' (which {kind} plugin to use); installed: {installed}",
-            source=source,
-            key=f"{prefix}.kind",
-        )
-    try:
-        cls = registry.get(kind, name)
-    except PluginNotFoundError as exc:
-        raise ConfigError(str(exc), source=source, key=f"{prefix}.kind") from None
-    body = {k: v for k, v in section.items() if k != "kind"}
-    return cls, validate(cls.Config, body, source=source, prefix=prefix)
 
 
 def _toml_key(key: str) -> str:

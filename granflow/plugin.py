@@ -1,73 +1,152 @@
-"""Plugin kinds and their discovery through entry points.
+"""Plugin kinds, their contracts, and their discovery through entry points.
 
 Three kinds, one small base class each (after xarray's ``BackendEntrypoint``):
 
-- :class:`Engine` (group ``granflow.engines``): runs a scene, writes a trajectory / profiles.
+- :class:`Engine` (group ``granflow.engines``): starts a scene as a :class:`Stepper`; the core's
+  :class:`granflow.driver.RunDriver` runs it (outputs, profiles, checkpoints, signals).
 - :class:`Reader` (group ``granflow.readers``): turns trajectory files into :class:`Frame` s.
 - :class:`Model` (group ``granflow.models``): fits a continuum model to a :class:`ProfileSet`.
 
 Built-in plugins live in ``plugins/`` and are registered in ``pyproject.toml`` through the very
-same entry-point groups a third-party package uses; nothing here knows their names.
+same entry-point groups a third-party package uses; nothing here knows their names. The second
+stage of config validation, a section whose ``kind`` picks a plugin, is
+:func:`resolve_plugin_section`.
 """
 
 from __future__ import annotations
 
 import functools
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from pydantic import BaseModel, ConfigDict
-
-from granflow.errors import PluginNotFoundError
+from granflow.config import StrictModel, validate
+from granflow.errors import ConfigError, PluginNotFoundError
 
 if TYPE_CHECKING:
     from granflow.data import FitResult, Frame, ProfileSet, SceneMeta
     from granflow.progress import ProgressCallback
-    from granflow.run import OnTheFlyProfile, RunSettings
+    from granflow.run import Schedule
 
-
-class PluginConfig(BaseModel):
-    """Base of every plugin's ``Config``: unknown keys are errors, never silently ignored."""
-
-    model_config = ConfigDict(extra="forbid", validate_default=True)
+#: the base of every plugin's ``Config``: granflow's strict model (unknown keys are errors)
+PluginConfig = StrictModel
 
 
 class Plugin:
     """What every plugin declares: a name, a pydantic ``Config``, capabilities, a description."""
 
     name: ClassVar[str] = ""
-    Config: ClassVar[type[PluginConfig]] = PluginConfig
+    Config: ClassVar[type[StrictModel]] = StrictModel
     capabilities: ClassVar[frozenset[str]] = frozenset()
     description: ClassVar[str] = ""
 
 
-class Engine(Plugin):
-    """A simulation engine. Capabilities name the effects it can simulate."""
+class Stepper:
+    """A scene running in an engine: what the core's run driver needs of it, and no more.
 
-    def run(
-        self,
-        config: PluginConfig,
-        output: Path,
-        *,
-        resume: bool | Path = False,
-        progress: ProgressCallback | None = None,
-        provenance: dict[str, Any] | None = None,
-        run: RunSettings | None = None,
-        profile: OnTheFlyProfile | None = None,
-    ) -> dict[str, Any]:
-        """Run the scene in ``config`` as ``run`` says (t_end, output intervals, seed), with
-        on-the-fly ``profile`` s when given; write ``output``; return a summary with at least
-        ``steps``, ``time``, ``wall_s``, ``steps_per_s`` and ``seed``. ``resume`` is False, or
-        the run file to continue (True: ``output`` itself)."""
+    The driver (:class:`granflow.driver.RunDriver`) owns everything around the stepping: the
+    seed, the output schedule, the trajectory file, on-the-fly profiles, checkpoints, signals,
+    progress and provenance. It calls :meth:`advance` in chunks that end exactly on the steps
+    where it wants an output, and between two chunks looks at the state through :meth:`frame`
+    and :meth:`observables`. A subclass provides ``dt`` (the time step, tau) and ``step`` (the
+    steps taken since t = 0) as attributes or properties.
+    """
+
+    dt: float
+    step: int
+
+    @property
+    def time(self) -> float:
+        return self.step * self.dt
+
+    def advance(self, n_steps: int) -> None:
+        """Take ``n_steps`` steps (one compiled call where the engine has one: the driver
+        handles signals between calls, never inside one)."""
         raise NotImplementedError
 
-    def plan(self, config: PluginConfig, run: RunSettings | None = None) -> list[str]:
-        """Human-readable lines describing what :meth:`run` would do (for ``--dry-run``)."""
+    def frame(self) -> Frame:
+        """A snapshot of every particle now (flowing and fixed, the same particles in the same
+        order every time); arrays the driver may keep, never views the next step changes."""
+        raise NotImplementedError
+
+    def scene_meta(self) -> SceneMeta:
+        """g, sin θ, the flowing particles' diameter and mass (profiles and fits need them)."""
+        raise NotImplementedError
+
+    def observables(self) -> dict[str, float]:
+        """Whole-scene numbers now, by the names of :data:`granflow.trajectory.OBSERVABLES`;
+        an engine reports those it can measure (the same ones every time)."""
+        return {}
+
+    def state(self) -> dict[str, Any]:
+        """Everything needed to continue exactly (engines with the ``resume`` capability):
+        numpy arrays, numbers and strings by name. The driver stores it, engine-private, in the
+        run file's ``/checkpoint/state``."""
+        raise NotImplementedError
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        """Continue from a :meth:`state` of a stepper started from the same scene and seed."""
+        raise NotImplementedError
+
+    def describe(self) -> dict[str, Any]:
+        """Scalars recorded in the run file's ``/parameters`` beside the scene (``base_top``,
+        the engine's version, ...)."""
+        return {}
+
+    def progress_info(self) -> dict[str, Any]:
+        """A few numbers for the progress display (``{"contacts": 311}``)."""
+        return {}
+
+    def close(self) -> None:
+        """Release what :meth:`Engine.start` acquired (a library instance, a child process)."""
+
+
+class Engine(Plugin):
+    """A simulation engine: starts a scene as a :class:`Stepper`. Capabilities name the effects
+    it can simulate and what its steppers can do: ``resume`` (:meth:`Stepper.state` and
+    :meth:`Stepper.restore`), ``on_the_fly_profiles``, ``whole_run`` (some scenes run in one
+    piece: :meth:`whole_run`)."""
+
+    #: the stepper writes files of its own (input decks, logs): the driver gives it a folder,
+    #: kept as ``<output>.<engine name>`` beside the output when the stepper leaves files in it
+    writes_files: ClassVar[bool] = False
+
+    def start(self, config: StrictModel, seed: int, *, workdir: Path | None = None) -> Stepper:
+        """Build the scene of ``config`` (initial placement and the like drawn from ``seed``)
+        at step 0, ready to :meth:`Stepper.advance`."""
+        raise NotImplementedError
+
+    def time_step(self, config: StrictModel, seed: int = 0) -> float:
+        """The time step a run of ``config`` from ``seed`` takes, found without starting it
+        (dry runs; a polydisperse scene's dt may depend on the particles drawn)."""
+        raise NotImplementedError
+
+    def plan(self, config: StrictModel, seed: int = 0) -> list[str]:
+        """Human-readable lines describing the scene the engine would build (``--dry-run``);
+        quick: nothing is compiled or started."""
         return [f"engine {self.name}"]
+
+    def whole_run(self, config: StrictModel) -> bool:
+        """True when ``config`` runs in one piece (e.g. a child process) instead of in steps:
+        then :meth:`run_whole` replaces :meth:`start`, and the run cannot be resumed."""
+        return False
+
+    def run_whole(
+        self,
+        config: StrictModel,
+        seed: int,
+        schedule: Schedule,
+        *,
+        workdir: Path | None,
+        progress: ProgressCallback | None,
+        should_stop: Callable[[], bool],
+    ) -> Stepper:
+        """Run the whole of ``schedule`` at once, then return a stepper that replays the
+        recorded outputs (frames at the frame and sample steps, observables at theirs)."""
+        raise NotImplementedError
 
 
 class Reader(Plugin):
@@ -79,11 +158,11 @@ class Reader(Plugin):
         """Cheap sniff of ``path`` (extension, first bytes). Must never raise."""
         return False
 
-    def frames(self, paths: Sequence[Path], config: PluginConfig) -> Iterator[Frame]:
+    def frames(self, paths: Sequence[Path], config: StrictModel) -> Iterator[Frame]:
         """Yield frames in time order, one at a time, so memory stays bounded."""
         raise NotImplementedError
 
-    def scene(self, paths: Sequence[Path], config: PluginConfig) -> SceneMeta | None:
+    def scene(self, paths: Sequence[Path], config: StrictModel) -> SceneMeta | None:
         """Scene metadata found in the files (g, sin θ, diameter, mass), if any."""
         return None
 
@@ -94,11 +173,11 @@ class Model(Plugin):
     #: names of the parameters the model reports (``h``, ``alpha``, ...), in fit order
     parameters: ClassVar[tuple[str, ...]] = ()
 
-    def fit(self, profiles: ProfileSet, config: PluginConfig) -> FitResult:
+    def fit(self, profiles: ProfileSet, config: StrictModel) -> FitResult:
         raise NotImplementedError
 
     def evaluate(
-        self, result: FitResult, y, profiles: ProfileSet, config: PluginConfig
+        self, result: FitResult, y, profiles: ProfileSet, config: StrictModel
     ) -> dict[str, Any]:
         """Model curves (``u``, ``omega``, ``spin_deviation``, ``n`` ...) on an arbitrary grid."""
         raise NotImplementedError
@@ -206,3 +285,27 @@ def get(kind: str, name: str) -> type[Plugin]:
 def clear_cache() -> None:
     """Forget discovered plugins (tests that install fake entry points call this)."""
     _load_group.cache_clear()
+
+
+def resolve_plugin_section(
+    kind: str, section: Mapping[str, Any], *, source: str, prefix: str
+) -> tuple[type[Plugin], StrictModel]:
+    """Stage two of config validation: ``section["kind"]`` picks a plugin of ``kind``; its
+    ``Config`` validates the rest of the section. Returns the plugin class and its validated
+    config; a missing or unknown ``kind`` is a :class:`ConfigError` listing what is installed."""
+    if not isinstance(section, Mapping):
+        raise ConfigError(f"expected a table, got {section!r}", source=source, key=prefix)
+    name = section.get("kind")
+    if not isinstance(name, str):
+        installed = ", ".join(sorted(available(kind))) or "none"
+        raise ConfigError(
+            f"missing 'kind' (which {kind} plugin to use); installed: {installed}",
+            source=source,
+            key=f"{prefix}.kind",
+        )
+    try:
+        cls = get(kind, name)
+    except PluginNotFoundError as exc:
+        raise ConfigError(str(exc), source=source, key=f"{prefix}.kind") from None
+    body = {k: v for k, v in section.items() if k != "kind"}
+    return cls, validate(cls.Config, body, source=source, prefix=prefix)

@@ -32,9 +32,9 @@ from pydantic import Field as PydanticField
 from pydantic import model_validator
 
 from granflow.blocking import ratio_estimate
+from granflow.config import StrictModel
 from granflow.data import Field, Frame, ProfileSet, SceneMeta
 from granflow.errors import GranflowError
-from granflow.plugin import PluginConfig
 from granflow.progress import ProgressCallback, report
 
 #: Gaussian coarse-graining kernels are cut at this many standard deviations (MercuryCG's choice)
@@ -54,7 +54,7 @@ class ProfileWarning(UserWarning):
     """Something the user should look at: unsteady flow, too few blocks for error bars."""
 
 
-class ProfileSettings(PluginConfig):
+class ProfileSettings(StrictModel):
     """How frames become layer profiles (the ``[profile]`` section of ``granflow profile``)."""
 
     layer_width: float = PydanticField(1.0, gt=0, description="layer width, sigma")

@@ -1,17 +1,21 @@
-"""Engine-independent run settings: the ``[run]`` and ``[profile]`` sections of a scene file.
+"""Engine-independent run settings: the ``[run]`` and ``[profile]`` sections of a scene file, and
+the schedule of outputs they give once the time step is known.
 
-Every engine plugin takes them (``Engine.run(..., run=RunSettings, profile=OnTheFlyProfile)``),
-so a scene file keeps its shape whichever engine runs it.
+Every engine runs under them (through :class:`granflow.driver.RunDriver`), so a scene file keeps
+its shape whichever engine runs it.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+import math
+from dataclasses import dataclass
 from typing import Any
 
 from pydantic import Field
 
-from granflow.plugin import PluginConfig
+from granflow.config import StrictModel, validate
+from granflow.errors import ConfigError
+from granflow.profiling import ProfileSettings
 
 
 def steps_every(interval: float, dt: float) -> int:
@@ -19,7 +23,7 @@ def steps_every(interval: float, dt: float) -> int:
     return max(1, int(round(interval / dt)))
 
 
-class RunSettings(PluginConfig):
+class RunSettings(StrictModel):
     """The ``[run]`` section: how long, what to write, which seed."""
 
     t_end: float = Field(100.0, gt=0, description="simulated time at the end of the run, tau")
@@ -50,21 +54,27 @@ class RunSettings(PluginConfig):
         "end and on Ctrl-C / SIGTERM",
     )
 
+    @property
+    def observable_period(self) -> float:
+        """``observable_interval``, or its default: the frame interval, else t_end / 1000."""
+        if self.observable_interval is not None:
+            return self.observable_interval
+        return self.frame_interval if self.frame_interval > 0 else self.t_end / 1000
 
-class OnTheFlyProfile(PluginConfig):
+
+class OnTheFlyProfile(StrictModel):
     """The optional ``[profile]`` section: layer profiles accumulated while running.
 
     In a scene file it is one flat table: ``sample_interval`` plus the fields of
-    ``granflow.profiling.ProfileSettings`` (layer_width, t_start, t_end, ...)."""
+    :class:`granflow.profiling.ProfileSettings` (layer_width, t_start, t_end, ...)."""
 
     sample_interval: float = Field(0.5, gt=0, description="time between profiled states, tau")
-    settings: Any = Field(None, description="a granflow.profiling.ProfileSettings")
+    settings: ProfileSettings = Field(
+        default_factory=ProfileSettings, description="how the sampled states become profiles"
+    )
 
     @classmethod
     def from_section(cls, section: dict[str, Any], *, source: str) -> OnTheFlyProfile:
-        from granflow.config import validate
-        from granflow.profiling import ProfileSettings
-
         body = dict(section)
         interval = body.pop("sample_interval", 0.5)
         settings = validate(ProfileSettings, body, source=source, prefix="profile")
@@ -78,36 +88,78 @@ class OnTheFlyProfile(PluginConfig):
         }
 
 
-def _top_level_model():
-    from pydantic import Field
+def check_profile_window(
+    run: RunSettings, profile: OnTheFlyProfile | None, *, source: str = "scene"
+) -> None:
+    """A ``[profile]`` window must lie inside the run: one that starts at or after
+    ``run.t_end``, or ends after it, would profile nothing or less than it says."""
+    if profile is None:
+        return
+    s = profile.settings
+    if s.t_start is not None and s.t_start >= run.t_end:
+        raise ConfigError(
+            f"the profile window starts at t_start = {s.t_start:g}, at or after the end of the "
+            f"run (run.t_end = {run.t_end:g}): nothing would be profiled; lower profile.t_start "
+            "or raise run.t_end",
+            source=source,
+            key="profile.t_start",
+        )
+    if s.t_end is not None and s.t_end > run.t_end:
+        raise ConfigError(
+            f"the profile window ends at t_end = {s.t_end:g}, after the end of the run "
+            f"(run.t_end = {run.t_end:g}); lower profile.t_end or raise run.t_end",
+            source=source,
+            key="profile.t_end",
+        )
 
-    class SimulateFile(PluginConfig):
-        engine: dict[str, Any] = Field(description="engine plugin section (kind = ...)")
-        run: RunSettings = Field(default_factory=RunSettings)
-        profile: dict[str, Any] | None = Field(None, description="on-the-fly profiles")
 
-    return SimulateFile
+@dataclass(frozen=True)
+class Schedule:
+    """When a run writes what, in steps of ``dt``: every so many steps (0: never), counted from
+    step 0, until ``end_step``."""
 
+    dt: float
+    end_step: int
+    frame_every: int
+    observable_every: int
+    sample_every: int
+    checkpoint_every: int
 
-def resolve_scene(scene: Path, overrides: tuple[str, ...] = ()):
-    """Both validation stages of a scene file (``[engine]`` with its ``kind``, ``[run]``,
-    optional ``[profile]``), as ``granflow simulate`` does them; returns (engine class, engine
-    config, run settings, on-the-fly profile or None, resolved config as plain data)."""
-    from granflow.config import load_config, resolve_plugin_section, resolve_seed
+    @classmethod
+    def of(cls, run: RunSettings, profile: OnTheFlyProfile | None, dt: float) -> Schedule:
+        return cls(
+            dt=dt,
+            end_step=int(math.ceil(run.t_end / dt - 1e-9)),
+            frame_every=steps_every(run.frame_interval, dt) if run.frame_interval > 0 else 0,
+            observable_every=steps_every(run.observable_period, dt),
+            sample_every=steps_every(profile.sample_interval, dt) if profile is not None else 0,
+            checkpoint_every=(
+                steps_every(run.checkpoint_interval, dt) if run.checkpoint_interval > 0 else 0
+            ),
+        )
 
-    source = str(scene)
-    top, data = load_config(scene, _top_level_model(), overrides)
-    engine_cls, engine_cfg = resolve_plugin_section(
-        "engine", data["engine"], source=source, prefix="engine"
-    )
-    run = top.run.model_copy(update={"seed": resolve_seed(top.run.seed)})
-    profile = None
-    if top.profile is not None:
-        profile = OnTheFlyProfile.from_section(top.profile, source=source)
-    resolved: dict[str, Any] = {
-        "engine": {"kind": data["engine"]["kind"], **engine_cfg.model_dump(mode="json")},
-        "run": run.model_dump(mode="json", exclude_none=True),
-    }
-    if profile is not None:
-        resolved["profile"] = profile.to_section()
-    return engine_cls, engine_cfg, run, profile, resolved
+    @property
+    def intervals(self) -> tuple[int, int, int, int]:
+        return (self.frame_every, self.observable_every, self.sample_every, self.checkpoint_every)
+
+    def next_stop(self, step: int, chunk: int) -> int:
+        """The next step after ``step`` at which an output is due, at most ``chunk`` steps on
+        and never past the end."""
+        target = min(self.end_step, step + chunk)
+        for every in self.intervals:
+            if every:
+                target = min(target, (step // every + 1) * every)
+        return target
+
+    @staticmethod
+    def due(every: int, step: int) -> bool:
+        return every > 0 and step % every == 0
+
+    def plan_lines(self, run: RunSettings) -> list[str]:
+        lines = [f"run to t = {run.t_end:g}: {self.end_step} steps of dt = {self.dt:.6g}"]
+        if self.checkpoint_every:
+            lines.append(
+                f"a resumable checkpoint at the output path every "
+                f"{run.checkpoint_interval:g} tau ({self.checkpoint_every} steps)"
+            )
+        return lines

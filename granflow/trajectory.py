@@ -7,7 +7,7 @@ frames back one at a time, so memory stays bounded whatever the file's length.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -77,9 +77,10 @@ class TrajectoryWriter:
     #: milliseconds, more than thousands of time steps
     OBSERVABLE_BLOCK = 4096
 
-    def __init__(self, h5file, *, has_omega: bool):
+    def __init__(self, h5file, *, has_omega: bool, observables: Sequence[str] = OBSERVABLES):
         self.f = h5file
         self.has_omega = has_omega
+        self.observables = tuple(observables)
         self._pending: list[tuple[int, float, dict[str, float]]] = []
 
     @classmethod
@@ -96,7 +97,11 @@ class TrajectoryWriter:
         creator_version: str,
         parameters: Mapping[str, Any] | None = None,
         write_frames: bool = True,
+        observables: Sequence[str] = OBSERVABLES,
     ) -> TrajectoryWriter:
+        """Lay out a new trajectory in ``h5file``: the box, the time-independent particle
+        data, growing datasets for frames (when ``write_frames``) and for each of the
+        ``observables`` the engine measures (a subset of :data:`OBSERVABLES`)."""
         f = h5file
         h5md = f.create_group("h5md")
         h5md.attrs["version"] = np.array(H5MD_VERSION, np.int32)
@@ -125,19 +130,20 @@ class TrajectoryWriter:
         part.create_dataset("fixed", data=np.asarray(fixed, np.uint8))
         part.create_dataset("id", data=np.asarray(ids, np.int64))
         obs = f.create_group("observables")
-        for name in OBSERVABLES:
+        for name in observables:
             _time_series(obs, name, ())
         params = f.create_group("parameters")
         for key, value in (parameters or {}).items():
             params.attrs[key] = value
-        return cls(f, has_omega=has_omega)
+        return cls(f, has_omega=has_omega, observables=observables)
 
     @classmethod
     def reopen(cls, h5file) -> TrajectoryWriter:
         """A writer that appends to a trajectory written earlier (``--resume``)."""
         if PARTICLES not in h5file:
             raise InputFileError(h5file.filename, "no /particles/all: not a granflow trajectory")
-        return cls(h5file, has_omega=f"{PARTICLES}/omega" in h5file)
+        names = [n for n in OBSERVABLES if n in h5file.get("observables", {})]
+        return cls(h5file, has_omega=f"{PARTICLES}/omega" in h5file, observables=names)
 
     @property
     def n_frames(self) -> int:
@@ -156,7 +162,7 @@ class TrajectoryWriter:
     def append_observables(self, step: int, time: float, values: Mapping[str, float]) -> None:
         """Queue one sample of every observable; written by :meth:`flush` (call it before
         closing the file) or when the buffer is full."""
-        self._pending.append((int(step), float(time), {k: values[k] for k in OBSERVABLES}))
+        self._pending.append((int(step), float(time), {k: values[k] for k in self.observables}))
         if len(self._pending) >= self.OBSERVABLE_BLOCK:
             self.flush()
 
@@ -166,7 +172,7 @@ class TrajectoryWriter:
         obs = self.f["observables"]
         steps = np.array([p[0] for p in self._pending], np.int64)
         times = np.array([p[1] for p in self._pending])
-        for name in OBSERVABLES:
+        for name in self.observables:
             _append(obs[name], steps, times, np.array([p[2][name] for p in self._pending]))
         self._pending.clear()
 

@@ -3,140 +3,29 @@
 A *knob* is one numerical setting (steps per collision, series order, solver tolerance, averaging
 window, layer width, ...). For each knob the suite measures, at several settings, an error
 against a reference and the wall time it costs, on this machine, now. Knobs register themselves
-in :data:`KNOBS` (see :mod:`granflow.bench.knobs`); :func:`run` measures them,
-:mod:`granflow.bench.report` prints, records and plots the curves.
+in :data:`KNOBS` (:mod:`granflow.bench.framework`; the core's are listed in
+:mod:`granflow.bench.knobs`, a plugin's come through an entry point); :func:`run` measures
+them, :mod:`granflow.bench.report` prints, records and plots the curves.
 """
 
-from __future__ import annotations
+from granflow.bench.framework import (
+    KNOBS,
+    Knob,
+    KnobResult,
+    Measurement,
+    load_knobs,
+    monotonicity_violations,
+    register,
+    run,
+)
 
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
-from typing import Any
-
-# the progress reporter under another name: `report` is this package's submodule
-# (granflow.bench.report), and importing it would otherwise overwrite the function
-from granflow.progress import ProgressCallback
-from granflow.progress import report as _progress
-
-
-@dataclass
-class Measurement:
-    setting: float
-    error: float  # against the knob's reference, in the knob's error unit
-    seconds: float  # wall time this setting costs (per the knob's time unit)
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass
-class KnobResult:
-    knob: str
-    description: str
-    setting_label: str
-    error_label: str
-    time_label: str
-    default: float
-    rows: list[Measurement]
-    #: "error" if the error must fall as the setting grows, "-error" if it must rise,
-    #: None when the knob trades time only (errors at round-off level)
-    monotone: str | None
-    notes: list[str] = field(default_factory=list)
-
-    @property
-    def default_row(self) -> Measurement | None:
-        return next((r for r in self.rows if r.setting == self.default), None)
-
-    def relative_cost(self, row: Measurement) -> float:
-        d = self.default_row
-        return row.seconds / d.seconds if d is not None and d.seconds > 0 else float("nan")
-
-    def to_json(self) -> dict[str, Any]:
-        out = asdict(self)
-        out["rows"] = [{**asdict(r), "relative_cost": self.relative_cost(r)} for r in self.rows]
-        return out
-
-
-@dataclass(frozen=True)
-class Knob:
-    name: str
-    description: str
-    setting_label: str
-    error_label: str
-    time_label: str
-    default: float
-    quick_settings: tuple[float, ...]
-    full_settings: tuple[float, ...]
-    #: measure(settings, quick) -> rows, one per setting, same order
-    measure: Callable[[Sequence[float], bool], list[Measurement]]
-    monotone: str | None = "error"
-    #: tolerance for the monotonicity check: errors within this factor count as equal (noise)
-    slack: float = 1.0
-    notes: tuple[str, ...] = ()
-
-
-KNOBS: dict[str, Knob] = {}
-
-
-def register(knob: Knob) -> Knob:
-    if knob.name in KNOBS:
-        raise ValueError(f"knob {knob.name!r} registered twice")
-    if knob.default not in knob.quick_settings or knob.default not in knob.full_settings:
-        raise ValueError(f"knob {knob.name!r}: the default must be among the measured settings")
-    KNOBS[knob.name] = knob
-    return knob
-
-
-def monotonicity_violations(result: KnobResult, slack: float = 1.0) -> list[str]:
-    """Where a curve that must be monotone is not (beyond ``slack``, a factor for noise)."""
-    if result.monotone is None:
-        return []
-    rows = sorted(result.rows, key=lambda r: r.setting)
-    sign = 1 if result.monotone == "error" else -1
-    problems = []
-    for a, b in zip(rows, rows[1:], strict=False):
-        # error must not grow (sign=1) / shrink (sign=-1) when the setting grows
-        grows = b.error > a.error * slack if sign == 1 else b.error * slack < a.error
-        if grows:
-            problems.append(
-                f"{result.knob}: error {'rose' if sign == 1 else 'fell'} from {a.error:.3g} at "
-                f"{result.setting_label} = {a.setting:g} to {b.error:.3g} at {b.setting:g}"
-            )
-    return problems
-
-
-def run(
-    names: Sequence[str] | None = None,
-    *,
-    quick: bool = False,
-    progress: ProgressCallback | None = None,
-) -> list[KnobResult]:
-    """Measure the named knobs (all when ``names`` is empty)."""
-    from granflow.bench import knobs as _  # noqa: F401  (registers the knobs)
-    from granflow.errors import GranflowError
-
-    names = list(names or KNOBS)
-    unknown = [n for n in names if n not in KNOBS]
-    if unknown:
-        raise GranflowError(
-            f"unknown knob(s) {', '.join(unknown)}; knobs: {', '.join(sorted(KNOBS))}"
-        )
-    results = []
-    for i, name in enumerate(names):
-        knob = KNOBS[name]
-        _progress(progress, "bench", i, len(names), unit="knobs", info={"knob": name})
-        settings = knob.quick_settings if quick else knob.full_settings
-        rows = knob.measure(settings, quick)
-        results.append(
-            KnobResult(
-                knob=name,
-                description=knob.description,
-                setting_label=knob.setting_label,
-                error_label=knob.error_label,
-                time_label=knob.time_label,
-                default=knob.default,
-                rows=rows,
-                monotone=knob.monotone,
-                notes=list(knob.notes),
-            )
-        )
-    _progress(progress, "bench", len(names), len(names), unit="knobs")
-    return results
+__all__ = [
+    "KNOBS",
+    "Knob",
+    "KnobResult",
+    "Measurement",
+    "load_knobs",
+    "monotonicity_violations",
+    "register",
+    "run",
+]

@@ -1,4 +1,6 @@
-"""The knobs `granflow bench` measures. Each registers itself with :func:`granflow.bench.register`.
+"""The core's knobs of `granflow bench`. Each registers itself with
+:func:`granflow.bench.framework.register` (a plugin's knobs come through an entry point:
+:func:`granflow.bench.framework.load_knobs`).
 
 Measurement functions import their subsystem lazily, so `granflow bench --list` stays fast.
 One module per subsystem: DEM (n_c, skin), averaging (window, layer width), micropolar (series
@@ -7,9 +9,7 @@ order, stable solver tolerance), profile extraction (time per frame against N).
 
 from __future__ import annotations
 
-from granflow.bench import (
-    knobs_averaging,  # noqa: F401
-    knobs_dem,  # noqa: F401
-    knobs_micropolar,  # noqa: F401
-    knobs_profile,  # noqa: F401
-)
+import granflow.bench.knobs_averaging  # noqa: F401
+import granflow.bench.knobs_dem  # noqa: F401
+import granflow.bench.knobs_micropolar  # noqa: F401
+import granflow.bench.knobs_profile  # noqa: F401

@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from granflow.bench import Knob, Measurement, register
+from granflow.bench.framework import Knob, Measurement, register
 from granflow.bench.knobs_dem import bench_scene, long_run
 
 FIELDS = ("u", "omega", "T")

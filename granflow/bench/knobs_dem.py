@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granflow.bench import Knob, Measurement, register
+from granflow.bench.framework import Knob, Measurement, register
 from granflow.bench.knobs_timing import best_time, cache_dir, relative_rms
 
 #: MN01's engine section (examples/mn01.toml), minus the box size and particle count

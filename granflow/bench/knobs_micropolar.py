@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granflow.bench import Knob, Measurement, register
+from granflow.bench.framework import Knob, Measurement, register
 from granflow.bench.knobs_timing import best_time
 
 #: the paper's point (Mitarai, Hayakawa & Nakanishi 2002); omega(0), u(0) are not in the paper

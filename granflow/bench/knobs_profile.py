@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from granflow.bench import Knob, Measurement, register
+from granflow.bench.framework import Knob, Measurement, register
 
 FRAMES = 20
 SIN_THETA = 0.45

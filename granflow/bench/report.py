@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from granflow.atomic import atomic_output
-from granflow.bench import KnobResult
+from granflow.bench.framework import KnobResult
 
 
 def table(result: KnobResult):

@@ -28,10 +28,10 @@ def command(knobs, quick, output, list_only, as_json):
     checked, and a violation is an error (exit 1).
     """
     from granflow import bench
-    from granflow.bench import knobs as _  # noqa: F401  (registers the knobs)
     from granflow.bench import report
     from granflow.errors import GranflowError
 
+    bench.load_knobs()
     if list_only:
         for name, knob in sorted(bench.KNOBS.items()):
             stdout.print(f"{name:24s} {knob.description} (default {knob.default:g})")

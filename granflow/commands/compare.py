@@ -19,8 +19,9 @@ from granflow.comparison import SHOWN
 
 
 def _resolve(models: list[str], overrides: tuple[str, ...]):
-    from granflow.config import apply_overrides, dump_model, resolve_plugin_section
+    from granflow.config import apply_overrides, dump_model
     from granflow.errors import ConfigError
+    from granflow.plugin import resolve_plugin_section
 
     data = apply_overrides({m: {} for m in models}, overrides, source="--set")
     unknown = sorted(set(data) - set(models))

@@ -23,8 +23,9 @@ def resolve_model(
 ):
     """(model class, validated config, resolved dict) for ``--model NAME --set section.k=v``."""
     from granflow import plugin as registry
-    from granflow.config import apply_overrides, dump_model, resolve_plugin_section
+    from granflow.config import apply_overrides, dump_model
     from granflow.errors import ConfigError, PluginNotFoundError
+    from granflow.plugin import resolve_plugin_section
 
     try:
         registry.get("model", name)

@@ -51,18 +51,12 @@ def resolve(
     sin_theta: float | None,
 ):
     """Validated (ProfileSettings, reader class, reader config, resolved dict)."""
-    from granflow.config import (
-        apply_overrides,
-        dump_model,
-        load_toml,
-        resolve_plugin_section,
-        validate,
-    )
+    from granflow.config import StrictModel, apply_overrides, dump_model, load_toml, validate
     from granflow.errors import ConfigError, InputFileError
-    from granflow.plugin import PluginConfig
+    from granflow.plugin import resolve_plugin_section
     from granflow.profiling import ProfileSettings
 
-    class ProfileCommandConfig(PluginConfig):
+    class ProfileCommandConfig(StrictModel):
         profile: dict[str, Any] = {}
         reader: dict[str, Any] = {}
 

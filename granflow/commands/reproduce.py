@@ -33,9 +33,11 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
 
     preset = "quick" if quick else "paper"
     if dry_run:
+        from granflow.driver import plan as run_plan
+
         engine_cls, engine_cfg, run, profile, resolved = resolve_preset(preset, overrides)
         plan = [f"preset {preset}: {preset_path(preset)}"]
-        plan += engine_cls().plan(engine_cfg, run)
+        plan += run_plan(engine_cls(), engine_cfg, run, profile)
         plan += [
             f"simulate -> {output / 'run.h5'} (profiles on the fly, resumed if unfinished)",
             f"profiles -> {output / 'profiles.h5'}, {output / 'profiles.csv'}",

@@ -3,6 +3,7 @@
 Scene file layout (docs/dem.md): ``[engine]`` with ``kind`` (the engine plugin, e.g. "dem")
 and that engine's settings; ``[run]`` (t_end, frame_interval, observable_interval, seed);
 optional ``[profile]`` (on-the-fly layer profiles: sample_interval and the profile settings).
+The run itself is the core's run driver (granflow.driver), whichever the engine.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from pathlib import Path
 import click
 
 from granflow.commands._common import config_options, console, dry_run_exit, progress_bar
-from granflow.run import resolve_scene
 
 
 @click.command("simulate")
@@ -47,37 +47,31 @@ def command(
     dry_run: bool,
 ):
     """Run SCENE.toml with its engine plugin and write a trajectory / profiles to OUTPUT."""
-    from granflow.config import to_toml
-    from granflow.provenance import collect
+    from granflow import pipeline
+    from granflow.driver import RunInterrupted, plan
+    from granflow.scene import resolve_scene
 
     if engine_name is not None:  # last, so it wins over a --set engine.kind=...
         overrides = (*overrides, f"engine.kind={engine_name}")
-    engine_cls, engine_cfg, run, profile, resolved = resolve_scene(scene, overrides)
-    engine = engine_cls()
+    resolved = resolve_scene(scene, overrides)
     if dry_run:
-        plan = engine.plan(engine_cfg, run)
-        plan.append(f"write {output}" + (f" continuing {resume}" if resume else ""))
-        dry_run_exit(resolved, plan)
-    provenance = collect(config_toml=to_toml(resolved), seed=run.seed, plugins=[engine_cls])
+        lines = plan(resolved.engine_cls(), resolved.engine_cfg, resolved.run, resolved.profile)
+        lines.append(f"write {output}" + (f" continuing {resume}" if resume else ""))
+        dry_run_exit(resolved.resolved, lines)
     try:
         with progress_bar("simulate") as progress:
-            summary = engine.run(
-                engine_cfg,
-                output,
-                resume=resume if resume is not None else False,
-                progress=progress,
-                provenance=provenance,
-                run=run,
-                profile=profile,
+            summary = pipeline.simulate(resolved, output, resume=resume, progress=progress)
+    except RunInterrupted as exc:
+        info = exc.summary
+        where = f" at t = {info['time']:.6g}" if info.get("output") else ""
+        if info.get("output") and "checkpoint" in str(exc):
+            console.print(
+                f"interrupted{where}: {output} is complete up to there and holds a checkpoint; "
+                f"continue with: granflow simulate {scene} -o {output} --resume {output}"
             )
-    except KeyboardInterrupt as exc:
-        info = exc.args[0] if exc.args and isinstance(exc.args[0], dict) else {}
-        where = f" at t = {info['time']:.6g}" if "time" in info else ""
-        console.print(
-            f"interrupted{where}: {output} is complete up to there and holds a checkpoint; "
-            f"continue with: granflow simulate {scene} -o {output} --resume {output}"
-        )
-        raise SystemExit(130) from None
+        else:
+            console.print(str(exc))
+        raise SystemExit(exc.exit_code) from None
     console.print(
         f"wrote {output}: {summary['steps']} steps to t = {summary['time']:.6g} in "
         f"{summary['wall_s']:.3g} s ({summary['steps_per_s']:.4g} steps/s), seed {summary['seed']}"

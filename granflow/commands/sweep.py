@@ -24,7 +24,7 @@ def _fmt(value: float, err: float) -> str:
 
 
 def _plan_lines(plan) -> list[str]:
-    from granflow.sweep.cache import result_done
+    from granflow.sweep.plan import result_done
 
     lines = [
         f"base scene {plan.base_source}; {len(plan.runs)} runs ({plan.sweep.combine} of "

@@ -24,7 +24,7 @@ MODEL_SETTINGS = {"navier-stokes": {"density_y_max": DENSITY_Y_MAX},
 
 
 def _models():
-    from granflow.config import resolve_plugin_section
+    from granflow.plugin import resolve_plugin_section
 
     chosen = []
     for name, settings in MODEL_SETTINGS.items():

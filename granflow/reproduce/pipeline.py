@@ -1,6 +1,7 @@
 """`granflow reproduce`: the paper end to end.
 
-Stages, each cached by a hash of its inputs (:mod:`granflow.reproduce.cache`):
+Stages, each cached by a hash of its inputs (:mod:`granflow.cache`; the simulation stage is
+the core's :func:`granflow.pipeline.simulate_stage`, which a sweep's runs use too):
 
 1. ``simulate``: the embedded MN01 preset to its t_end with the built-in DEM, profiles
    accumulated on the fly over the paper's window (resuming an unfinished run file);
@@ -19,17 +20,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from granflow.paper import PAPER
 from granflow.progress import ProgressCallback, report
 
-#: the paper's numbers (Mitarai, Hayakawa & Nakanishi, PRL 88, 174301 (2002))
-PAPER: dict[str, float] = {
-    "h": 2.24,
-    "T": 2.0,
-    "alpha": 0.10,
-    "beta": 0.12,
-    "mu_over_rho0": 0.95,
-    "domega0": 2.9,
-}
+__all__ = ["PAPER", "Outcome", "preset_path", "resolve_preset", "run_pipeline"]
+
 PRESETS = {"paper": "mn01_paper.toml", "quick": "mn01_quick.toml"}
 
 
@@ -49,9 +44,9 @@ class Outcome:
 
 def resolve_preset(preset: str, overrides: tuple[str, ...] = ()):
     """Both validation stages for the preset's scene (same path as ``granflow simulate``)."""
-    from granflow.run import resolve_scene as resolve
+    from granflow.scene import resolve_scene
 
-    return resolve(preset_path(preset), overrides)
+    return resolve_scene(preset_path(preset), overrides)
 
 
 def run_pipeline(
@@ -63,59 +58,45 @@ def run_pipeline(
     progress: ProgressCallback | None = None,
 ) -> Outcome:
     from granflow import __version__
-    from granflow.config import to_toml
-    from granflow.provenance import collect
-    from granflow.reproduce.cache import StageCache
+    from granflow.cache import StageCache
+    from granflow.pipeline import run_profiles, simulate_stage
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cache = StageCache(out)
     outcome = Outcome(out, preset)
-    engine_cls, engine_cfg, run, profile, resolved = resolve_preset(preset, overrides)
-    scene_toml = to_toml(resolved)
+    scene = resolve_preset(preset, overrides)
+    scene_toml = scene.toml
     run_file = out / "run.h5"
     profiles_h5, profiles_csv = out / "profiles.h5", out / "profiles.csv"
     fitted_h5 = out / "fitted.h5"  # the profiles with every fit in /fits
     figures = out / "figures"
 
-    def stage(name: str, inputs: dict, outputs: list[Path], work) -> dict:
+    def begin(name: str) -> float:
         report(progress, "reproduce", len(outcome.stages), 4, unit="stages", info={"stage": name})
-        t0 = time.perf_counter()
-        reused, summary = cache.run(name, inputs, outputs, work, force=force)
-        outcome.stages[name] = {
-            "reused": reused,
-            "seconds": time.perf_counter() - t0,
-            **summary,
-        }
+        return time.perf_counter()
+
+    def record(name: str, t0: float, reused: bool, summary: dict) -> dict:
+        outcome.stages[name] = {"reused": reused, "seconds": time.perf_counter() - t0, **summary}
         return summary
+
+    def stage(name: str, inputs: dict, outputs: list[Path], work) -> dict:
+        t0 = begin(name)
+        reused, summary = cache.run(name, inputs, outputs, work, force=force)
+        return record(name, t0, reused, summary)
 
     # 1. simulate ------------------------------------------------------------------------
-    def simulate() -> dict:
-        resume = False if force else _resumable(run_file, engine_cfg, run.t_end)
-        provenance = collect(config_toml=scene_toml, seed=run.seed, plugins=[engine_cls])
-        summary = engine_cls().run(
-            engine_cfg,
-            run_file,
-            resume=resume,
-            progress=progress,
-            provenance=provenance,
-            run=run,
-            profile=profile,
-        )
-        summary["resumed"] = bool(resume)
-        summary["particles"] = engine_cfg.particles.count
-        return summary
-
-    sim_key = {"scene": scene_toml, "granflow": __version__}
-    sim_summary = stage("simulate", sim_key, [run_file], simulate)
+    t0 = begin("simulate")
+    reused, sim_summary = simulate_stage(
+        cache, "simulate", scene, run_file, force=force, progress=progress
+    )
+    record("simulate", t0, reused, sim_summary)
 
     # 2. profiles ------------------------------------------------------------------------
     def profiles_stage() -> dict:
-        from granflow.schema import read_profiles, write_profiles, write_profiles_csv
+        from granflow.schema import write_profiles, write_profiles_csv
 
-        ps = read_profiles(run_file)
-        ps.provenance = collect(config_toml=scene_toml, seed=run.seed, plugins=[engine_cls])
-        ps.fits = {}
+        ps = run_profiles(run_file, scene)
         write_profiles(profiles_h5, ps)
         write_profiles_csv(profiles_csv, ps)
         return {"n_frames": ps.n_frames, "steady": bool(ps.attrs.get("steady", False))}
@@ -166,21 +147,3 @@ def run_pipeline(
     report(progress, "reproduce", 4, 4, unit="stages")
     outcome.files = [out / "report.md", out / "report.html", out / "summary.json"]
     return outcome
-
-
-def _resumable(run_file: Path, engine_cfg, t_end: float) -> bool | Path:
-    """Resume an earlier run of the same scene that stopped before ``t_end``."""
-    if not run_file.exists():
-        return False
-    import h5py
-
-    try:
-        with h5py.File(run_file, "r") as f:
-            g = f.get("checkpoint")
-            if g is None:
-                return False
-            same = json.loads(g.attrs["engine_config"]) == engine_cfg.model_dump(mode="json")
-            earlier = float(g.attrs["time"]) < t_end
-    except (OSError, KeyError, json.JSONDecodeError):
-        return False
-    return run_file if same and earlier else False

@@ -398,8 +398,8 @@ def write_report(
     stages: dict,
     comparison: dict,
 ) -> dict:
+    from granflow.paper import PAPER
     from granflow.provenance import collect
-    from granflow.reproduce.pipeline import PAPER
 
     temperature_figure(out / "fitted.h5", out / "figures")
     summary = summary_record(comparison, PAPER)

@@ -2,8 +2,9 @@
 
 - :mod:`granflow.sweep.spec`: the sweep file (pydantic), :mod:`granflow.sweep.axes`: products
   and zips of the axes, :mod:`granflow.sweep.plan`: every run resolved through the real
-  ``granflow simulate`` path, with its content-hash cache keys (:mod:`granflow.sweep.cache`);
-- :mod:`granflow.sweep.task`: one run on a worker, :mod:`granflow.sweep.cluster` and
+  ``granflow simulate`` path, with its keys in the content-hash cache (:mod:`granflow.cache`);
+- :mod:`granflow.sweep.task`: one run on a worker (simulate -> profile -> fit, the core's
+  :mod:`granflow.pipeline`), :mod:`granflow.sweep.cluster` and
   :mod:`granflow.sweep.execute`: the Dask side;
 - :mod:`granflow.sweep.gather`: the gathered HDF5 file (schema 1.1) and summary CSV,
   :mod:`granflow.sweep.quantities` and :mod:`granflow.sweep.figures`: what is tabulated and

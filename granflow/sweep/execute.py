@@ -11,8 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from granflow.progress import ProgressCallback, report
-from granflow.sweep.cache import result_done
-from granflow.sweep.plan import SweepPlan
+from granflow.sweep.plan import SweepPlan, result_done
 
 
 @dataclass

@@ -16,10 +16,36 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from granflow.cache import StageCache, content_key
 from granflow.errors import ConfigError, GranflowError
+from granflow.scene import ResolvedScene
 from granflow.sweep.axes import expand, set_path
-from granflow.sweep.cache import content_key, result_path, sim_path
 from granflow.sweep.spec import DEFAULT_MODELS, SweepFile, load_sweep, scene_data
+
+#: a sweep's stages live in ``<DIR>/cache`` (granflow.cache): ``sim-<key>.h5``, the engine's
+#: run file (key: granflow.pipeline.scene_key), and ``result-<key>.h5``, a profile file with
+#: the run's fits (key: the simulation key and the resolved fit settings), so changing only
+#: the fit settings re-fits without re-simulating
+CACHE_DIR = "cache"
+
+
+def cache_dir(out_dir: Path) -> Path:
+    return Path(out_dir) / CACHE_DIR
+
+
+def sim_path(out_dir: Path, key: str) -> Path:
+    return cache_dir(out_dir) / f"sim-{key}.h5"
+
+
+def result_path(out_dir: Path, key: str) -> Path:
+    return cache_dir(out_dir) / f"result-{key}.h5"
+
+
+def result_done(path: str | Path, key: str) -> bool:
+    """The result of run ``key`` is in the cache: its file, every fit of it successful (only
+    then is the stage recorded), unchanged since."""
+    path = Path(path)
+    return StageCache(path.parent).is_fresh(f"result-{key}", key, [path])
 
 
 @dataclass
@@ -35,11 +61,7 @@ class RunTask:
 
     index: int
     values: dict[str, Any]
-    engine_cls: type
-    engine_cfg: Any
-    run: Any
-    profile: Any
-    scene_toml: str  # the fully resolved scene, as `granflow simulate --dry-run` prints it
+    scene: ResolvedScene
     fits: list[FitSpec]
     fit_toml: str
     sim_path: str
@@ -48,6 +70,27 @@ class RunTask:
     run_key: str
     granflow_version: str
     command_line: str  # the client's: a worker's own argv says nothing about the run
+
+    @property
+    def engine_cls(self) -> type:
+        return self.scene.engine_cls
+
+    @property
+    def engine_cfg(self) -> Any:
+        return self.scene.engine_cfg
+
+    @property
+    def run(self) -> Any:
+        return self.scene.run
+
+    @property
+    def profile(self) -> Any:
+        return self.scene.profile
+
+    @property
+    def scene_toml(self) -> str:
+        """The fully resolved scene, as ``granflow simulate --dry-run`` prints it."""
+        return self.scene.toml
 
 
 @dataclass
@@ -89,7 +132,8 @@ def _strip_where(exc: ConfigError) -> str:
 def resolve_fits(fit: dict[str, Any], *, source: str) -> tuple[list[FitSpec], dict[str, Any]]:
     """``[fit]``: ``models`` (default density, navier-stokes, micropolar) and one table of
     options per model, validated by that model's own Config."""
-    from granflow.config import dump_model, resolve_plugin_section
+    from granflow.config import dump_model
+    from granflow.plugin import resolve_plugin_section
 
     body = dict(fit)
     models = body.pop("models", list(DEFAULT_MODELS))
@@ -174,8 +218,9 @@ def _resolve_run(
 ) -> RunPlan:
     from granflow import __version__
     from granflow.config import _deep_copy, to_toml
+    from granflow.pipeline import scene_key
     from granflow.provenance import plugin_versions
-    from granflow.run import resolve_scene as resolve
+    from granflow.scene import resolve_scene
 
     plan = RunPlan(index, values)
     data = _deep_copy(base)
@@ -184,15 +229,14 @@ def _resolve_run(
             set_path(data, key, value, source=str(sweep_path), where=f"axes.{key}")
         scene_file = tmp / f"run-{index}.toml"
         scene_file.write_text(to_toml(data), encoding="utf-8")
-        engine_cls, engine_cfg, run, profile, resolved = resolve(scene_file, ())
+        scene = resolve_scene(scene_file, ())
     except ConfigError as exc:
         plan.error = f"{exc.key + ': ' if exc.key else ''}{_strip_where(exc)}"
         return plan
     except GranflowError as exc:
         plan.error = str(exc)
         return plan
-    engine_version = plugin_versions([engine_cls])
-    sim_key = content_key({"granflow": __version__, "plugins": engine_version, "scene": resolved})
+    sim_key = content_key(scene_key(scene))
     model_versions = plugin_versions([f.cls for f in fits])
     run_key = content_key(
         {"simulation": sim_key, "fit": json.loads(fit_toml), "plugins": model_versions}
@@ -200,11 +244,7 @@ def _resolve_run(
     plan.task = RunTask(
         index=index,
         values=values,
-        engine_cls=engine_cls,
-        engine_cfg=engine_cfg,
-        run=run,
-        profile=profile,
-        scene_toml=to_toml(resolved),
+        scene=scene,
         fits=fits,
         fit_toml=fit_toml,
         sim_path=str(sim_path(out_dir, sim_key)),

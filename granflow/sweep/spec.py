@@ -12,15 +12,15 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
+from granflow.config import StrictModel
 from granflow.errors import ConfigError
-from granflow.plugin import PluginConfig
 
 #: a scene key path: ``section.key`` or deeper, in one of the scene's sections
 KEY_PATH = re.compile(r"(engine|run|profile)(\.[A-Za-z0-9_-]+)+")
 DEFAULT_MODELS = ("density", "navier-stokes", "micropolar")
 
 
-class SweepFile(PluginConfig):
+class SweepFile(StrictModel):
     """Top level of a sweep file."""
 
     scene: str | dict[str, Any] = Field(

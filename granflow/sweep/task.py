@@ -1,4 +1,4 @@
-"""One sweep run as one Dask task: simulate -> profile -> fit, on a worker.
+"""One sweep run as one Dask task: simulate -> profile -> fit (granflow.pipeline), on a worker.
 
 The task never raises for a failing run: it returns a record with the stage that failed and
 the error, so one bad run never stops the others. The record (plain data) travels back to the
@@ -14,28 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from granflow.errors import GranflowError
+from granflow.pipeline import error_text
 from granflow.sweep.plan import RunTask
-
-
-def _error_text(exc: BaseException) -> str:
-    # a GranflowError's message is meant for the user; anything else is a bug: name its type
-    return str(exc) if isinstance(exc, GranflowError) else f"{type(exc).__name__}: {exc}"
-
-
-def _simulate(task: RunTask) -> dict[str, Any]:
-    from granflow.provenance import collect
-
-    provenance = collect(config_toml=task.scene_toml, seed=task.run.seed, plugins=[task.engine_cls])
-    provenance["command_line"] = task.command_line
-    return task.engine_cls().run(
-        task.engine_cfg,
-        Path(task.sim_path),
-        resume=False,
-        progress=None,
-        provenance=provenance,
-        run=task.run,
-        profile=task.profile,
-    )
 
 
 def _write_result(task: RunTask, profiles, status: str, errors: dict[str, str]) -> None:
@@ -52,6 +32,33 @@ def _write_result(task: RunTask, profiles, status: str, errors: dict[str, str]) 
         f.attrs["sweep_simulation_key"] = task.sim_key
         f.attrs["sweep_status"] = status
         f.attrs["sweep_errors"] = json.dumps(errors)
+
+
+def _fit(task: RunTask, record: dict[str, Any]) -> dict[str, str]:
+    """Profile and fit the run, write its result file; returns the models that failed."""
+    import json
+
+    from granflow.config import to_toml
+    from granflow.pipeline import fit_models, run_profiles
+
+    record["stage"] = "profile"
+    fit_section = to_toml({"fit": json.loads(task.fit_toml)})
+    profiles = run_profiles(
+        Path(task.sim_path),
+        task.scene,
+        command_line=task.command_line,
+        extra_toml=fit_section,
+        models=[spec.cls for spec in task.fits],
+    )
+    record["stage"] = "fit"
+    fits, errors, tracebacks = fit_models(
+        profiles, [(spec.name, spec.cls, spec.config) for spec in task.fits]
+    )
+    record["traceback"] += tracebacks
+    profiles.fits = fits
+    record["stage"] = "write"
+    _write_result(task, profiles, "ok" if not errors else "failed", errors)
+    return errors
 
 
 def execute_run(task: RunTask) -> dict[str, Any]:
@@ -80,50 +87,32 @@ def execute_run(task: RunTask) -> dict[str, Any]:
                     f"this worker has granflow {__version__}, the client "
                     f"{task.granflow_version}: install the same version on every worker"
                 )
-            from granflow.schema import read_profiles
-            from granflow.sweep.cache import simulation_done
+            from granflow.cache import StageCache
+            from granflow.pipeline import simulate_stage
 
+            cache = StageCache(Path(task.result_path).parent)
             record["stage"] = "simulate"
-            if not simulation_done(task.sim_path):
-                summary = _simulate(task)
+            reused, summary = simulate_stage(
+                cache,
+                f"sim-{task.sim_key}",
+                task.scene,
+                Path(task.sim_path),
+                command_line=task.command_line,
+            )
+            if not reused:
                 record["simulated"] = True
                 record["steps"] = int(summary["steps"])
                 record["simulate_s"] = float(summary["wall_s"])
-            record["stage"] = "profile"
-            profiles = read_profiles(task.sim_path)
-            fit_errors: dict[str, str] = {}
-            fits = {}
-            for spec in task.fits:
-                record["stage"] = f"fit {spec.name}"
-                try:
-                    fits[spec.name] = spec.cls().fit(profiles, spec.config)
-                except Exception as exc:  # one model failing must not lose the others
-                    fit_errors[spec.name] = _error_text(exc)
-                    if not isinstance(exc, GranflowError):
-                        record["traceback"] += traceback.format_exc()
-            profiles.fits = fits
-            import json
-
-            from granflow.config import to_toml
-            from granflow.provenance import collect
-
-            fit_section = to_toml({"fit": json.loads(task.fit_toml)})
-            profiles.provenance = collect(
-                config_toml=task.scene_toml + "\n" + fit_section,
-                seed=task.run.seed,
-                plugins=[task.engine_cls, *(s.cls for s in task.fits)],
-            )
-            profiles.provenance["command_line"] = task.command_line
-            status = "ok" if not fit_errors else "failed"
-            record["stage"] = "write"
-            _write_result(task, profiles, status, fit_errors)
-            record["status"] = status
-            record["stage"] = "done" if status == "ok" else "fit " + ", ".join(fit_errors)
-            record["error"] = "; ".join(f"{m}: {e}" for m, e in fit_errors.items())
+            errors = _fit(task, record)
+            if not errors:  # only a run whose every fit succeeded counts as finished
+                cache.mark(f"result-{task.run_key}", task.run_key, [Path(task.result_path)])
+            record["status"] = "ok" if not errors else "failed"
+            record["stage"] = "done" if not errors else "fit " + ", ".join(errors)
+            record["error"] = "; ".join(f"{m}: {e}" for m, e in errors.items())
         except Exception as exc:
-            record["error"] = _error_text(exc)
+            record["error"] = error_text(exc)
             if not isinstance(exc, GranflowError):
-                record["traceback"] = traceback.format_exc()
+                record["traceback"] += traceback.format_exc()
     record["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
     record["wall_s"] = time.perf_counter() - t0
     return record

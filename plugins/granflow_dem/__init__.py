@@ -5,7 +5,8 @@ Python entry points (docs/dem.md):
 - ``granflow_dem.Simulation(config: SceneConfig, seed)``: build a scene, ``advance(n_steps)``,
   ``frame()``, ``observables()``; kernels compile (or load from the cache) on construction.
 - ``granflow_dem.simulate(config: DEMEngine.Config, output, run=RunSettings(...))``: a whole
-  run written to an H5MD file, as ``granflow simulate`` does.
+  run written to an H5MD file, as ``granflow simulate`` does (the core's run driver with this
+  engine's stepper).
 """
 
 from __future__ import annotations

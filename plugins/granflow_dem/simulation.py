@@ -12,14 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from granflow.contact import ContactNumbers, contact_numbers
 from granflow.data import Box, Frame, SceneMeta
 from granflow.errors import NumericalError
-from granflow_dem import _layout as L
-from granflow_dem import reorder
-from granflow_dem.compose import KernelFlags, kernels_for
-from granflow_dem.config import SceneConfig
-from granflow_dem.physics import ContactNumbers, contact_numbers, disk_mass
-from granflow_dem.scene import (
+from granflow.placement import (
     Particles,
     RegularBase,
     check_overlaps,
@@ -28,6 +24,11 @@ from granflow_dem.scene import (
     random_particles,
     regular_base,
 )
+from granflow.scene import disk_mass
+from granflow_dem import _layout as L
+from granflow_dem import reorder
+from granflow_dem.compose import KernelFlags, kernels_for
+from granflow_dem.config import SceneConfig
 
 _EMPTY_F = np.empty(0)
 _EMPTY_I = np.empty(0, np.int64)
@@ -123,6 +124,78 @@ def _status_message(status: int, particle: int, sim: Simulation) -> str:
     return f"t = {t:.6g}: kernel status {status}"
 
 
+@dataclass
+class InitialScene:
+    """A scene at t = 0 before any kernel exists: the particles drawn from the seed (regular
+    base, disordered base, then random or file particles, in that order), their masses and the
+    contact numbers. Quick and numpy only: the dry run's plan is made from it."""
+
+    regular_base: RegularBase | None
+    particles: Particles  # the flowing particles (and fixed ones of a file)
+    x0: np.ndarray  # flowing, then fixed (file rows, disordered base); no regular base
+    diameter: np.ndarray
+    mass: np.ndarray
+    ids: np.ndarray
+    n_flow: int
+    numbers: ContactNumbers
+    threaded: bool  # a large scene: renumbered and run by the threaded kernel
+    rng_state: dict
+
+    @classmethod
+    def build(
+        cls,
+        cfg: SceneConfig,
+        seed: int,
+        *,
+        particles: Particles | None = None,
+        source: str = "engine",
+    ) -> InitialScene:
+        rng = np.random.default_rng(seed)
+        base = None
+        fixed_x = np.zeros((0, 2))
+        fixed_d = np.zeros(0)
+        if cfg.has("bumpy_base"):
+            if cfg.base.layout == "regular":
+                base = regular_base(cfg, source)
+            else:
+                fixed_x, fixed_d = disordered_base(cfg, rng)
+        if particles is not None:
+            parts = particles
+        elif cfg.particles.source == "file":
+            parts = file_particles(cfg, source)
+        else:
+            parts = random_particles(cfg, rng, source)
+        n_flow = parts.n_flow
+        x0 = np.concatenate([parts.x, fixed_x])
+        diameter = np.concatenate([parts.diameter, fixed_d])
+        n_fixed_file = parts.x.shape[0] - parts.n_flow
+        if (n_fixed_file or fixed_d.size) and not cfg.has("normal_contact"):
+            raise ValueError("fixed particles need the normal_contact effect")
+        ids = np.concatenate([parts.ids, parts.ids.size + np.arange(fixed_d.size)])
+        n_total = x0.shape[0]
+        if n_total > MAX_PARTICLES:
+            from granflow.errors import ConfigError
+
+            raise ConfigError(
+                f"{n_total} particles (flowing and fixed); the engine takes at most "
+                f"{MAX_PARTICLES} (its neighbour list indexes them with 32-bit integers)",
+                source=source,
+                key="engine.particles",
+            )
+        mass = disk_mass(diameter, cfg.particles.density)
+        m_min = float(mass[:n_flow].min()) if n_flow else 1.0
+        numbers = contact_numbers(cfg, m_min, has_fixed=n_total > n_flow, source=source)
+        threaded = n_flow >= reorder.REORDER_MIN_FLOW and cfg.has("normal_contact")
+        state = rng.bit_generator.state
+        return cls(base, parts, x0, diameter, mass, ids, n_flow, numbers, threaded, state)
+
+    @property
+    def n_fixed(self) -> int:
+        """Fixed particles, the regular base's disks included."""
+        base = self.regular_base.count if self.regular_base is not None else 0
+        return self.x0.shape[0] - self.n_flow + base
+
+
 class Simulation:
     """A scene built from its config: ``advance(n)``, ``frame()``, ``observables()``."""
 
@@ -141,50 +214,22 @@ class Simulation:
         self.seed = seed
         self.source = source
         cfg = config
-        rng = np.random.default_rng(seed)
-        self.regular_base: RegularBase | None = None
-        fixed_x = np.zeros((0, 2))
-        fixed_d = np.zeros(0)
-        if cfg.has("bumpy_base"):
-            if cfg.base.layout == "regular":
-                self.regular_base = regular_base(cfg, source)
-            else:
-                fixed_x, fixed_d = disordered_base(cfg, rng)
-        if particles is not None:
-            parts = particles
-        elif cfg.particles.source == "file":
-            parts = file_particles(cfg, source)
-        else:
-            parts = random_particles(cfg, rng, source)
-        self.n_flow = parts.n_flow
-        x0 = np.concatenate([parts.x, fixed_x])
-        diameter = np.concatenate([parts.diameter, fixed_d])
-        n_fixed_file = parts.x.shape[0] - parts.n_flow
-        if (n_fixed_file or fixed_d.size) and not cfg.has("normal_contact"):
-            raise ValueError("fixed particles need the normal_contact effect")
-        self.ids = np.concatenate([parts.ids, parts.ids.size + np.arange(fixed_d.size)])
+        init = InitialScene.build(cfg, seed, particles=particles, source=source)
+        self.regular_base: RegularBase | None = init.regular_base
+        parts = init.particles
+        self.n_flow = init.n_flow
+        x0, diameter = init.x0, init.diameter
+        self.ids = init.ids
         self.n_total = x0.shape[0]
-        if self.n_total > MAX_PARTICLES:
-            from granflow.errors import ConfigError
-
-            raise ConfigError(
-                f"{self.n_total} particles (flowing and fixed); the engine takes at most "
-                f"{MAX_PARTICLES} (its neighbour list indexes them with 32-bit integers)",
-                source=source,
-                key="engine.particles",
-            )
         self.diameter = diameter
         self.radius = diameter / 2
-        self.mass = disk_mass(diameter, cfg.particles.density)
+        self.mass = init.mass
         self.inv_m = np.zeros(self.n_total)
         self.inv_m[: self.n_flow] = 1.0 / self.mass[: self.n_flow]
         self.inertia = self.mass * diameter**2 / 8.0  # disk: I = m d^2 / 8
         self.inv_I = np.zeros(self.n_total)
         self.inv_I[: self.n_flow] = 1.0 / self.inertia[: self.n_flow]
-        m_min = float(self.mass[: self.n_flow].min()) if self.n_flow else 1.0
-        self.numbers: ContactNumbers = contact_numbers(
-            cfg, m_min, has_fixed=self.n_total > self.n_flow, source=source
-        )
+        self.numbers: ContactNumbers = init.numbers
         self.dt = self.numbers.dt
         self.flags = KernelFlags(
             gravity=cfg.has("gravity"),
@@ -198,7 +243,7 @@ class Simulation:
             clip=cfg.contact.clip_normal_force,
             lammps=cfg.contact.damping_convention == "lammps",
             onset=cfg.contact.onset_quadrature,
-            threads=self.n_flow >= reorder.REORDER_MIN_FLOW and cfg.has("normal_contact"),
+            threads=init.threaded,
         )
         self.threads = self._thread_count(source)
         self._check_box(source)
@@ -220,15 +265,24 @@ class Simulation:
                     cfg.particles.file or "particles",
                 )
             state = self._fresh_state(x0, parts.v, parts.omega)
-            state.rng_state = rng.bit_generator.state
+            state.rng_state = init.rng_state
             self.state = state
             self._prime()
         else:
-            self.state = state
-            if state.base_j is not None:
-                compact_base_slots(state.base_j, state.base_xi)
-            if state.order is not None:  # a renumbered run: the static arrays follow its slots
-                self._permute_static(state.order)
+            self._adopt(state)
+
+    def restore(self, state: State) -> None:
+        """Continue from ``state``, a state of a simulation of the same config and seed."""
+        if self.state.order is not None:  # the static arrays back in input order first
+            self._permute_static(np.argsort(self.state.order))
+        self._adopt(state)
+
+    def _adopt(self, state: State) -> None:
+        self.state = state
+        if state.base_j is not None:
+            compact_base_slots(state.base_j, state.base_xi)
+        if state.order is not None:  # a renumbered run: the static arrays follow its slots
+            self._permute_static(state.order)
 
     # ------------------------------------------------------------------ setup
     def _thread_count(self, source: str) -> int:

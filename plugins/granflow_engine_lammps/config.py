@@ -1,8 +1,8 @@
-"""The ``[engine]`` section for ``kind = "lammps"``: the ``dem`` engine's scene keys, and the
-few LAMMPS-only options.
+"""The ``[engine]`` section for ``kind = "lammps"``: the core's scene, and the few LAMMPS-only
+options.
 
-The scene is :class:`granflow_dem.config.SceneConfig` (docs/dem.md), so one scene file runs in
-either engine. What LAMMPS cannot do is refused here, naming the key, instead of being
+The scene is the engine-neutral :class:`granflow.scene.Scene` (docs/dem.md), so one scene file
+runs in either engine. What LAMMPS cannot do is refused here, naming the key, instead of being
 approximated: the ``flat_wall`` and ``lid`` effects, a disordered base, a non-periodic slope,
 and the onset quadrature of the built-in engine (docs/lammps-engine.md).
 """
@@ -11,8 +11,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from granflow_dem.config import ContactConfig, SceneConfig
 from pydantic import Field, field_validator, model_validator
+
+from granflow.scene import ContactConfig, Scene
 
 PairStyle = Literal["gran/hooke/history", "granular"]
 
@@ -42,7 +43,7 @@ class LammpsContactConfig(ContactConfig):
         return value
 
 
-class LammpsConfig(SceneConfig):
+class LammpsConfig(Scene):
     """The dem engine's scene, run in LAMMPS (``pair gran/hooke/history`` or ``granular``)."""
 
     contact: LammpsContactConfig = Field(default_factory=LammpsContactConfig)

@@ -1,32 +1,36 @@
-"""The ``lammps`` engine plugin: a granflow scene run in LAMMPS, written as a granflow run file.
+"""The ``lammps`` engine plugin: a granflow scene run in LAMMPS, under the core's run driver.
 
-A run writes, in a folder ``<output>.lammps`` beside the output: the data file, the input
-(stand-alone: ``cd run.h5.lammps && lmp -in in.granflow``), LAMMPS's log, the dumps and the
-observables table. The output itself is a granflow trajectory (H5MD layout of
-docs/architecture.md): frames converted from the frames dump by the ``lammps-dump`` reader,
-observables, scene parameters, provenance and, with a ``[profile]`` section, layer profiles
-accumulated over the samples dump, so ``granflow profile``, ``fit`` and ``compare-models`` read
-it as they read a ``dem`` run. Nothing is left half-written: the output appears (atomically)
-only when LAMMPS finished and every dump was read back.
+One MPI rank (the default): the LAMMPS Python module runs in this process as a stepper of the
+run driver (granflow.driver). The driver advances it with ``run N pre no post no`` between
+its outputs and the stepper reads the atoms and computes back through the library interface,
+so frames, observables, on-the-fly profiles and Ctrl-C are the core's, as for any engine.
+Several ranks (``mpi_ranks > 1``, the ``whole_run`` capability): a Python process cannot
+become several MPI ranks, so the scene runs in one piece as ``mpiexec -n R lmp -in in.granflow``
+in a child process that writes dumps and the observables table; a replaying stepper then hands
+them to the driver. Either way the output is a granflow run file (docs/architecture.md).
+
+Files, in a folder ``<output>.lammps`` beside the output (``keep_files``): the data file, the
+stand-alone input (``cd run.h5.lammps && lmp -in in.granflow`` runs the same scene), LAMMPS's
+log, and for a run on several ranks its dumps and observables table. LAMMPS keeps no state
+granflow could restore bit for bit, so the engine has no ``resume`` capability.
 """
 
 from __future__ import annotations
 
-import math
-import re
-import shutil
 import subprocess
-import tempfile
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
+from granflow.data import Frame, SceneMeta
+from granflow.driver import simulate as drive
 from granflow.errors import ConfigError, GranflowError, InputFileError, NumericalError
-from granflow.plugin import Engine, PluginConfig
+from granflow.plugin import Engine, PluginConfig, Stepper
 from granflow.progress import ProgressCallback, report
-from granflow.run import steps_every
+from granflow.run import Schedule
 from granflow_engine_lammps.config import LammpsConfig
 from granflow_engine_lammps.script import (
     DATA_FILE,
@@ -39,8 +43,8 @@ from granflow_engine_lammps.script import (
     LammpsScene,
 )
 
-#: aim for a progress report (and a chance to see Ctrl-C) about this often, in wall seconds
-REPORT_SECONDS = 0.5
+#: how often a run on several ranks looks at its progress and at the stop flag, in seconds
+POLL_SECONDS = 0.5
 #: what LAMMPS can measure of granflow's observables (no elastic or dissipated energy: the
 #: granular pair styles tally neither)
 OBSERVABLES = (
@@ -49,6 +53,7 @@ OBSERVABLES = (
     "potential_energy",
     "contact_count",
 )
+_ATOM, _VECTOR, _ARRAY = 1, 1, 2  # LAMMPS library: LMP_STYLE_ATOM, LMP_TYPE_VECTOR, _ARRAY
 
 
 class LammpsRunError(GranflowError):
@@ -71,16 +76,21 @@ class LammpsEngine(Engine):
             "spin",
             "on_the_fly_profiles",
             "mpi",
+            "whole_run",
         }
     )
     description: ClassVar[str] = (
         "LAMMPS through its Python module or mpiexec (optional extra: granflow[lammps])"
     )
+    writes_files: ClassVar[bool] = True
 
-    def plan(self, config: LammpsConfig, run=None) -> list[str]:
-        scene = LammpsScene.build(config, seed=(run.seed if run and run.seed is not None else 0))
+    def time_step(self, config: LammpsConfig, seed: int = 0) -> float:
+        return LammpsScene.build(config, seed).dt
+
+    def plan(self, config: LammpsConfig, seed: int = 0) -> list[str]:
+        scene = LammpsScene.build(config, seed=seed)
         n = scene.numbers
-        lines = [
+        return [
             f"engine lammps: {scene.n_flow} flowing + {scene.n_total - scene.n_flow} frozen "
             f"disks, effects {', '.join(config.effects)}",
             f"pair {scene.describe_contacts()}",
@@ -91,46 +101,58 @@ class LammpsEngine(Engine):
                 if config.mpi_ranks > 1
                 else "1 MPI rank: the lammps Python module in this process"
             ),
+            "LAMMPS files (input, data, log) in <output>.lammps"
+            + ("" if config.keep_files else ", deleted after the run"),
         ]
-        if run is not None:
-            lines.append(f"run to t = {run.t_end:g}: {math.ceil(run.t_end / n.dt - 1e-9)} steps")
-        lines.append(
-            "LAMMPS files (input, data, log, dumps) in <output>.lammps"
-            + ("" if config.keep_files else ", deleted after conversion")
-        )
-        return lines
 
-    def run(
+    def start(self, config: LammpsConfig, seed: int, *, workdir: Path | None = None):
+        return LammpsStepper(LammpsScene.build(config, seed), _checked(workdir))
+
+    def whole_run(self, config: LammpsConfig) -> bool:
+        return config.mpi_ranks > 1
+
+    def run_whole(
         self,
         config: LammpsConfig,
-        output: Path,
+        seed: int,
+        schedule: Schedule,
         *,
-        resume: bool | Path = False,
-        progress: ProgressCallback | None = None,
-        provenance: dict[str, Any] | None = None,
-        run=None,
-        profile=None,
-    ) -> dict[str, Any]:
-        if resume:
-            raise ConfigError(
-                "the lammps engine cannot resume a run (granflow keeps no LAMMPS restart "
-                "file); start it again with a larger run.t_end, or use kind = 'dem'",
-                source="simulate",
-                key="--resume",
-            )
-        if run is not None and run.checkpoint_interval > 0:
-            raise ConfigError(
-                "the lammps engine writes no checkpoints while running (it cannot resume a "
-                "run); set run.checkpoint_interval = 0, or use kind = 'dem'",
-                source="simulate",
-                key="run.checkpoint_interval",
-            )
-        return simulate(
-            config, output, run=run, profile=profile, progress=progress, provenance=provenance
+        workdir: Path | None,
+        progress: ProgressCallback | None,
+        should_stop: Callable[[], bool],
+    ) -> ReplayStepper | None:
+        folder = _checked(workdir)
+        scene = LammpsScene.build(config, seed)
+        frame_every, sample_every = schedule.frame_every, schedule.sample_every
+        samples = SAMPLES_DUMP
+        if sample_every and sample_every == frame_every:
+            samples, sample_every = FRAMES_DUMP, 0  # one dump serves both
+        scene.write_data(folder / DATA_FILE)
+        setup = scene.setup_commands(
+            frame_every=frame_every,
+            sample_every=sample_every,
+            observable_every=schedule.observable_every,
         )
+        scene.write_input(folder / INPUT_FILE, setup, schedule.end_step)
+        if not _run_mpi(scene, folder, schedule, progress, should_stop):
+            return None
+        return ReplayStepper(scene, folder, schedule, samples)
 
 
-# ---------------------------------------------------------------------------- running LAMMPS
+def _checked(workdir: Path | None) -> Path:
+    if workdir is None:
+        raise GranflowError("the lammps engine needs a folder for its files (workdir)")
+    if any(c.isspace() for c in str(workdir.resolve())):
+        raise ConfigError(
+            f"LAMMPS input commands cannot name files under {workdir.parent.resolve()} "
+            "(the path holds white space); write the output elsewhere",
+            source="engine",
+            key="--output",
+        )
+    return workdir
+
+
+# ---------------------------------------------------------------------------- errors
 def _log_error(log: Path) -> str:
     """The ERROR line(s) of a LAMMPS log, or its last lines."""
     try:
@@ -156,50 +178,136 @@ def _raise_for(message: str, log: Path, scene: LammpsScene) -> None:
     raise LammpsRunError(f"LAMMPS stopped: {message}; log: {log}")
 
 
-def _run_in_process(scene, setup, end_step, folder, run_t_end, progress) -> float:
-    """One MPI rank through the lammps module, in chunks of about REPORT_SECONDS."""
-    from granflow_engine_lammps.library import load_lammps
-
-    log = folder / LOG_FILE
-    lmp = load_lammps()(cmdargs=["-log", str(log), "-screen", "none", "-nocite"])
-    loop = 0.0
+def _log_version(log: Path) -> str:
     try:
+        first = log.read_text(errors="replace").splitlines()[0]
+    except (OSError, IndexError):
+        return "unknown"
+    return first.removeprefix("LAMMPS (").rstrip(")") if first.startswith("LAMMPS (") else first
+
+
+# ---------------------------------------------------------------------------- one rank
+class LammpsStepper(Stepper):
+    """LAMMPS in this process: ``run N pre no post no`` per :meth:`advance`, the atoms read
+    back through the library interface (sorted by id: LAMMPS reorders its atoms)."""
+
+    def __init__(self, scene: LammpsScene, folder: Path):
+        from granflow_engine_lammps.library import load_lammps
+
+        self.scene = scene
+        self.folder = folder
+        self.dt = scene.dt
+        self.step = 0
+        self._log = folder / LOG_FILE
+        lammps = load_lammps()
+        scene.write_data(folder / DATA_FILE)
+        self.lmp = lammps(cmdargs=["-log", str(self._log), "-screen", "none", "-nocite"])
+        commands = scene.scene_commands(folder=f"{folder.resolve()}/")
+        self._call(lambda: self.lmp.commands_list([*commands, "run 0 post no"]))
+        self.version = _log_version(self._log)
+        self._masses_checked = False
+
+    def _call(self, command: Callable[[], Any]) -> None:
         try:
-            lmp.commands_list(setup)
-            done, chunk, first = 0, min(end_step, 1000), True
-            while done < end_step or first:
-                n = min(chunk, end_step - done)
-                last = done + n >= end_step
-                options = ("" if first else " pre no") + ("" if last else " post no")
-                t0 = time.perf_counter()
-                lmp.command(f"run {n}{options}")
-                elapsed = time.perf_counter() - t0
-                loop += elapsed
-                first = False
-                done += n
-                chunk = int(min(max(n / max(elapsed, 1e-6) * REPORT_SECONDS, 100), 10_000_000))
-                report(
-                    progress,
-                    "simulate",
-                    done * scene.dt,
-                    run_t_end,
-                    unit="tau",
-                    info={"steps/s": done / max(loop, 1e-9), "engine": "lammps"},
-                )
-        except KeyboardInterrupt:
-            raise GranflowError(
-                "interrupted: the lammps engine keeps no checkpoint, so nothing was written; "
-                "run it again"
-            ) from None
+            command()
         except Exception as exc:  # LAMMPS raises plain Exceptions carrying its ERROR text
             if isinstance(exc, GranflowError):
                 raise
-            _raise_for(str(exc).strip() or _log_error(log), log, scene)
-    finally:
-        lmp.close()
-    return loop
+            _raise_for(str(exc).strip() or _log_error(self._log), self._log, self.scene)
+
+    def advance(self, n_steps: int) -> None:
+        self._call(lambda: self.lmp.command(f"run {n_steps} pre no post no"))
+        self.step += n_steps
+
+    def _per_atom(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(id order, the atom arrays LAMMPS holds now, local rows only)."""
+        lmp, scene = self.lmp, self.scene
+        n = int(lmp.extract_global("nlocal"))
+        ids = np.asarray(lmp.numpy.extract_atom("id"))[:n]
+        order = np.argsort(ids)
+        if n != scene.n_total or not np.array_equal(ids[order], np.arange(1, n + 1)):
+            raise NumericalError(
+                f"LAMMPS holds {n} atoms at step {self.step}, the scene {scene.n_total}: atoms "
+                f"were lost; log: {self._log}"
+            )
+        names = ("x", "v", "omega", "rmass")
+        return order, {name: np.asarray(lmp.numpy.extract_atom(name))[:n] for name in names}
+
+    def frame(self) -> Frame:
+        scene = self.scene
+        order, atoms = self._per_atom()
+        if not self._masses_checked:  # LAMMPS's masses are the scene's (density/disc)
+            mass = atoms["rmass"][order]
+            if not np.allclose(mass, scene.mass, rtol=1e-9, atol=0):
+                raise LammpsRunError(
+                    f"LAMMPS's masses differ from the scene's (first {mass[:3]} vs "
+                    f"{scene.mass[:3]}); log: {self._log}"
+                )
+            self._masses_checked = True
+        rotation = scene.config.has("rotation")
+        return Frame(
+            step=self.step,
+            time=self.time,
+            position=atoms["x"][order, :2],
+            velocity=atoms["v"][order, :2],
+            diameter=scene.diameter,
+            mass=scene.mass,
+            fixed=scene.fixed,
+            box=scene.box(),
+            omega=atoms["omega"][order, 2] if rotation else None,
+            ids=scene.ids,
+        )
+
+    def observables(self) -> dict[str, float]:
+        """granflow's definitions (docs/lammps-engine.md), from the atoms and two computes
+        (unwrapped x, contacts per atom) that the library brings up to date on request."""
+        scene, lmp = self.scene, self.lmp
+        order, atoms = self._per_atom()
+        flow = ~scene.fixed
+        m = scene.mass[flow]
+        v = atoms["v"][order, :2][flow]
+        w = atoms["omega"][order, 2][flow]
+        r = scene.diameter[flow] / 2
+        n = order.size
+        xu = np.asarray(lmp.numpy.extract_compute("spin", _ATOM, _ARRAY))[:n][order, 2][flow]
+        y = atoms["x"][order, 1][flow]
+        contacts = np.asarray(lmp.numpy.extract_compute("cflow", _ATOM, _VECTOR))[:n].sum()
+        contacts = (
+            0.5 * contacts
+            + np.asarray(lmp.numpy.extract_compute("cfixed", _ATOM, _VECTOR))[:n].sum()
+        )
+        return {
+            "kinetic_energy_translational": 0.5 * float(np.sum(m * np.einsum("ij,ij->i", v, v))),
+            "kinetic_energy_rotational": 0.5 * float(np.sum(0.5 * m * r**2 * w**2)),
+            "potential_energy": -float(np.sum(m * (scene.gx * xu + scene.gy * y))),
+            "contact_count": float(contacts),
+        }
+
+    def scene_meta(self) -> SceneMeta:
+        return self.scene.scene_meta()
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "lammps_version": self.version,
+            "pair_style": self.scene.config.pair_style,
+            "base_top": self.scene.base_top,
+        }
+
+    def close(self) -> None:
+        """Close LAMMPS; leave the stand-alone input of the steps run (or no files at all)."""
+        self.lmp.close()
+        if self.scene.config.keep_files:
+            self.scene.write_input(self.folder / INPUT_FILE, self.scene.scene_commands(), self.step)
+        else:
+            _empty(self.folder)
 
 
+def _empty(folder: Path) -> None:
+    for path in folder.iterdir():
+        path.unlink()
+
+
+# ---------------------------------------------------------------------------- several ranks
 def _last_step(path: Path) -> int | None:
     try:
         with open(path, "rb") as fh:
@@ -218,9 +326,9 @@ def _last_step(path: Path) -> int | None:
     return None
 
 
-def _run_mpi(scene, folder: Path, end_step, run_t_end, progress) -> float:
-    """Several ranks: ``mpiexec -n R lmp -in in.granflow`` in the run folder, progress read
-    from the observables table as it grows."""
+def _run_mpi(scene, folder: Path, schedule: Schedule, progress, should_stop) -> bool:
+    """``mpiexec -n R lmp -in in.granflow`` in the run folder, progress read from the
+    observables table as it grows; False when ``should_stop`` turned true first."""
     import os
 
     from granflow_engine_lammps.library import mpi_commands
@@ -228,43 +336,26 @@ def _run_mpi(scene, folder: Path, end_step, run_t_end, progress) -> float:
     command = [*mpi_commands(scene.config.mpi_ranks), "-in", INPUT_FILE]
     command += ["-log", LOG_FILE, "-screen", "none", "-nocite"]
     env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
-    t0 = time.perf_counter()
+    t_end = schedule.end_step * schedule.dt
     with open(folder / "mpiexec.out", "wb") as out:
         proc = subprocess.Popen(command, cwd=folder, env=env, stdout=out, stderr=subprocess.STDOUT)
-        try:
-            while proc.poll() is None:
-                time.sleep(REPORT_SECONDS)
-                step = _last_step(folder / OBSERVABLES_FILE)
-                if step is not None:
-                    report(progress, "simulate", step * scene.dt, run_t_end, unit="tau")
-        except KeyboardInterrupt:
-            proc.terminate()
-            proc.wait()
-            raise GranflowError(
-                "interrupted: the lammps engine keeps no checkpoint, so nothing was written"
-            ) from None
+        while proc.poll() is None:
+            if should_stop():
+                proc.terminate()
+                proc.wait()
+                return False
+            time.sleep(POLL_SECONDS)
+            step = _last_step(folder / OBSERVABLES_FILE)
+            if step is not None:
+                report(progress, "simulate", step * scene.dt, t_end, unit="tau")
     if proc.returncode != 0:
         message = _log_error(folder / LOG_FILE)
         if message == "(no log)":
             message = (folder / "mpiexec.out").read_text(errors="replace").strip()[-500:]
         _raise_for(f"exit status {proc.returncode}: {message}", folder / LOG_FILE, scene)
-    loop = _loop_seconds(folder / LOG_FILE)
-    return loop if loop > 0 else time.perf_counter() - t0
+    return True
 
 
-_LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+) on (\d+) procs")
-
-
-def _loop_seconds(log: Path) -> float:
-    """Sum of the log's ``Loop time`` lines (the time LAMMPS spent stepping)."""
-    return sum(
-        float(m.group(1))
-        for line in log.read_text(errors="replace").splitlines()
-        if (m := _LOOP.match(line))
-    )
-
-
-# ---------------------------------------------------------------------------- reading it back
 def _read_observables(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(steps, values (k, 4)) of the ``fix ave/time`` table."""
     rows = []
@@ -281,31 +372,16 @@ def _read_observables(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return table[:, 0].astype(np.int64), table[:, 1:]
 
 
-def _write_observables(f, steps: np.ndarray, values: np.ndarray, dt: float) -> None:
-    obs = f["observables"]
-    for name in list(obs):
-        if name not in OBSERVABLES:
-            del obs[name]  # LAMMPS cannot measure it: absent, never a made-up number
-    for k, name in enumerate(OBSERVABLES):
-        g = obs[name]
-        for key, data in (("step", steps), ("time", steps * dt), ("value", values[:, k])):
-            g[key].resize(data.size, axis=0)
-            g[key][:] = data
-
-
-def _granflow_frames(path: Path, scene: LammpsScene):
+def _dump_frames(path: Path, scene: LammpsScene) -> Iterator[Frame]:
     """Frames of one of our dumps, as granflow frames of the scene (ids, box, statics)."""
     from granflow_reader_lammps import LammpsDumpReader
     from granflow_reader_lammps.reader import LammpsDumpConfig
-
-    from granflow.data import Frame
 
     reader = LammpsDumpReader()
     cfg = LammpsDumpConfig(dt=scene.dt, base_types=[FIXED_TYPE])
     box = scene.box()
     rotation = scene.config.has("rotation")
     expected_ids = np.arange(1, scene.n_total + 1)
-    checked = False
     for frame in reader.frames([path], cfg):
         if frame.ids is None or not np.array_equal(frame.ids, expected_ids):
             raise InputFileError(
@@ -313,13 +389,6 @@ def _granflow_frames(path: Path, scene: LammpsScene):
                 f"frame at step {frame.step} does not hold atoms 1..{scene.n_total} in order "
                 "(atoms were lost or the dump is not sorted)",
             )
-        if not checked:  # the masses LAMMPS used are the scene's (density/disc, not volume)
-            if not np.allclose(frame.mass, scene.mass, rtol=1e-9, atol=0):
-                raise LammpsRunError(
-                    f"{path}: LAMMPS's masses differ from the scene's "
-                    f"(first {frame.mass[:3]} vs {scene.mass[:3]})"
-                )
-            checked = True
         yield Frame(
             step=frame.step,
             time=frame.step * scene.dt,
@@ -334,157 +403,93 @@ def _granflow_frames(path: Path, scene: LammpsScene):
         )
 
 
-# ---------------------------------------------------------------------------- the run
+class _Dump:
+    """A dump read forward: the frame at a step, when the dump has one."""
+
+    def __init__(self, frames: Iterator[Frame]):
+        self.frames = frames
+        self.head: Frame | None = None
+
+    def at(self, step: int) -> Frame | None:
+        while self.head is None or self.head.step < step:
+            self.head = next(self.frames, None)
+            if self.head is None:
+                return None
+        return self.head if self.head.step == step else None
+
+
+class ReplayStepper(Stepper):
+    """A finished run on several ranks, replayed to the driver from its dumps and table."""
+
+    def __init__(self, scene: LammpsScene, folder: Path, schedule: Schedule, samples: str):
+        self.scene = scene
+        self.folder = folder
+        self.dt = scene.dt
+        self.step = 0
+        self.version = _log_version(folder / LOG_FILE)
+        steps, values = _read_observables(folder / OBSERVABLES_FILE)
+        self._observables = {int(s): row for s, row in zip(steps, values, strict=True)}
+        self._dumps = [
+            _Dump(_dump_frames(folder / name, scene))
+            for name in dict.fromkeys((FRAMES_DUMP, samples))
+            if (folder / name).exists()
+        ]
+
+    def advance(self, n_steps: int) -> None:
+        self.step += n_steps
+
+    def frame(self) -> Frame:
+        found = [d.at(self.step) for d in self._dumps]
+        frame = next((f for f in found if f is not None), None)
+        if frame is None:
+            raise InputFileError(self.folder, f"the dumps hold no frame at step {self.step}")
+        return frame
+
+    def observables(self) -> dict[str, float]:
+        row = self._observables.get(self.step)
+        if row is None:
+            raise InputFileError(
+                self.folder / OBSERVABLES_FILE, f"no observables at step {self.step}"
+            )
+        return {name: float(v) for name, v in zip(OBSERVABLES, row, strict=True)}
+
+    def scene_meta(self) -> SceneMeta:
+        return self.scene.scene_meta()
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "lammps_version": self.version,
+            "pair_style": self.scene.config.pair_style,
+            "base_top": self.scene.base_top,
+        }
+
+    def close(self) -> None:
+        if not self.scene.config.keep_files:
+            _empty(self.folder)
+
+
 def simulate(
     config: LammpsConfig,
     output: str | Path,
     *,
     run=None,
     profile=None,
+    resume: str | Path | None = None,
     progress: ProgressCallback | None = None,
     provenance: dict[str, Any] | None = None,
     source: str = "engine",
 ) -> dict[str, Any]:
-    """Run ``config`` in LAMMPS to ``run.t_end`` and write ``output`` (a granflow run file)
-    atomically, with the LAMMPS files in ``<output>.lammps``. Returns a summary dict."""
-    import h5py
-    from granflow_dem.engine import RunSettings
-
-    from granflow import __version__
-    from granflow.atomic import atomic_output
-    from granflow.config import resolve_seed, to_toml
-    from granflow.schema import write_provenance
-    from granflow.trajectory import TrajectoryWriter
-    from granflow_engine_lammps.library import load_lammps
-
-    run = run or RunSettings()
-    output = Path(output)
-    if config.mpi_ranks == 1:
-        load_lammps()  # fail early, before any file is made, when LAMMPS is missing
-    seed = resolve_seed(run.seed)
-    scene = LammpsScene.build(config, seed, source=source)
-    dt = scene.dt
-    end_step = int(math.ceil(run.t_end / dt - 1e-9))
-    frame_every = steps_every(run.frame_interval, dt) if run.frame_interval > 0 else 0
-    obs_interval = run.observable_interval or (
-        run.frame_interval if run.frame_interval > 0 else run.t_end / 1000
+    """Run ``config`` in LAMMPS to ``run.t_end`` and write ``output`` (a granflow run file),
+    with the LAMMPS files in ``<output>.lammps`` (the core's :func:`granflow.driver.simulate`
+    with this engine)."""
+    return drive(
+        LammpsEngine(),
+        config,
+        output,
+        run=run,
+        profile=profile,
+        resume=resume,
+        progress=progress,
+        provenance=provenance,
+        source=source,
     )
-    obs_every = steps_every(obs_interval, dt)
-    sample_every = steps_every(profile.sample_interval, dt) if profile is not None else 0
-    samples_dump = SAMPLES_DUMP
-    if sample_every and sample_every == frame_every:
-        samples_dump, sample_every = FRAMES_DUMP, 0  # one dump serves both
-
-    output.parent.mkdir(parents=True, exist_ok=True)
-    final_dir = output.with_name(output.name + ".lammps")
-    folder = Path(tempfile.mkdtemp(prefix=f".{output.name}.lammps-", dir=output.parent))
-    if any(c.isspace() for c in str(folder.resolve())):
-        shutil.rmtree(folder)
-        raise ConfigError(
-            f"LAMMPS input commands cannot name files under {folder.parent.resolve()} "
-            "(the path holds white space); write the output elsewhere",
-            source=source,
-            key="--output",
-        )
-    scene_toml = to_toml({"engine": {"kind": "lammps", **config.model_dump(mode="json")}})
-    t_wall0 = time.perf_counter()
-    try:
-        scene.write_data(folder / DATA_FILE)
-        every = {
-            "frame_every": frame_every,
-            "sample_every": sample_every,
-            "observable_every": obs_every,
-        }
-        scene.write_input(folder / INPUT_FILE, scene.setup_commands(**every), end_step)
-        if config.mpi_ranks > 1:
-            loop = _run_mpi(scene, folder, end_step, run.t_end, progress)
-        else:
-            absolute = scene.setup_commands(**every, folder=f"{folder.resolve()}/")
-            loop = _run_in_process(scene, absolute, end_step, folder, run.t_end, progress)
-        version = _log_version(folder / LOG_FILE)
-        steps, values = _read_observables(folder / OBSERVABLES_FILE)
-        with atomic_output(output) as tmp, h5py.File(tmp, "w") as f:
-            params = {
-                "sin_theta": scene.scene_meta().sin_theta,
-                "g": config.gravity.g,
-                "diameter": config.particles.diameter,
-                "mass": scene.numbers.m_ref,
-                "dt": dt,
-                "base_top": scene.base_y + config.base.diameter / 2
-                if scene.base_y is not None
-                else float("nan"),
-                "scene_toml": scene_toml,
-                "engine": "lammps",
-                "lammps_version": version,
-                "pair_style": config.pair_style,
-            }
-            box = scene.box()
-            writer = TrajectoryWriter.create(
-                f,
-                diameter=scene.diameter,
-                mass=scene.mass,
-                fixed=scene.fixed,
-                ids=scene.ids,
-                box=box,
-                has_omega=config.has("rotation"),
-                creator_version=__version__,
-                parameters=params,
-                write_frames=frame_every > 0,
-            )
-            _write_observables(f, steps, values, dt)
-            if frame_every:
-                for frame in _granflow_frames(folder / FRAMES_DUMP, scene):
-                    writer.append_frame(frame)
-            if provenance is None:
-                from granflow.provenance import collect
-
-                provenance = collect(config_toml=scene_toml, seed=seed, plugins=[LammpsEngine])
-            record = {**provenance, "seed": seed, "lammps_version": version}
-            write_provenance(f.create_group("provenance"), record)
-            f.attrs["status"] = "complete"
-            if profile is not None:
-                _profiles(f, folder / samples_dump, scene, profile, output)
-        if final_dir.exists():
-            shutil.rmtree(final_dir)
-        if config.keep_files:
-            folder.rename(final_dir)
-    finally:
-        if folder.exists():
-            shutil.rmtree(folder)
-    wall = time.perf_counter() - t_wall0
-    return {
-        "steps": end_step,
-        "time": end_step * dt,
-        "wall_s": wall,
-        "loop_s": loop,
-        "steps_per_s": end_step / loop if loop > 0 else float("nan"),
-        "interrupted": False,
-        "seed": seed,
-        "dt": dt,
-        "output": str(output),
-        "lammps_files": str(final_dir) if config.keep_files else None,
-        "lammps_version": version,
-    }
-
-
-def _profiles(f, dump: Path, scene: LammpsScene, profile, output: Path) -> None:
-    from granflow.profiling import LayerAccumulator, ProfileSettings
-    from granflow.schema import write_profiles
-
-    settings = profile.settings
-    if not isinstance(settings, ProfileSettings):
-        settings = ProfileSettings.model_validate(settings or {})
-    accumulator = LayerAccumulator(settings, scene.scene_meta())
-    for frame in _granflow_frames(dump, scene):
-        accumulator.add(frame)
-    if accumulator.n_frames:
-        source_info = {"kind": "engine", "name": "lammps", "inputs": [str(output)]}
-        write_profiles(f.require_group("profiles"), accumulator.result(source_info))
-
-
-def _log_version(log: Path) -> str:
-    try:
-        first = log.read_text(errors="replace").splitlines()[0]
-    except (OSError, IndexError):
-        return "unknown"
-    return first.removeprefix("LAMMPS (").rstrip(")") if first.startswith("LAMMPS (") else first

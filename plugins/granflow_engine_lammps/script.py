@@ -1,9 +1,10 @@
 """From a validated scene to LAMMPS: the initial particles, the data file and the input script.
 
-The initial state is built by the dem engine's own functions with the same seed and in the same
-order (regular base, then random or file particles), so one scene and seed start both engines
-from the same particles. Contact numbers (k_n, k_t, damping, dt = t_c / n_c) come from
-:func:`granflow_dem.physics.contact_numbers`, so both engines step with the same dt.
+The initial state comes from the core's scene placement (granflow.placement) with the same seed
+and in the same order as every engine (regular base, then random or file particles), so one
+scene and seed start the dem engine and LAMMPS from the same particles. Contact numbers (k_n,
+k_t, damping, dt = t_c / n_c) come from :func:`granflow.contact.contact_numbers`, so both
+engines step with the same dt.
 """
 
 from __future__ import annotations
@@ -13,10 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from granflow_dem.physics import ContactNumbers, contact_numbers, disk_mass
-from granflow_dem.scene import check_overlaps, file_particles, random_particles, regular_base
 
+from granflow.contact import ContactNumbers, contact_numbers
 from granflow.data import Box, SceneMeta
+from granflow.placement import check_overlaps, file_particles, random_particles, regular_base
+from granflow.scene import disk_mass
 from granflow_engine_lammps.config import LammpsConfig
 
 FLOW_TYPE, FIXED_TYPE = 1, 2
@@ -28,7 +30,7 @@ DUMP_COLUMNS = "id type x y vx vy omegaz diameter mass"
 
 def lammps_gamma_n(e_n: float, k_n: float, m_eff: float) -> float:
     """gran/hooke/history's gamma_n (1/time; its dashpot force is m_eff gamma_n d(delta)/dt)
-    giving restitution ``e_n`` to a pair of effective mass ``m_eff`` (MODEL.md section 2)."""
+    giving restitution ``e_n`` to a pair of effective mass ``m_eff`` (docs/lammps-engine.md)."""
     if e_n >= 1.0:
         return 0.0
     ln_e = math.log(e_n)
@@ -118,18 +120,15 @@ class LammpsScene:
         lo = np.array([0.0, min(0.0, by - 1.0)])
         return Box(lo=lo, hi=np.array([self.config.domain.length, np.inf]), periodic=(True, False))
 
-    def box_top(self) -> float:
-        """Top of the nominal box written to the H5MD file's edges (dem: lo + domain.height)."""
-        return float(self.box().lo[1] + self.config.domain.height)
-
     def scene_meta(self) -> SceneMeta:
-        g = self.config.gravity
-        return SceneMeta(
-            sin_theta=g.sin if self.config.has("gravity") else 0.0,
-            g=g.g,
-            diameter=self.config.particles.diameter,
-            mass=self.numbers.m_ref,
-        )
+        return self.config.scene_meta()
+
+    @property
+    def base_top(self) -> float:
+        """Top of the regular base's disks (NaN without a base)."""
+        if self.base_y is None:
+            return float("nan")
+        return self.base_y + self.config.base.diameter / 2
 
     def gamma_n(self) -> float:
         """gran/hooke/history's single gamma_n: the dem 'lammps' convention's rate."""
@@ -214,7 +213,26 @@ class LammpsScene:
     def setup_commands(
         self, *, frame_every: int, sample_every: int, observable_every: int, folder: str = ""
     ) -> list[str]:
-        """Everything before ``run``: box, atoms, contacts, fixes, dumps, observables.
+        """Everything before ``run`` of a run in one piece: :meth:`scene_commands`, then the
+        dumps and the observables table that granflow reads back when LAMMPS is done."""
+        lines = self.scene_commands(folder=folder)
+        lines += [
+            f"fix observables flow ave/time {observable_every} 1 {observable_every} c_ke "
+            f"v_erot v_pe v_contacts file {folder}{OBSERVABLES_FILE} format ' %.17g'",
+            f"thermo {max(1, observable_every)}",
+        ]
+        for name, every in ((FRAMES_DUMP, frame_every), (SAMPLES_DUMP, sample_every)):
+            if every:
+                tag = name.split(".")[0]
+                lines += [
+                    f"dump {tag} all custom {every} {folder}{name} {DUMP_COLUMNS}",
+                    f"dump_modify {tag} sort id format float %.17g",
+                ]
+        return lines
+
+    def scene_commands(self, *, folder: str = "") -> list[str]:
+        """The scene in LAMMPS: box, atoms, contacts, integration, gravity, the computes of
+        granflow's observables and the max_speed guard (no outputs).
 
         ``folder`` prefixes the file names (the Python path runs with absolute names; the
         stand-alone input names them relative to itself)."""
@@ -257,7 +275,7 @@ class LammpsScene:
             "compute spin flow property/atom omegaz radius xu",
             "variable erot_atom atom 0.5*0.5*mass*c_spin[2]^2*c_spin[1]^2  # I = m r^2 / 2",
             "compute erot flow reduce sum v_erot_atom",
-            f"variable pe_atom atom -mass*(({self._gx():.17g})*c_spin[3]+({self._gy():.17g})*y)",
+            f"variable pe_atom atom -mass*(({self.gx:.17g})*c_spin[3]+({self.gy:.17g})*y)",
             "compute pe flow reduce sum v_pe_atom",
             "compute cflow flow contact/atom flow",
             "compute cfixed fixed contact/atom flow",
@@ -271,25 +289,17 @@ class LammpsScene:
             "compute vmax flow reduce max v_speed",
             "variable vmax equal c_vmax",
             f"fix halt flow halt 10 v_vmax > {cfg.numerics.max_speed:.17g} error hard",
-            f"fix observables flow ave/time {observable_every} 1 {observable_every} c_ke "
-            f"v_erot v_pe v_contacts file {folder}{OBSERVABLES_FILE}",
-            f"thermo {max(1, observable_every)}",
             "thermo_style custom step atoms c_ke v_contacts",
             "thermo_modify lost error norm no",
         ]
-        for name, every in ((FRAMES_DUMP, frame_every), (SAMPLES_DUMP, sample_every)):
-            if every:
-                tag = name.split(".")[0]
-                lines += [
-                    f"dump {tag} all custom {every} {folder}{name} {DUMP_COLUMNS}",
-                    f"dump_modify {tag} sort id format float %.17g",
-                ]
         return lines
 
-    def _gx(self) -> float:
+    @property
+    def gx(self) -> float:
         return self.config.gravity.g * self.config.gravity.sin if self.config.has("gravity") else 0
 
-    def _gy(self) -> float:
+    @property
+    def gy(self) -> float:
         return -self.config.gravity.g * self.config.gravity.cos if self.config.has("gravity") else 0
 
     def write_input(self, path: Path, setup: list[str], end_step: int) -> None:

@@ -11,12 +11,12 @@ from granflow.config import (
     apply_overrides,
     load_toml,
     parse_toml,
-    resolve_plugin_section,
     resolve_seed,
     to_toml,
     validate,
 )
 from granflow.errors import ConfigError
+from granflow.plugin import resolve_plugin_section
 
 
 class Contact(BaseModel):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import h5py
 import numpy as np
 import pytest
@@ -173,28 +175,38 @@ def test_resume_refuses_a_different_scene(tmp_path):
         simulate(small(), out, run=RunSettings(t_end=0.01), resume=out)
 
 
-def test_interrupt_leaves_a_valid_file_that_resumes_exactly(tmp_path):
+@pytest.mark.parametrize(("signum", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_leaves_a_valid_file_that_resumes_exactly(tmp_path, signum, status):
+    """A real signal to this process mid-run (sent from the progress callback, so it arrives
+    while the run is going on): the run stops at the end of the chunk, leaves an interrupted
+    file with a checkpoint, and its resume ends bit for bit where an uninterrupted run ends."""
+    import os
+
+    from granflow.driver import RunInterrupted
+
     cfg = small()
     whole = tmp_path / "whole.h5"
     simulate(cfg, whole, run=RunSettings(t_end=0.3, frame_interval=0.05, seed=7))
-    calls = []
+    sent, handler = [], signal.getsignal(signum)
 
-    def ctrl_c_after_a_while(event):
-        calls.append(event.completed)
-        if event.completed >= 0.1:
-            raise KeyboardInterrupt
+    def signal_after_a_while(event):
+        if event.completed >= 0.1 and not sent:
+            sent.append(event.completed)
+            os.kill(os.getpid(), signum)
 
     cut = tmp_path / "cut.h5"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(RunInterrupted) as err:
         simulate(
             cfg,
             cut,
             run=RunSettings(t_end=0.3, frame_interval=0.05, seed=7),
-            progress=ctrl_c_after_a_while,
+            progress=signal_after_a_while,
         )
+    assert err.value.exit_code == status and err.value.summary["interrupted"]
+    assert signal.getsignal(signum) is handler  # the driver put the handler back
     with h5py.File(cut, "r") as f:
         assert f.attrs["status"] == "interrupted" and "checkpoint" in f
-        assert f["checkpoint"].attrs["time"] < 0.3
+        assert sent[0] <= f["checkpoint"].attrs["time"] < 0.3
     simulate(cfg, cut, run=RunSettings(t_end=0.3, frame_interval=0.05, seed=7), resume=cut)
     with h5py.File(whole, "r") as a, h5py.File(cut, "r") as b:
         np.testing.assert_array_equal(
@@ -320,7 +332,7 @@ def test_cli_dry_run_and_run(tmp_path):
 def test_example_scene_validates():
     from pathlib import Path
 
-    from granflow.run import resolve_scene as resolve
+    from granflow.scene import resolve_scene as resolve
 
     root = Path(__file__).resolve().parents[2]
     engine, cfg, run, profile, _ = resolve(root / "examples" / "mn01.toml", ())

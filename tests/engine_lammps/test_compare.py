@@ -20,10 +20,11 @@ import warnings
 import numpy as np
 import pytest
 from granflow_dem import DEMEngine
-from granflow_dem.engine import OnTheFlyProfile, RunSettings
 from granflow_engine_lammps import LammpsEngine, lammps_available
 
 from granflow.config import validate
+from granflow.driver import simulate
+from granflow.run import OnTheFlyProfile, RunSettings
 from granflow.schema import read_profiles
 
 pytestmark = pytest.mark.skipif(
@@ -58,7 +59,8 @@ def replicas(engine, section: dict, tmp_path, t_end: float, n_replicas: int):
         path = tmp_path / f"{engine.name}-{seed}.h5"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # short windows warn about their few blocks
-            engine().run(
+            simulate(
+                engine(),
                 cfg,
                 path,
                 run=RunSettings(t_end=t_end, frame_interval=0, seed=seed),

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from granflow_dem import DEMEngine
-from granflow_dem.physics import restitution
 from granflow_engine_lammps import LammpsConfig, LammpsEngine, LammpsScene
 from granflow_engine_lammps.script import lammps_gamma_n
 
 from granflow.config import validate
+from granflow.contact import restitution
 from granflow.errors import ConfigError
 
 
@@ -167,8 +167,9 @@ def test_plugins_command_lists_the_engine(lammps_registered):
 def test_missing_lammps_says_how_to_install(monkeypatch, tmp_path):
     import builtins
 
-    from granflow_dem.engine import RunSettings
-    from granflow_engine_lammps import LammpsUnavailableError
+    from granflow_engine_lammps import LammpsUnavailableError, simulate
+
+    from granflow.run import RunSettings
 
     real_import = builtins.__import__
 
@@ -180,29 +181,33 @@ def test_missing_lammps_says_how_to_install(monkeypatch, tmp_path):
     monkeypatch.setattr(builtins, "__import__", no_lammps)
     monkeypatch.delitem(sys.modules, "lammps", raising=False)
     with pytest.raises(LammpsUnavailableError, match=r'pip install "granflow\[lammps\]"'):
-        LammpsEngine().run(config(**small()), tmp_path / "run.h5", run=RunSettings(t_end=1))
+        simulate(config(**small()), tmp_path / "run.h5", run=RunSettings(t_end=1))
     assert list(tmp_path.iterdir()) == []
 
 
 def test_resume_is_refused(tmp_path):
-    with pytest.raises(ConfigError, match="cannot resume"):
-        LammpsEngine().run(config(**small()), tmp_path / "run.h5", resume=True)
+    from granflow_engine_lammps import simulate
+
+    with pytest.raises(ConfigError, match="cannot resume") as err:
+        simulate(config(**small()), tmp_path / "run.h5", resume=tmp_path / "run.h5")
+    assert err.value.key == "--resume"
 
 
 def test_periodic_checkpoints_are_refused_by_name(tmp_path):
+    from granflow_engine_lammps import simulate
+
     from granflow.run import RunSettings
 
     with pytest.raises(ConfigError, match="checkpoint") as err:
-        LammpsEngine().run(
-            config(**small()), tmp_path / "run.h5", run=RunSettings(checkpoint_interval=1.0)
-        )
+        simulate(config(**small()), tmp_path / "run.h5", run=RunSettings(checkpoint_interval=1.0))
     assert err.value.key == "run.checkpoint_interval"
     assert not (tmp_path / "run.h5").exists()
 
 
 def test_plan_names_style_dt_and_ranks():
-    from granflow_dem.engine import RunSettings
+    from granflow.driver import plan
+    from granflow.run import RunSettings
 
-    lines = LammpsEngine().plan(config(**small(), mpi_ranks=2), RunSettings(t_end=2.0, seed=1))
+    lines = plan(LammpsEngine(), config(**small(), mpi_ranks=2), RunSettings(t_end=2.0, seed=1))
     text = "\n".join(lines)
     assert "granular hooke" in text and "dt = " in text and "mpiexec -n 2 lmp" in text

@@ -9,11 +9,11 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from granflow_dem.engine import OnTheFlyProfile, RunSettings
-from granflow_engine_lammps import LammpsConfig, LammpsEngine, LammpsScene, lammps_available
+from granflow_engine_lammps import LammpsConfig, LammpsScene, lammps_available, simulate
 
 from granflow.config import validate
 from granflow.errors import NumericalError
+from granflow.run import OnTheFlyProfile, RunSettings
 from granflow.schema import read_profiles
 from granflow.trajectory import iter_frames
 
@@ -37,13 +37,12 @@ def test_output_is_a_granflow_run_that_starts_from_the_scene(tmp_path):
     out = tmp_path / "run.h5"
     profile = OnTheFlyProfile.from_section({"sample_interval": 0.5, "t_start": 1.0}, source="t")
     with pytest.warns(UserWarning):  # a 3 tau window: few blocks for the error bars
-        summary = LammpsEngine().run(
+        summary = simulate(
             cfg, out, run=RunSettings(t_end=4.0, frame_interval=1.0, seed=5), profile=profile
         )
     assert leftovers(tmp_path) == ["run.h5", "run.h5.lammps"]
-    assert {"in.granflow", "granflow.data", "log.lammps", "frames.dump", "samples.dump"} <= set(
-        leftovers(tmp_path / "run.h5.lammps")
-    )
+    # one rank: frames and samples are read from LAMMPS's memory, so no dumps are written
+    assert leftovers(tmp_path / "run.h5.lammps") == ["granflow.data", "in.granflow", "log.lammps"]
     assert summary["seed"] == 5 and summary["steps"] == int(np.ceil(4.0 / summary["dt"] - 1e-9))
     scene = LammpsScene.build(cfg, seed=5)
     frames = list(iter_frames(out))
@@ -113,7 +112,7 @@ def test_restitution_of_each_contact_convention(tmp_path, style, flow_flow, flow
     section = _collision_scene(style)
     section["particles"]["file"] = str(particles)
     out = tmp_path / "run.h5"
-    LammpsEngine().run(config(section), out, run=RunSettings(t_end=0.6, frame_interval=0.5, seed=1))
+    simulate(config(section), out, run=RunSettings(t_end=0.6, frame_interval=0.5, seed=1))
     after = list(iter_frames(out))[-1].velocity
     assert after[0, 1] == pytest.approx(flow_base, abs=0.01)  # bounced up at e_n x speed
     assert (after[2, 0] - after[1, 0]) / 1.0 == pytest.approx(flow_flow, abs=0.01)
@@ -122,26 +121,22 @@ def test_restitution_of_each_contact_convention(tmp_path, style, flow_flow, flow
 def test_blow_up_is_an_error_and_leaves_nothing(tmp_path):
     cfg = config(numerics={"max_speed": 0.2})  # the initial velocities already exceed it
     with pytest.raises(NumericalError, match="max_speed = 0.2"):
-        LammpsEngine().run(cfg, tmp_path / "run.h5", run=RunSettings(t_end=1.0, seed=1))
+        simulate(cfg, tmp_path / "run.h5", run=RunSettings(t_end=1.0, seed=1))
     assert leftovers(tmp_path) == []
 
 
 def test_a_failed_rerun_keeps_the_earlier_output(tmp_path):
     out = tmp_path / "run.h5"
-    LammpsEngine().run(config(), out, run=RunSettings(t_end=0.5, frame_interval=0.25, seed=1))
+    simulate(config(), out, run=RunSettings(t_end=0.5, frame_interval=0.25, seed=1))
     before = out.read_bytes()
     with pytest.raises(NumericalError):
-        LammpsEngine().run(
-            config(numerics={"max_speed": 0.2}), out, run=RunSettings(t_end=1.0, seed=1)
-        )
+        simulate(config(numerics={"max_speed": 0.2}), out, run=RunSettings(t_end=1.0, seed=1))
     assert out.read_bytes() == before
     assert leftovers(tmp_path) == ["run.h5", "run.h5.lammps"]
 
 
 def test_keep_files_false_removes_the_lammps_folder(tmp_path):
-    LammpsEngine().run(
-        config(keep_files=False), tmp_path / "run.h5", run=RunSettings(t_end=0.5, seed=1)
-    )
+    simulate(config(keep_files=False), tmp_path / "run.h5", run=RunSettings(t_end=0.5, seed=1))
     assert leftovers(tmp_path) == ["run.h5"]
 
 
@@ -153,8 +148,8 @@ def test_two_mpi_ranks_run_the_same_scene(tmp_path):
     except LammpsUnavailableError as exc:
         pytest.skip(str(exc))
     run = RunSettings(t_end=1.0, frame_interval=0.5, seed=2)
-    LammpsEngine().run(config(), tmp_path / "one.h5", run=run)
-    LammpsEngine().run(config(mpi_ranks=2), tmp_path / "two.h5", run=run)
+    simulate(config(), tmp_path / "one.h5", run=run)
+    simulate(config(mpi_ranks=2), tmp_path / "two.h5", run=run)
     log = (tmp_path / "two.h5.lammps" / "log.lammps").read_text()
     assert "on 2 procs" in log
     for a, b in zip(

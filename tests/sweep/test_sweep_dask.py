@@ -12,8 +12,8 @@ import pytest
 from click.testing import CliRunner
 
 from granflow.sweep import build_plan, read_run, read_sweep, run_sweep
-from granflow.sweep.cache import result_done
 from granflow.sweep.gather import write_outputs
+from granflow.sweep.plan import result_done
 
 pytest.importorskip("distributed")
 

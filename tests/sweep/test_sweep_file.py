@@ -116,12 +116,12 @@ def test_product_has_every_combination_once(lengths):
 
 
 def test_plan_resolves_every_run_through_simulate_and_keys_are_stable(tmp_path, make_sweep):
-    path = make_sweep(GOOD + '[set]\n"run.t_end" = 12.0\n')
+    path = make_sweep(GOOD + '[set]\n"run.t_end" = 24.0\n')
     plan = build_plan(path, tmp_path / "out")
     assert len(plan.runs) == 6
     first = plan.runs[0].task
     assert first.engine_cfg.gravity.sin_theta == 0.40 and first.run.seed == 1
-    assert first.run.t_end == 12.0  # [set] applies to every run
+    assert first.run.t_end == 24.0  # [set] applies to every run
     assert (
         plan.runs[5].task.engine_cfg.gravity.sin_theta == 0.45 and plan.runs[5].task.run.seed == 3
     )
@@ -135,7 +135,7 @@ def test_plan_resolves_every_run_through_simulate_and_keys_are_stable(tmp_path, 
         GOOD.replace(
             'models = ["density"]', "models = [\"density\"]\n[fit.density]\nweights = 'none'"
         )
-        + '[set]\n"run.t_end" = 12.0\n',
+        + '[set]\n"run.t_end" = 24.0\n',
         name="s2.toml",
     )
     other = build_plan(changed, tmp_path / "out")
@@ -189,11 +189,11 @@ def test_nested_tables_and_set_overrides_address_key_paths(tmp_path, make_sweep)
     plan = build_plan(
         make_sweep(body),
         tmp_path / "out",
-        ("axes.engine.gravity.sin_theta=[0.3, 0.5]", "set.run.t_end=9.0"),
+        ("axes.engine.gravity.sin_theta=[0.3, 0.5]", "set.run.t_end=21.0"),
     )
     assert list(plan.axes) == ["run.seed", "engine.gravity.sin_theta"]
     assert len(plan.runs) == 4 and plan.runs[3].task.engine_cfg.gravity.sin_theta == 0.5
-    assert all(r.task.run.t_end == 9.0 for r in plan.runs)
+    assert all(r.task.run.t_end == 21.0 for r in plan.runs)
 
 
 def test_workers_and_scheduler_together_are_refused(tmp_path, make_sweep, cli):

@@ -1,4 +1,15 @@
-"""Stages cached by a hash of their inputs: a second run reuses finished work unless forced."""
+"""The content-hash cache: a stage's outputs are reused while the hash of its inputs holds.
+
+A stage (a simulation, a set of fits, a report) has a name; its record
+``<dir>/.stages/<name>.json`` holds the key of its inputs (:func:`content_key`: canonical JSON,
+files by their content), the content hash of every output it made, and its summary. A stage is
+fresh when its key matches and every output still has the recorded content. Outputs are
+written atomically (granflow.atomic), so an output that exists is complete; its record is
+written after it, so an output without a record is made again.
+
+``granflow reproduce`` keeps its stages' outputs under fixed names in its folder; a sweep names
+them by key (``<DIR>/cache/sim-<key>.h5``, ``result-<key>.h5``) so identical runs share them.
+"""
 
 from __future__ import annotations
 
@@ -11,8 +22,10 @@ from typing import Any
 from granflow.atomic import atomic_output
 
 
-def input_hash(inputs: dict[str, Any]) -> str:
-    """A stable hash of a stage's inputs (canonical JSON; files hashed by content)."""
+def content_key(obj: Any) -> str:
+    """SHA-256 (first 32 hex digits) of the canonical JSON of ``obj``: sorted keys, floats by
+    ``repr`` (exact), paths replaced by the hash of the file's content, so the same inputs
+    always give the same key, wherever and whenever they are hashed."""
 
     def canon(value: Any) -> Any:
         if isinstance(value, Path):
@@ -23,8 +36,8 @@ def input_hash(inputs: dict[str, Any]) -> str:
             return [canon(v) for v in value]
         return value
 
-    text = json.dumps(canon(inputs), sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
+    text = json.dumps(canon(obj), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:32]
 
 
 def file_hash(path: Path) -> str:
@@ -36,9 +49,9 @@ def file_hash(path: Path) -> str:
 
 
 class StageCache:
-    """Records, per stage, the hash of its inputs and the outputs it made."""
+    """Records, per stage, the key of its inputs and the outputs it made (module docstring)."""
 
-    def __init__(self, directory: Path):
+    def __init__(self, directory: str | Path):
         self.directory = Path(directory) / ".stages"
 
     def _record(self, name: str) -> Path:
@@ -50,7 +63,7 @@ class StageCache:
             return False
         try:
             saved = json.loads(record.read_text())
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, OSError):
             return False
         return saved.get("key") == key and saved.get("outputs") == [
             file_hash(Path(o)) for o in outputs
@@ -80,7 +93,18 @@ class StageCache:
         force: bool = False,
     ) -> tuple[bool, dict]:
         """Run ``work`` unless its inputs and outputs are unchanged; return (reused, summary)."""
-        key = input_hash(inputs)
+        return self.run_keyed(name, content_key(inputs), outputs, work, force=force)
+
+    def run_keyed(
+        self,
+        name: str,
+        key: str,
+        outputs: Sequence[Path],
+        work: Callable[[], dict | None],
+        *,
+        force: bool = False,
+    ) -> tuple[bool, dict]:
+        """:meth:`run` for a caller that made the key of the inputs itself."""
         if not force and self.is_fresh(name, key, outputs):
             return True, self.summary(name)
         summary = work() or {}

@@ -1,0 +1,654 @@
+"""The run driver: one loop around every engine (docs/architecture.md, "Runs").
+
+An engine builds a scene and steps it (:class:`granflow.plugin.Stepper`); :class:`RunDriver`
+does everything around the stepping, the same way for every engine:
+
+- the seed (drawn from entropy when unset, and recorded), and the output schedule
+  (:class:`granflow.run.Schedule`: frames, observables, profile samples, checkpoints);
+- the run file (H5MD layout, :mod:`granflow.trajectory`), written atomically: it appears
+  complete, or interrupted holding everything up to there, never half-written;
+- on-the-fly layer profiles (:class:`granflow.profiling.LayerAccumulator`);
+- checkpoints in the core layout below, and ``--resume`` from them;
+- SIGINT and SIGTERM, taken as a flag that the loop checks between two calls of
+  :meth:`Stepper.advance` (never as an exception raised inside a compiled kernel): the run
+  stops at the end of the chunk, writes its file with a checkpoint, and raises
+  :class:`RunInterrupted`, whose exit status is 130 or 143;
+- progress callbacks and the provenance record.
+
+Checkpoint layout (version 2) in the run file::
+
+    /checkpoint           attrs version, step, time, dt, seed, engine (the plugin's name),
+                          engine_config (JSON of the validated [engine] section), run_settings
+    /checkpoint/state     the stepper's state(): arrays as datasets, numbers and strings as
+                          attrs; private to the engine
+    /checkpoint/profile   the on-the-fly profile accumulator's state
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import signal
+import tempfile
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from granflow.errors import EXIT_SIGINT, EXIT_SIGTERM, ConfigError, GranflowError, InputFileError
+from granflow.progress import ProgressCallback, report
+from granflow.run import OnTheFlyProfile, RunSettings, Schedule, check_profile_window
+
+if TYPE_CHECKING:
+    from granflow.config import StrictModel
+    from granflow.data import Frame
+    from granflow.plugin import Engine, Stepper
+    from granflow.profiling import LayerAccumulator
+    from granflow.trajectory import TrajectoryWriter
+
+CHECKPOINT_VERSION = 2
+#: aim for a progress report (and a look at the signal flag) about this often, in wall seconds
+REPORT_SECONDS = 0.5
+FIRST_CHUNK, MIN_CHUNK, MAX_CHUNK = 1000, 100, 10_000_000
+EXIT_STATUS = {signal.SIGINT: EXIT_SIGINT, signal.SIGTERM: EXIT_SIGTERM}
+
+
+class RunInterrupted(GranflowError):
+    """A run stopped by SIGINT or SIGTERM at the end of a chunk. The output holds the run up to
+    there (status ``interrupted``, with a checkpoint where the engine can resume);
+    ``summary`` is the run's summary, ``exit_code`` 130 or 143."""
+
+    def __init__(self, summary: dict[str, Any], signum: int, message: str):
+        self.summary = summary
+        self.signum = signum
+        self.exit_code = EXIT_STATUS.get(signum, 128 + int(signum))
+        super().__init__(message)
+
+
+# ---------------------------------------------------------------------------- signals
+@dataclass
+class StopFlag:
+    """Set by the signal handlers; the driver looks at it between chunks."""
+
+    signum: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+
+@contextlib.contextmanager
+def deferred_signals(stop: StopFlag) -> Iterator[StopFlag]:
+    """SIGINT and SIGTERM set ``stop`` instead of raising, while the block runs.
+
+    Python's default SIGINT handler raises KeyboardInterrupt from whatever runs; out of a
+    numba kernel that surfaces as a SystemError and the run's state is lost. Outside the main
+    thread (a Dask worker) signals are left alone: Python delivers them to the main thread."""
+    previous: dict[int, Any] = {}
+
+    def handler(signum, frame):
+        stop.signum = signum
+
+    try:
+        for sig in EXIT_STATUS:
+            previous[sig] = signal.signal(sig, handler)
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield stop
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+# ---------------------------------------------------------------------------- checkpoints
+@dataclass
+class Checkpoint:
+    """What ``/checkpoint`` of a run file holds (see the module docstring)."""
+
+    path: Path
+    engine: str
+    engine_config: dict[str, Any]
+    seed: int
+    step: int
+    time: float
+    dt: float
+    state: dict[str, Any] = field(default_factory=dict)
+    profile_state: dict[str, Any] | None = None
+
+
+def read_checkpoint(path: str | Path) -> Checkpoint:
+    """The checkpoint of a run file, or an :class:`InputFileError` saying why there is none."""
+    import h5py
+
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputFileError(path, f"cannot open the run to resume ({exc})") from None
+    with f:
+        if "checkpoint" not in f:
+            raise InputFileError(path, "no /checkpoint: this file cannot be resumed")
+        g = f["checkpoint"]
+        version = int(g.attrs.get("version", 0))
+        if version != CHECKPOINT_VERSION:
+            raise InputFileError(
+                path,
+                f"checkpoint version {version}, this granflow reads version "
+                f"{CHECKPOINT_VERSION}: the run was written by another granflow; run it again",
+            )
+        return Checkpoint(
+            path=path,
+            engine=str(g.attrs["engine"]),
+            engine_config=json.loads(g.attrs["engine_config"]),
+            seed=int(g.attrs["seed"]),
+            step=int(g.attrs["step"]),
+            time=float(g.attrs["time"]),
+            dt=float(g.attrs["dt"]),
+            state=_read_group(g["state"]),
+            profile_state=_read_group(g["profile"]) if "profile" in g else None,
+        )
+
+
+def resumable(path: str | Path, engine: Engine, config: StrictModel, t_end: float) -> bool:
+    """Whether ``path`` is an earlier run of this very scene, stopped before ``t_end``, that
+    the engine can continue."""
+    if "resume" not in engine.capabilities or engine.whole_run(config):
+        return False
+    try:
+        ck = read_checkpoint(path)
+    except (InputFileError, KeyError, ValueError):
+        return False
+    same = ck.engine == engine.name and ck.engine_config == config.model_dump(mode="json")
+    return same and ck.time + 0.5 * ck.dt < t_end
+
+
+def _read_group(g) -> dict[str, Any]:
+    out: dict[str, Any] = {k: np.asarray(v[()]) for k, v in g.items()}
+    out.update({k: (v.item() if isinstance(v, np.generic) else v) for k, v in g.attrs.items()})
+    return out
+
+
+def _put(group, name: str, arr: np.ndarray) -> None:
+    """Write ``arr`` as ``group[name]``, in place when it exists: periodic checkpoints reuse
+    their datasets (resizable along the first axis, as a neighbour list's length changes)
+    instead of deleting and recreating them, which HDF5 would not give the space back for."""
+    arr = np.asarray(arr)
+    ds = group.get(name)
+    if (
+        ds is not None
+        and ds.dtype == arr.dtype
+        and ds.ndim == arr.ndim
+        and ds.shape[1:] == arr.shape[1:]
+        and (ds.shape == arr.shape or ds.maxshape[:1] == (None,))  # (a scalar: maxshape ())
+    ):
+        if ds.shape != arr.shape:
+            ds.resize(arr.shape)
+        ds[...] = arr
+        return
+    if ds is not None:
+        del group[name]
+    if arr.ndim == 0:
+        group.create_dataset(name, data=arr)
+    else:
+        group.create_dataset(name, data=arr, maxshape=(None, *arr.shape[1:]), chunks=True)
+
+
+def _write_group(group, values: Mapping[str, Any]) -> None:
+    """Arrays as datasets (rewritten in place), everything else as attributes."""
+    arrays = {k: v for k, v in values.items() if isinstance(v, np.ndarray)}
+    for name in set(group) - set(arrays):
+        del group[name]
+    for name, arr in arrays.items():
+        _put(group, name, arr)
+    for key in set(group.attrs) - (set(values) - set(arrays)):
+        del group.attrs[key]
+    for key, value in values.items():
+        if key not in arrays:
+            group.attrs[key] = value
+
+
+# ---------------------------------------------------------------------------- plans
+def plan(
+    engine: Engine,
+    config: StrictModel,
+    run: RunSettings | None = None,
+    profile: OnTheFlyProfile | None = None,
+) -> list[str]:
+    """What a run would do, for ``--dry-run``: the engine's description of the scene and the
+    schedule. Nothing is compiled or started."""
+    seed = run.seed if run is not None and run.seed is not None else 0
+    lines = list(engine.plan(config, seed))
+    if run is None:
+        return lines
+    try:
+        dt = engine.time_step(config, seed)
+    except NotImplementedError:
+        lines.append(f"run to t = {run.t_end:g}")
+        return lines
+    lines += Schedule.of(run, profile, dt).plan_lines(run)
+    if engine.whole_run(config):
+        lines.append("the engine runs this scene in one piece: no checkpoints, no --resume")
+    return lines
+
+
+def simulate(
+    engine: Engine,
+    config: StrictModel,
+    output: str | Path,
+    *,
+    run: RunSettings | None = None,
+    profile: OnTheFlyProfile | None = None,
+    resume: str | Path | None = None,
+    progress: ProgressCallback | None = None,
+    provenance: dict[str, Any] | None = None,
+    source: str = "engine",
+) -> dict[str, Any]:
+    """Run ``config`` with ``engine`` to ``run.t_end`` and write ``output``; see
+    :class:`RunDriver`. ``resume``: a file written by an earlier run of the same scene, which
+    the run continues from its checkpoint, bit for bit as if never stopped."""
+    driver = RunDriver(
+        engine,
+        config,
+        run=run,
+        profile=profile,
+        progress=progress,
+        provenance=provenance,
+        source=source,
+    )
+    return driver.execute(output, resume=resume)
+
+
+# ---------------------------------------------------------------------------- the driver
+class RunDriver:
+    """Runs one scene with one engine and writes its run file (see the module docstring)."""
+
+    def __init__(
+        self,
+        engine: Engine,
+        config: StrictModel,
+        *,
+        run: RunSettings | None = None,
+        profile: OnTheFlyProfile | None = None,
+        progress: ProgressCallback | None = None,
+        provenance: dict[str, Any] | None = None,
+        source: str = "engine",
+    ):
+        self.engine = engine
+        self.config = config
+        self.settings = run or RunSettings()
+        self.profile = profile
+        self.progress = progress
+        self.provenance = provenance
+        self.source = source
+        check_profile_window(self.settings, profile, source=source)
+        self.resumes = "resume" in engine.capabilities and not engine.whole_run(config)
+        # set while running
+        self.stepper: Stepper | None = None
+        self.schedule: Schedule | None = None
+        self.writer: TrajectoryWriter | None = None
+        self.accumulator: LayerAccumulator | None = None
+        self.stop = StopFlag()
+        self.seed = 0
+        self.advance_s = 0.0
+        self.n_flow = 0
+
+    # ------------------------------------------------------------------ checks
+    def _refuse_unresumable(self, resume: Path | None) -> None:
+        if self.resumes:
+            return
+        why = (
+            "runs this scene in one piece"
+            if "resume" in self.engine.capabilities
+            else "keeps no restartable state (it does not declare the 'resume' capability)"
+        )
+        if resume is not None:
+            raise ConfigError(
+                f"the {self.engine.name} engine cannot resume a run: it {why}; start it "
+                "again with a larger run.t_end",
+                source=self.source,
+                key="--resume",
+            )
+        if self.settings.checkpoint_interval > 0:
+            raise ConfigError(
+                f"the {self.engine.name} engine writes no checkpoints while running (it {why}, "
+                "so it cannot resume a run); set run.checkpoint_interval = 0",
+                source=self.source,
+                key="run.checkpoint_interval",
+            )
+
+    def _check_resume(self, path: Path) -> Checkpoint:
+        ck = read_checkpoint(path)
+        if ck.engine != self.engine.name:
+            raise ConfigError(
+                f"{path} was run by the {ck.engine} engine; resume it with kind = {ck.engine!r}",
+                source=self.source,
+                key="engine.kind",
+            )
+        now = self.config.model_dump(mode="json")
+        if ck.engine_config != now:
+            saved = ck.engine_config
+            diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+            raise ConfigError(
+                f"the engine config differs from the one {path} was run with (sections "
+                f"{', '.join(diff)}); a resumed run must simulate the same scene",
+                source=self.source,
+                key="engine",
+            )
+        if self.settings.t_end <= ck.time + 0.5 * ck.dt:
+            raise ConfigError(
+                f"t_end = {self.settings.t_end:g} is not after the checkpoint's t = "
+                f"{ck.time:g}; raise run.t_end to continue",
+                source=self.source,
+                key="run.t_end",
+            )
+        return ck
+
+    # ------------------------------------------------------------------ the run
+    def execute(self, output: str | Path, *, resume: str | Path | None = None) -> dict[str, Any]:
+        """Run to ``t_end`` and write ``output``; return the run's summary (steps, time,
+        wall_s, steps_per_s, seed, dt, ...). Raises :class:`RunInterrupted` after a signal."""
+        from granflow.config import resolve_seed
+
+        output = Path(output)
+        resume = Path(resume) if resume is not None else None
+        self._refuse_unresumable(resume)
+        checkpoint = self._check_resume(resume) if resume is not None else None
+        seed = checkpoint.seed if checkpoint is not None else resolve_seed(self.settings.seed)
+        self.seed = seed
+        t0 = time.perf_counter()
+        with deferred_signals(self.stop), self._workdir(output) as workdir:
+            self.stepper = self._start(seed, workdir, checkpoint)
+            try:
+                if self.stepper is None:  # a whole run stopped by a signal: nothing to write
+                    summary = self._summary(output, seed, t0, start_step=0)
+                    raise RunInterrupted(summary, self.stop.signum, self._stopped_early())
+                start_step = self.stepper.step
+                self._write(output, seed, checkpoint)
+            finally:
+                if self.stepper is not None:
+                    self.stepper.close()
+        summary = self._summary(output, seed, t0, start_step)
+        if self.stop:
+            raise RunInterrupted(summary, self.stop.signum, self._interrupted_message(output))
+        return summary
+
+    def _start(self, seed: int, workdir: Path | None, checkpoint: Checkpoint | None):
+        engine, config = self.engine, self.config
+        if engine.whole_run(config):
+            dt = engine.time_step(config, seed)
+            self.schedule = Schedule.of(self.settings, self.profile, dt)
+            t0 = time.perf_counter()
+            stepper = engine.run_whole(
+                config,
+                seed,
+                self.schedule,
+                workdir=workdir,
+                progress=self.progress,
+                should_stop=lambda: bool(self.stop),
+            )
+            self.advance_s += time.perf_counter() - t0
+            return stepper
+        stepper = engine.start(config, seed, workdir=workdir)
+        if checkpoint is not None:
+            stepper.restore(checkpoint.state)
+            if stepper.step != checkpoint.step:
+                raise GranflowError(
+                    f"the {engine.name} engine restored step {stepper.step}, the checkpoint "
+                    f"holds step {checkpoint.step} (an engine bug)"
+                )
+        self.schedule = Schedule.of(self.settings, self.profile, stepper.dt)
+        return stepper
+
+    @contextlib.contextmanager
+    def _workdir(self, output: Path) -> Iterator[Path | None]:
+        """A fresh folder for an engine that writes files of its own; on success (complete or
+        interrupted) it becomes ``<output>.<engine>`` when the engine left files in it."""
+        if not self.engine.writes_files:
+            yield None
+            return
+        output.parent.mkdir(parents=True, exist_ok=True)
+        name = self.engine.name
+        folder = Path(tempfile.mkdtemp(prefix=f".{output.name}.{name}-", dir=output.parent))
+        try:
+            yield folder
+            final = output.with_name(f"{output.name}.{name}")
+            if any(folder.iterdir()):
+                if final.exists():
+                    shutil.rmtree(final)
+                folder.rename(final)
+        finally:
+            if folder.exists():
+                shutil.rmtree(folder)
+
+    def _write(self, output: Path, seed: int, checkpoint: Checkpoint | None) -> None:
+        import h5py
+
+        from granflow.atomic import atomic_output
+
+        with atomic_output(output) as tmp:
+            if checkpoint is not None:
+                shutil.copyfile(checkpoint.path, tmp)
+            with h5py.File(tmp, "r+" if checkpoint is not None else "w") as f:
+                frame = self.stepper.frame()
+                self.n_flow = int(np.count_nonzero(~np.asarray(frame.fixed, bool)))
+                self._open_accumulator(checkpoint)
+                if checkpoint is not None:
+                    self._reopen_writer(f)
+                else:
+                    self._create_writer(f, frame)
+                    self._outputs(frame)
+                self._write_provenance(f, seed)
+                self._loop(f, tmp, output)
+                self._finish(f, output)
+
+    # ------------------------------------------------------------------ file set-up
+    def _scene_toml(self) -> str:
+        from granflow.config import to_toml
+
+        engine = {"kind": self.engine.name, **self.config.model_dump(mode="json")}
+        return to_toml({"engine": engine})
+
+    def _create_writer(self, f, frame: Frame) -> None:
+        from granflow import __version__
+        from granflow.trajectory import OBSERVABLES, TrajectoryWriter
+
+        meta = self.stepper.scene_meta()
+        params = {
+            "sin_theta": meta.sin_theta,
+            "g": meta.g,
+            "diameter": meta.diameter,
+            "mass": meta.mass,
+            "dt": self.stepper.dt,
+            "engine": self.engine.name,
+            "scene_toml": self._scene_toml(),
+            **self.stepper.describe(),
+        }
+        measured = self.stepper.observables()
+        unknown = sorted(set(measured) - set(OBSERVABLES))
+        if unknown:
+            raise GranflowError(
+                f"the {self.engine.name} engine reports observables granflow does not know "
+                f"({', '.join(unknown)}); known: {', '.join(OBSERVABLES)}"
+            )
+        self.writer = TrajectoryWriter.create(
+            f,
+            diameter=frame.diameter,
+            mass=frame.mass,
+            fixed=frame.fixed,
+            ids=frame.ids if frame.ids is not None else np.arange(frame.diameter.size),
+            box=frame.box,
+            has_omega=frame.omega is not None,
+            creator_version=__version__,
+            parameters=params,
+            write_frames=self.schedule.frame_every > 0,
+            observables=[name for name in OBSERVABLES if name in measured],
+        )
+
+    def _reopen_writer(self, f) -> None:
+        from granflow.trajectory import TrajectoryWriter
+
+        self.writer = TrajectoryWriter.reopen(f)
+        if "profiles" in f:  # written again from the accumulator at the end
+            del f["profiles"]
+
+    def _open_accumulator(self, checkpoint: Checkpoint | None) -> None:
+        if self.profile is None:
+            return
+        from granflow.profiling import LayerAccumulator
+
+        meta = self.stepper.scene_meta()
+        saved = checkpoint.profile_state if checkpoint is not None else None
+        if saved is not None:
+            self.accumulator = LayerAccumulator.from_state(saved, self.profile.settings, meta)
+        else:
+            self.accumulator = LayerAccumulator(self.profile.settings, meta)
+
+    def _write_provenance(self, f, seed: int) -> None:
+        from granflow.schema import write_provenance
+
+        provenance = self.provenance
+        if provenance is None:  # called from Python: record what this call knows
+            from granflow.provenance import collect
+
+            provenance = collect(
+                config_toml=self._scene_toml(), seed=seed, plugins=[type(self.engine)]
+            )
+        record = {**provenance, "seed": seed, **self.stepper.describe()}
+        if "provenance" in f:  # a resumed run: keep the first record, add this one
+            k = sum(1 for name in f["provenance"] if name.startswith("resume_"))
+            write_provenance(f["provenance"].create_group(f"resume_{k + 1}"), record)
+        else:
+            write_provenance(f.create_group("provenance"), record)
+
+    # ------------------------------------------------------------------ the loop
+    def _outputs(self, frame: Frame | None = None) -> None:
+        """Everything due at the stepper's current step (one frame serves frames and samples)."""
+        s, step = self.schedule, self.stepper.step
+        if s.due(s.observable_every, step):
+            self.writer.append_observables(step, self.stepper.time, self.stepper.observables())
+        wants_frame = s.due(s.frame_every, step)
+        wants_sample = self.accumulator is not None and s.due(s.sample_every, step)
+        if wants_frame or wants_sample:
+            frame = frame if frame is not None else self.stepper.frame()
+            if wants_frame:
+                self.writer.append_frame(frame)
+            if wants_sample:
+                self.accumulator.add(frame)
+
+    def _checkpoint_due(self, step: int) -> bool:
+        s = self.schedule
+        return s.due(s.checkpoint_every, step) and step < s.end_step
+
+    def _loop(self, f, tmp: Path, output: Path) -> None:
+        """Advance chunk by chunk to the end, or until a signal sets the stop flag."""
+        stepper, schedule = self.stepper, self.schedule
+        chunk = FIRST_CHUNK
+        start_step, t_start = stepper.step, time.perf_counter()
+        try:
+            while stepper.step < schedule.end_step and not self.stop:
+                step = stepper.step
+                target = schedule.next_stop(step, chunk)
+                t0 = time.perf_counter()
+                stepper.advance(target - step)
+                elapsed = time.perf_counter() - t0
+                self.advance_s += elapsed
+                # size the next chunk for about REPORT_SECONDS of work
+                rate = (target - step) / max(elapsed, 1e-6)
+                chunk = int(min(max(rate * REPORT_SECONDS, MIN_CHUNK), MAX_CHUNK))
+                self._outputs()
+                if self._checkpoint_due(stepper.step):
+                    self.writer.flush()
+                    self._publish_checkpoint(f, tmp, output)
+                steps_per_s = (stepper.step - start_step) / max(time.perf_counter() - t_start, 1e-9)
+                info = {
+                    "steps/s": float(steps_per_s),
+                    "particle-steps/s": float(steps_per_s * self.n_flow),
+                    **stepper.progress_info(),
+                }
+                report(self.progress, "simulate", stepper.time, self.settings.t_end,
+                       unit="tau", info=info)  # fmt: skip
+        except KeyboardInterrupt:  # out of a progress callback, or off the main thread
+            self.stop.signum = signal.SIGINT
+
+    def _write_checkpoint(self, f) -> None:
+        g = f.require_group("checkpoint")
+        stepper = self.stepper
+        g.attrs["version"] = CHECKPOINT_VERSION
+        g.attrs["engine"] = self.engine.name
+        g.attrs["step"] = stepper.step
+        g.attrs["time"] = stepper.time
+        g.attrs["dt"] = stepper.dt
+        g.attrs["seed"] = self.seed
+        g.attrs["engine_config"] = json.dumps(self.config.model_dump(mode="json"), sort_keys=True)
+        g.attrs["run_settings"] = json.dumps(self.settings.model_dump(mode="json"), sort_keys=True)
+        _write_group(g.require_group("state"), stepper.state())
+        if self.accumulator is not None:
+            _write_group(g.require_group("profile"), self.accumulator.state())
+
+    def _publish_checkpoint(self, f, tmp: Path, output: Path) -> None:
+        """Put a complete, resumable copy of the run so far at ``output`` (atomically: a copy
+        beside it, then a rename), while the run goes on writing ``tmp``."""
+        self._write_checkpoint(f)
+        f.attrs["status"] = "checkpoint"
+        f.flush()  # everything written so far is on disk: a copy of the file is a valid file
+        part = output.with_name(f".{output.name}.checkpoint.tmp")
+        try:
+            shutil.copyfile(tmp, part)
+            os.replace(part, output)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                part.unlink()
+            raise
+
+    def _finish(self, f, output: Path) -> None:
+        # (no extra sample at t_end: a resumed file must equal an uninterrupted one; the
+        # checkpoint holds the end state)
+        self.writer.flush()
+        if self.resumes:
+            self._write_checkpoint(f)
+        f.attrs["status"] = "interrupted" if self.stop else "complete"
+        if self.accumulator is not None and self.accumulator.n_frames:
+            from granflow.schema import write_profiles
+
+            source = {"kind": "engine", "name": self.engine.name, "inputs": [str(output)]}
+            write_profiles(f.require_group("profiles"), self.accumulator.result(source))
+
+    # ------------------------------------------------------------------ reporting
+    def _summary(self, output: Path, seed: int, t0: float, start_step: int) -> dict[str, Any]:
+        stepper = self.stepper
+        steps = stepper.step - start_step if stepper is not None else 0
+        summary: dict[str, Any] = {
+            "steps": steps,
+            "time": stepper.time if stepper is not None else 0.0,
+            "wall_s": time.perf_counter() - t0,
+            "steps_per_s": steps / self.advance_s if self.advance_s > 0 else math.nan,
+            "interrupted": bool(self.stop),
+            "seed": seed,
+            "dt": stepper.dt if stepper is not None else math.nan,
+            "particles": self.n_flow,
+            "output": str(output) if stepper is not None else None,
+        }
+        if stepper is not None:
+            for key, value in stepper.describe().items():
+                summary.setdefault(key, value)
+        return summary
+
+    def _interrupted_message(self, output: Path) -> str:
+        name = signal.Signals(self.stop.signum).name
+        where = f"interrupted by {name} at t = {self.stepper.time:.6g}: {output} holds the run"
+        if self.resumes:
+            return f"{where} up to there and a checkpoint; continue it with --resume {output}"
+        return f"{where} up to there; the {self.engine.name} engine cannot resume it"
+
+    def _stopped_early(self) -> str:
+        name = signal.Signals(self.stop.signum).name
+        return (
+            f"interrupted by {name}: the {self.engine.name} engine runs this scene in one piece "
+            "and keeps no checkpoint, so nothing was written"
+        )
