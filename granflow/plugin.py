@@ -83,8 +83,8 @@ class Stepper:
 
     def state(self) -> dict[str, Any]:
         """Everything needed to continue exactly (engines with the ``resume`` capability):
-        numpy arrays, numbers and strings by name. The driver stores it, engine-private, in the
-        run file's ``/checkpoint/state``."""
+        numpy arrays (copies, not the live state), numbers and strings by name. The driver
+        stores it, engine-private, in the run file's ``/checkpoint/state``."""
         raise NotImplementedError
 
     def restore(self, state: Mapping[str, Any]) -> None:

@@ -122,8 +122,8 @@ class DEMStepper(Stepper):
 
     def state(self) -> dict[str, Any]:
         s = self.sim.state
-        rng = json.dumps(s.rng_state, default=int)
-        return {**s.arrays(), "step": s.step, "rng_state": rng}
+        arrays = {name: arr.copy() for name, arr in s.arrays().items()}
+        return {**arrays, "step": s.step, "rng_state": json.dumps(s.rng_state, default=int)}
 
     def restore(self, state: Mapping[str, Any]) -> None:
         from granflow_dem.simulation import State

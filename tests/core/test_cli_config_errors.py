@@ -35,14 +35,25 @@ CASES = [
     ('[engine]\nkind = "dme"\n', ["engine.kind", "no engine plugin named 'dme'", "dem"]),
     ("[engine]\ne_n = 0.7\n", ["engine.kind", "missing 'kind'"]),
     (HEAD + "[runn]\nt_end = 5\n", ["runn", "unknown key"]),
+    (HEAD + "[engine.particles]\ncount = 0\n", ["engine.particles.count", "at least one"]),
+    (
+        HEAD + "[run]\nt_end = 50\n[profile]\nt_start = 50\n",
+        ["profile.t_start", "run.t_end = 50", "nothing would be profiled"],
+    ),
+    (
+        HEAD + "[run]\nt_end = 50\n[profile]\nt_start = 10\nt_end = 60\n",
+        ["profile.t_end", "run.t_end = 50", "after the end of the run"],
+    ),
 ]
 
 
+@pytest.mark.parametrize("dry_run", [False, True], ids=["run", "dry-run"])
 @pytest.mark.parametrize("text, fragments", CASES)
-def test_bad_scene_is_explained(scene, tmp_path, text, fragments):
+def test_bad_scene_is_explained(scene, tmp_path, text, fragments, dry_run):
+    """At config time: a dry run refuses the scene as the run does, before any work."""
     path = scene(text)
     out = tmp_path / "run.h5"
-    result = simulate(path, "-o", out)
+    result = simulate(path, "-o", out, *(["--dry-run"] if dry_run else []))
     assert result.exit_code == 2, result.output
     assert str(path) in result.output.replace("\n", "")
     message = " ".join(result.output.split())
@@ -91,3 +102,18 @@ def test_unset_seed_is_drawn_and_recorded(tmp_path):
         assert result.exit_code == 0, result.output
         seeds.add(tomllib.loads(result.output)["run"]["seed"])
     assert len(seeds) == 2
+
+
+def test_a_dry_run_compiles_nothing(tmp_path):
+    """simulate --dry-run plans the paper's scene (1000 disks, 15 million steps) from the
+    particles and contact numbers alone: numba is never imported."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from click.testing import CliRunner; from granflow.cli import main; "
+        f"r = CliRunner().invoke(main, ['simulate', {str(EXAMPLE)!r}, '-o', 'x.h5', '--dry-run']); "
+        "assert r.exit_code == 0, r.output; assert '15002385 steps' in r.output, r.output; "
+        "assert 'numba' not in sys.modules, 'numba was imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=tmp_path, timeout=120)

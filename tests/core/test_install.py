@@ -2,7 +2,8 @@
 
 These tests build real wheels and install them into scratch directories, then run granflow in a
 fresh interpreter that sees only those directories plus the dependencies: the plugins must be
-found through the installed entry points, not through the source tree.
+found through the installed entry points, not through the source tree (the fixtures
+``installed``, ``pip_install`` and ``run_isolated`` are in tests/core/conftest.py).
 """
 
 import json
@@ -11,8 +12,6 @@ import subprocess
 import sys
 import sysconfig
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "granflow-powerlaw"
@@ -28,45 +27,6 @@ BUILTIN_PACKAGES = {
 }
 
 
-def pip_install(target: Path, source: Path, tmp: Path) -> None:
-    """Build a wheel of ``source`` and install it (no dependencies) into ``target``."""
-    wheels = tmp / f"wheels-{source.name}"
-    subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", str(wheels), str(source)],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
-    (wheel,) = wheels.glob("*.whl")
-    subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target),
-         str(wheel)],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
-
-
-def run_isolated(target: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
-    """Run ``python -S -m granflow ARGS`` seeing ``target`` and the dependencies only.
-
-    ``-S`` skips site-packages processing, so the editable install's path hooks and the source
-    tree are invisible; the dependencies come from a plain path entry (whose .pth files are not
-    processed either)."""
-    deps = sysconfig.get_paths()["purelib"]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), deps])}
-    env.pop("PYTHONHOME", None)
-    return subprocess.run(
-        [sys.executable, "-S", "-m", "granflow", *args],
-        cwd=cwd, env=env, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def installed(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("wheel")
-    target = tmp / "site"
-    pip_install(target, ROOT, tmp)
-    return tmp, target
-
-
 def test_wheel_contains_core_and_every_builtin_plugin(installed):
     _, target = installed
     packages = {p.name for p in target.iterdir() if (p / "__init__.py").exists()}
@@ -77,7 +37,7 @@ def test_wheel_contains_core_and_every_builtin_plugin(installed):
     assert "granflow = granflow.cli:main" in eps
 
 
-def test_installed_wheel_finds_builtins_through_entry_points(installed):
+def test_installed_wheel_finds_builtins_through_entry_points(installed, run_isolated):
     tmp, target = installed
     result = run_isolated(target, "plugins", "--json", cwd=tmp)
     assert result.returncode == 0, result.stderr
@@ -96,7 +56,7 @@ def test_installed_wheel_finds_builtins_through_entry_points(installed):
     assert files and all(f.startswith(str(target)) for f in files), probe.stdout + probe.stderr
 
 
-def test_third_party_plugin_installs_and_appears(installed):
+def test_third_party_plugin_installs_and_appears(installed, pip_install, run_isolated):
     tmp, target = installed
     pip_install(target, EXAMPLE, tmp)
     result = run_isolated(target, "plugins", "--json", "--kind", "model", cwd=tmp)
@@ -106,7 +66,7 @@ def test_third_party_plugin_installs_and_appears(installed):
     assert plugins["power-law"]["error"] is None
 
 
-def test_third_party_plugin_works_in_fit(installed):
+def test_third_party_plugin_works_in_fit(installed, pip_install, run_isolated):
     """The example plugin, installed from its wheel, fits a power law u(y) in `granflow fit`."""
     tmp, target = installed
     pip_install(target, EXAMPLE, tmp)
