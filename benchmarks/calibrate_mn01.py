@@ -63,6 +63,7 @@ RUNS: dict[str, tuple[str, list[str]]] = {
 def measure(name: str, overrides: list[str], t_end: float, window: float, workdir: Path) -> dict:
     from granflow_model_density import DensityConfig, DensityModel
 
+    from granflow.driver import simulate
     from granflow.scene import resolve_scene as resolve
     from granflow.schema import read_profiles
 
@@ -76,7 +77,7 @@ def measure(name: str, overrides: list[str], t_end: float, window: float, workdi
     engine_cls, cfg, run, profile, _ = resolve(SCENE, tuple(sets))
     out = workdir / f"{name}.h5"
     t0 = time.perf_counter()
-    summary = engine_cls().run(cfg, out, run=run, profile=profile)
+    summary = simulate(engine_cls(), cfg, out, run=run, profile=profile)
     wall = time.perf_counter() - t0
     ps = read_profiles(out)
     fit = DensityModel().fit(ps, DensityConfig(y_max=5.5))

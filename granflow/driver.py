@@ -64,9 +64,12 @@ class RunInterrupted(GranflowError):
     there (status ``interrupted``, with a checkpoint where the engine can resume);
     ``summary`` is the run's summary, ``exit_code`` 130 or 143."""
 
-    def __init__(self, summary: dict[str, Any], signum: int, message: str):
+    def __init__(
+        self, summary: dict[str, Any], signum: int, message: str, *, resumable: bool = False
+    ):
         self.summary = summary
         self.signum = signum
+        self.resumable = resumable  # the output holds a checkpoint to continue with --resume
         self.exit_code = EXIT_STATUS.get(signum, 128 + int(signum))
         super().__init__(message)
 
@@ -375,7 +378,8 @@ class RunDriver:
                     self.stepper.close()
         summary = self._summary(output, seed, t0, start_step)
         if self.stop:
-            raise RunInterrupted(summary, self.stop.signum, self._interrupted_message(output))
+            message = self._interrupted_message(output)
+            raise RunInterrupted(summary, self.stop.signum, message, resumable=self.resumes)
         return summary
 
     def _start(self, seed: int, workdir: Path | None, checkpoint: Checkpoint | None):

@@ -62,12 +62,11 @@ def command(
         with progress_bar("simulate") as progress:
             summary = pipeline.simulate(resolved, output, resume=resume, progress=progress)
     except RunInterrupted as exc:
-        info = exc.summary
-        where = f" at t = {info['time']:.6g}" if info.get("output") else ""
-        if info.get("output") and "checkpoint" in str(exc):
+        if exc.resumable:
             console.print(
-                f"interrupted{where}: {output} is complete up to there and holds a checkpoint; "
-                f"continue with: granflow simulate {scene} -o {output} --resume {output}"
+                f"interrupted at t = {exc.summary['time']:.6g}: {output} is complete up to there "
+                f"and holds a checkpoint; continue with: granflow simulate {scene} -o {output} "
+                f"--resume {output}"
             )
         else:
             console.print(str(exc))
