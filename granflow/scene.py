@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
@@ -37,6 +37,9 @@ Effect = Literal[
     "lid",
     "periodic_x",
 ]
+
+#: every effect a scene can ask for (an engine declares those it simulates as capabilities)
+EFFECTS: frozenset[str] = frozenset(get_args(Effect))
 
 #: the MN01 scene: everything but a flat wall and a lid
 DEFAULT_EFFECTS: list[str] = [

@@ -19,12 +19,12 @@ import numpy as np
 from granflow.driver import simulate as drive
 from granflow.plugin import Engine, PluginConfig, Stepper
 from granflow.run import OnTheFlyProfile, RunSettings
+from granflow.scene import EFFECTS
 from granflow_dem import reorder
 from granflow_dem.config import SceneConfig
 
 if TYPE_CHECKING:
     from granflow.data import Frame, SceneMeta
-    from granflow.progress import ProgressCallback
     from granflow_dem.simulation import Simulation
 
 __all__ = ["DEMEngine", "DEMStepper", "OnTheFlyProfile", "RunSettings", "simulate"]
@@ -35,21 +35,7 @@ class DEMEngine(Engine):
 
     name: ClassVar[str] = "dem"
     Config: ClassVar[type[PluginConfig]] = SceneConfig
-    capabilities: ClassVar[frozenset[str]] = frozenset(
-        {
-            "gravity",
-            "normal_contact",
-            "tangential_friction",
-            "rotation",
-            "bumpy_base",
-            "flat_wall",
-            "lid",
-            "periodic_x",
-            "spin",
-            "on_the_fly_profiles",
-            "resume",
-        }
-    )
+    capabilities: ClassVar[frozenset[str]] = EFFECTS | {"spin", "on_the_fly_profiles", "resume"}
     description: ClassVar[str] = "built-in numba DEM (2D disks, spring-dashpot, Cundall-Strack)"
 
     def start(self, config: SceneConfig, seed: int, *, workdir: Path | None = None) -> DEMStepper:
@@ -141,27 +127,8 @@ class DEMStepper(Stepper):
         return {"contacts": self.sim.contact_count}
 
 
-def simulate(
-    config: SceneConfig,
-    output: str | Path,
-    *,
-    run: RunSettings | None = None,
-    profile: OnTheFlyProfile | None = None,
-    resume: str | Path | None = None,
-    progress: ProgressCallback | None = None,
-    provenance: dict[str, Any] | None = None,
-    source: str = "engine",
-) -> dict[str, Any]:
-    """Run ``config`` to ``run.t_end`` and write ``output``, as ``granflow simulate`` does
-    (the core's :func:`granflow.driver.simulate` with this engine)."""
-    return drive(
-        DEMEngine(),
-        config,
-        output,
-        run=run,
-        profile=profile,
-        resume=resume,
-        progress=progress,
-        provenance=provenance,
-        source=source,
-    )
+def simulate(config: SceneConfig, output: str | Path, **options: Any) -> dict[str, Any]:
+    """Run ``config`` to ``run.t_end`` and write ``output``, as ``granflow simulate`` does: the
+    core's :func:`granflow.driver.simulate` with this engine (options ``run``, ``profile``,
+    ``resume``, ``progress``, ``provenance``, ``source``)."""
+    return drive(DEMEngine(), config, output, **options)

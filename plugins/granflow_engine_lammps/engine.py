@@ -31,7 +31,7 @@ from granflow.errors import ConfigError, GranflowError, InputFileError, Numerica
 from granflow.plugin import Engine, PluginConfig, Stepper
 from granflow.progress import ProgressCallback, report
 from granflow.run import Schedule
-from granflow_engine_lammps.config import LammpsConfig
+from granflow_engine_lammps.config import SUPPORTED_EFFECTS, LammpsConfig
 from granflow_engine_lammps.script import (
     DATA_FILE,
     FIXED_TYPE,
@@ -65,20 +65,12 @@ class LammpsEngine(Engine):
 
     name: ClassVar[str] = "lammps"
     Config: ClassVar[type[PluginConfig]] = LammpsConfig
-    capabilities: ClassVar[frozenset[str]] = frozenset(
-        {
-            "gravity",
-            "normal_contact",
-            "tangential_friction",
-            "rotation",
-            "bumpy_base",
-            "periodic_x",
-            "spin",
-            "on_the_fly_profiles",
-            "mpi",
-            "whole_run",
-        }
-    )
+    capabilities: ClassVar[frozenset[str]] = SUPPORTED_EFFECTS | {
+        "spin",
+        "on_the_fly_profiles",
+        "mpi",
+        "whole_run",
+    }
     description: ClassVar[str] = (
         "LAMMPS through its Python module or mpiexec (optional extra: granflow[lammps])"
     )
@@ -187,17 +179,35 @@ def _log_version(log: Path) -> str:
 
 
 # ---------------------------------------------------------------------------- one rank
-class LammpsStepper(Stepper):
+class _SceneStepper(Stepper):
+    """What both steppers share: the scene, its folder, the LAMMPS version of the log."""
+
+    def __init__(self, scene: LammpsScene, folder: Path):
+        self.scene = scene
+        self.folder = folder
+        self.dt = scene.dt
+        self.step = 0
+        self.version = "unknown"
+
+    def scene_meta(self) -> SceneMeta:
+        return self.scene.scene_meta()
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "lammps_version": self.version,
+            "pair_style": self.scene.config.pair_style,
+            "base_top": self.scene.base_top,
+        }
+
+
+class LammpsStepper(_SceneStepper):
     """LAMMPS in this process: ``run N pre no post no`` per :meth:`advance`, the atoms read
     back through the library interface (sorted by id: LAMMPS reorders its atoms)."""
 
     def __init__(self, scene: LammpsScene, folder: Path):
         from granflow_engine_lammps.library import load_lammps
 
-        self.scene = scene
-        self.folder = folder
-        self.dt = scene.dt
-        self.step = 0
+        super().__init__(scene, folder)
         self._log = folder / LOG_FILE
         lammps = load_lammps()
         scene.write_data(folder / DATA_FILE)
@@ -281,16 +291,6 @@ class LammpsStepper(Stepper):
             "kinetic_energy_rotational": 0.5 * float(np.sum(0.5 * m * r**2 * w**2)),
             "potential_energy": -float(np.sum(m * (scene.gx * xu + scene.gy * y))),
             "contact_count": float(contacts),
-        }
-
-    def scene_meta(self) -> SceneMeta:
-        return self.scene.scene_meta()
-
-    def describe(self) -> dict[str, Any]:
-        return {
-            "lammps_version": self.version,
-            "pair_style": self.scene.config.pair_style,
-            "base_top": self.scene.base_top,
         }
 
     def close(self) -> None:
@@ -418,14 +418,11 @@ class _Dump:
         return self.head if self.head.step == step else None
 
 
-class ReplayStepper(Stepper):
+class ReplayStepper(_SceneStepper):
     """A finished run on several ranks, replayed to the driver from its dumps and table."""
 
     def __init__(self, scene: LammpsScene, folder: Path, schedule: Schedule, samples: str):
-        self.scene = scene
-        self.folder = folder
-        self.dt = scene.dt
-        self.step = 0
+        super().__init__(scene, folder)
         self.version = _log_version(folder / LOG_FILE)
         steps, values = _read_observables(folder / OBSERVABLES_FILE)
         self._observables = {int(s): row for s, row in zip(steps, values, strict=True)}
@@ -453,43 +450,13 @@ class ReplayStepper(Stepper):
             )
         return {name: float(v) for name, v in zip(OBSERVABLES, row, strict=True)}
 
-    def scene_meta(self) -> SceneMeta:
-        return self.scene.scene_meta()
-
-    def describe(self) -> dict[str, Any]:
-        return {
-            "lammps_version": self.version,
-            "pair_style": self.scene.config.pair_style,
-            "base_top": self.scene.base_top,
-        }
-
     def close(self) -> None:
         if not self.scene.config.keep_files:
             _empty(self.folder)
 
 
-def simulate(
-    config: LammpsConfig,
-    output: str | Path,
-    *,
-    run=None,
-    profile=None,
-    resume: str | Path | None = None,
-    progress: ProgressCallback | None = None,
-    provenance: dict[str, Any] | None = None,
-    source: str = "engine",
-) -> dict[str, Any]:
+def simulate(config: LammpsConfig, output: str | Path, **options: Any) -> dict[str, Any]:
     """Run ``config`` in LAMMPS to ``run.t_end`` and write ``output`` (a granflow run file),
-    with the LAMMPS files in ``<output>.lammps`` (the core's :func:`granflow.driver.simulate`
-    with this engine)."""
-    return drive(
-        LammpsEngine(),
-        config,
-        output,
-        run=run,
-        profile=profile,
-        resume=resume,
-        progress=progress,
-        provenance=provenance,
-        source=source,
-    )
+    with the LAMMPS files in ``<output>.lammps``: the core's :func:`granflow.driver.simulate`
+    with this engine (options ``run``, ``profile``, ``resume``, ``progress``, ...)."""
+    return drive(LammpsEngine(), config, output, **options)
