@@ -15,13 +15,7 @@ does everything around the stepping, the same way for every engine:
   :class:`RunInterrupted`, whose exit status is 130 or 143;
 - progress callbacks and the provenance record.
 
-Checkpoint layout (version 2) in the run file::
-
-    /checkpoint           attrs version, step, time, dt, seed, engine (the plugin's name),
-                          engine_config (JSON of the validated [engine] section), run_settings
-    /checkpoint/state     the stepper's state(): arrays as datasets, numbers and strings as
-                          attrs; private to the engine
-    /checkpoint/profile   the on-the-fly profile accumulator's state
+The checkpoint's layout in the run file is :mod:`granflow.checkpoint`'s.
 """
 
 from __future__ import annotations
@@ -34,16 +28,23 @@ import shutil
 import signal
 import tempfile
 import time
-from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from granflow.errors import EXIT_SIGINT, EXIT_SIGTERM, ConfigError, GranflowError, InputFileError
+from granflow.checkpoint import (
+    CHECKPOINT_VERSION,
+    Checkpoint,
+    read_checkpoint,
+    resumable,
+    write_group,
+)
+from granflow.errors import ConfigError, GranflowError
 from granflow.progress import ProgressCallback, report
 from granflow.run import OnTheFlyProfile, RunSettings, Schedule, check_profile_window
+from granflow.signals import EXIT_STATUS, StopFlag, deferred_signals
 
 if TYPE_CHECKING:
     from granflow.config import StrictModel
@@ -52,11 +53,20 @@ if TYPE_CHECKING:
     from granflow.profiling import LayerAccumulator
     from granflow.trajectory import TrajectoryWriter
 
-CHECKPOINT_VERSION = 2
+__all__ = [
+    "CHECKPOINT_VERSION",
+    "Checkpoint",
+    "RunDriver",
+    "RunInterrupted",
+    "plan",
+    "read_checkpoint",
+    "resumable",
+    "simulate",
+]
+
 #: aim for a progress report (and a look at the signal flag) about this often, in wall seconds
 REPORT_SECONDS = 0.5
 FIRST_CHUNK, MIN_CHUNK, MAX_CHUNK = 1000, 100, 10_000_000
-EXIT_STATUS = {signal.SIGINT: EXIT_SIGINT, signal.SIGTERM: EXIT_SIGTERM}
 
 
 class RunInterrupted(GranflowError):
@@ -72,148 +82,6 @@ class RunInterrupted(GranflowError):
         self.resumable = resumable  # the output holds a checkpoint to continue with --resume
         self.exit_code = EXIT_STATUS.get(signum, 128 + int(signum))
         super().__init__(message)
-
-
-# ---------------------------------------------------------------------------- signals
-@dataclass
-class StopFlag:
-    """Set by the signal handlers; the driver looks at it between chunks."""
-
-    signum: int | None = None
-
-    def __bool__(self) -> bool:
-        return self.signum is not None
-
-
-@contextlib.contextmanager
-def deferred_signals(stop: StopFlag) -> Iterator[StopFlag]:
-    """SIGINT and SIGTERM set ``stop`` instead of raising, while the block runs.
-
-    Python's default SIGINT handler raises KeyboardInterrupt from whatever runs; out of a
-    numba kernel that surfaces as a SystemError and the run's state is lost. Outside the main
-    thread (a Dask worker) signals are left alone: Python delivers them to the main thread."""
-    previous: dict[int, Any] = {}
-
-    def handler(signum, frame):
-        stop.signum = signum
-
-    try:
-        for sig in EXIT_STATUS:
-            previous[sig] = signal.signal(sig, handler)
-    except ValueError:  # not the main thread
-        pass
-    try:
-        yield stop
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
-
-
-# ---------------------------------------------------------------------------- checkpoints
-@dataclass
-class Checkpoint:
-    """What ``/checkpoint`` of a run file holds (see the module docstring)."""
-
-    path: Path
-    engine: str
-    engine_config: dict[str, Any]
-    seed: int
-    step: int
-    time: float
-    dt: float
-    state: dict[str, Any] = field(default_factory=dict)
-    profile_state: dict[str, Any] | None = None
-
-
-def read_checkpoint(path: str | Path) -> Checkpoint:
-    """The checkpoint of a run file, or an :class:`InputFileError` saying why there is none."""
-    import h5py
-
-    path = Path(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise InputFileError(path, f"cannot open the run to resume ({exc})") from None
-    with f:
-        if "checkpoint" not in f:
-            raise InputFileError(path, "no /checkpoint: this file cannot be resumed")
-        g = f["checkpoint"]
-        version = int(g.attrs.get("version", 0))
-        if version != CHECKPOINT_VERSION:
-            raise InputFileError(
-                path,
-                f"checkpoint version {version}, this granflow reads version "
-                f"{CHECKPOINT_VERSION}: the run was written by another granflow; run it again",
-            )
-        return Checkpoint(
-            path=path,
-            engine=str(g.attrs["engine"]),
-            engine_config=json.loads(g.attrs["engine_config"]),
-            seed=int(g.attrs["seed"]),
-            step=int(g.attrs["step"]),
-            time=float(g.attrs["time"]),
-            dt=float(g.attrs["dt"]),
-            state=_read_group(g["state"]),
-            profile_state=_read_group(g["profile"]) if "profile" in g else None,
-        )
-
-
-def resumable(path: str | Path, engine: Engine, config: StrictModel, t_end: float) -> bool:
-    """Whether ``path`` is an earlier run of this very scene, stopped before ``t_end``, that
-    the engine can continue."""
-    if "resume" not in engine.capabilities or engine.whole_run(config):
-        return False
-    try:
-        ck = read_checkpoint(path)
-    except (InputFileError, KeyError, ValueError):
-        return False
-    same = ck.engine == engine.name and ck.engine_config == config.model_dump(mode="json")
-    return same and ck.time + 0.5 * ck.dt < t_end
-
-
-def _read_group(g) -> dict[str, Any]:
-    out: dict[str, Any] = {k: np.asarray(v[()]) for k, v in g.items()}
-    out.update({k: (v.item() if isinstance(v, np.generic) else v) for k, v in g.attrs.items()})
-    return out
-
-
-def _put(group, name: str, arr: np.ndarray) -> None:
-    """Write ``arr`` as ``group[name]``, in place when it exists: periodic checkpoints reuse
-    their datasets (resizable along the first axis, as a neighbour list's length changes)
-    instead of deleting and recreating them, which HDF5 would not give the space back for."""
-    arr = np.asarray(arr)
-    ds = group.get(name)
-    if (
-        ds is not None
-        and ds.dtype == arr.dtype
-        and ds.ndim == arr.ndim
-        and ds.shape[1:] == arr.shape[1:]
-        and (ds.shape == arr.shape or ds.maxshape[:1] == (None,))  # (a scalar: maxshape ())
-    ):
-        if ds.shape != arr.shape:
-            ds.resize(arr.shape)
-        ds[...] = arr
-        return
-    if ds is not None:
-        del group[name]
-    if arr.ndim == 0:
-        group.create_dataset(name, data=arr)
-    else:
-        group.create_dataset(name, data=arr, maxshape=(None, *arr.shape[1:]), chunks=True)
-
-
-def _write_group(group, values: Mapping[str, Any]) -> None:
-    """Arrays as datasets (rewritten in place), everything else as attributes."""
-    arrays = {k: v for k, v in values.items() if isinstance(v, np.ndarray)}
-    for name in set(group) - set(arrays):
-        del group[name]
-    for name, arr in arrays.items():
-        _put(group, name, arr)
-    for key in set(group.attrs) - (set(values) - set(arrays)):
-        del group.attrs[key]
-    for key, value in values.items():
-        if key not in arrays:
-            group.attrs[key] = value
 
 
 # ---------------------------------------------------------------------------- plans
@@ -591,9 +459,9 @@ class RunDriver:
         g.attrs["seed"] = self.seed
         g.attrs["engine_config"] = json.dumps(self.config.model_dump(mode="json"), sort_keys=True)
         g.attrs["run_settings"] = json.dumps(self.settings.model_dump(mode="json"), sort_keys=True)
-        _write_group(g.require_group("state"), stepper.state())
+        write_group(g.require_group("state"), stepper.state())
         if self.accumulator is not None:
-            _write_group(g.require_group("profile"), self.accumulator.state())
+            write_group(g.require_group("profile"), self.accumulator.state())
 
     def _publish_checkpoint(self, f, tmp: Path, output: Path) -> None:
         """Put a complete, resumable copy of the run so far at ``output`` (atomically: a copy
