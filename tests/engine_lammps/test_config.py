@@ -156,6 +156,18 @@ def test_importing_the_plugin_does_not_import_lammps():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def test_the_engine_needs_nothing_of_the_dem_engine():
+    """The scene, its particles and contact numbers are the core's (granflow.scene)."""
+    code = (
+        "import sys; from granflow.config import validate; "
+        "from granflow_engine_lammps import LammpsConfig, LammpsEngine, LammpsScene; "
+        "cfg = validate(LammpsConfig, {'particles': {'count': 30}, 'domain': {'length': 30.0}}, "
+        "source='t'); LammpsScene.build(cfg, 1); LammpsEngine().plan(cfg, 1); "
+        "assert not [m for m in sys.modules if m.startswith('granflow_dem')], sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
 def test_plugins_command_lists_the_engine(lammps_registered):
     from granflow.cli import main
 
