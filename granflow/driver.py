@@ -8,14 +8,12 @@ does everything around the stepping, the same way for every engine:
 - the run file (H5MD layout, :mod:`granflow.trajectory`), written atomically: it appears
   complete, or interrupted holding everything up to there, never half-written;
 - on-the-fly layer profiles (:class:`granflow.profiling.LayerAccumulator`);
-- checkpoints in the core layout below, and ``--resume`` from them;
+- checkpoints in the core layout (:mod:`granflow.checkpoint`), and ``--resume`` from them;
 - SIGINT and SIGTERM, taken as a flag that the loop checks between two calls of
   :meth:`Stepper.advance` (never as an exception raised inside a compiled kernel): the run
   stops at the end of the chunk, writes its file with a checkpoint, and raises
   :class:`RunInterrupted`, whose exit status is 130 or 143;
 - progress callbacks and the provenance record.
-
-The checkpoint's layout in the run file is :mod:`granflow.checkpoint`'s.
 """
 
 from __future__ import annotations
@@ -437,16 +435,19 @@ class RunDriver:
                 if self._checkpoint_due(stepper.step):
                     self.writer.flush()
                     self._publish_checkpoint(f, tmp, output)
-                steps_per_s = (stepper.step - start_step) / max(time.perf_counter() - t_start, 1e-9)
-                info = {
-                    "steps/s": float(steps_per_s),
-                    "particle-steps/s": float(steps_per_s * self.n_flow),
-                    **stepper.progress_info(),
-                }
-                report(self.progress, "simulate", stepper.time, self.settings.t_end,
-                       unit="tau", info=info)  # fmt: skip
-        except KeyboardInterrupt:  # out of a progress callback, or off the main thread
+                self._report(start_step, t_start)
+        except KeyboardInterrupt:  # raised in Python between chunks (a progress callback, say)
             self.stop.signum = signal.SIGINT
+
+    def _report(self, start_step: int, t_start: float) -> None:
+        stepper = self.stepper
+        steps_per_s = (stepper.step - start_step) / max(time.perf_counter() - t_start, 1e-9)
+        info = {
+            "steps/s": float(steps_per_s),
+            "particle-steps/s": float(steps_per_s * self.n_flow),
+            **stepper.progress_info(),
+        }
+        report(self.progress, "simulate", stepper.time, self.settings.t_end, unit="tau", info=info)
 
     def _write_checkpoint(self, f) -> None:
         g = f.require_group("checkpoint")
