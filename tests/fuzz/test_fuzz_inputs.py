@@ -200,7 +200,7 @@ def test_scene_toml_through_the_cli(n, work):
 
 @pytest.mark.parametrize("n", TIERS)
 def test_config_loader(n, work):
-    from granflow.run import resolve_scene
+    from granflow.scene import resolve_scene
 
     def case(data: bytes) -> bool:
         src = work() / "scene.toml"
