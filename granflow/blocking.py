@@ -125,3 +125,46 @@ def ratio_estimate(
             var = nb / (nb - 1) * float(np.sum(rb[used] ** 2)) / float(dsum[col]) ** 2
             stderr[col] = np.sqrt(var)
     return RatioStats(mean, stderr, count, tau, block_length, n_blocks)
+
+
+def ratio_covariance(
+    estimates: list[tuple[np.ndarray, np.ndarray, RatioStats]],
+) -> tuple[np.ndarray, int, int]:
+    """Covariance between the columns of several ratio estimators, from common time blocks.
+
+    ``estimates`` holds ``(numerator, denominator, stats)`` per field, each (n_bins, k), with
+    ``stats`` from :func:`ratio_estimate`. All columns are cut into the same blocks, whose
+    length is the median of the columns' own block lengths (those range over an order of
+    magnitude between layers, and the longest would leave a dozen blocks); the block sums of
+    the residuals r = X − R D give the correlation ρ_ab of each pair, and the covariance is
+    σ_a σ_b ρ_ab with σ each column's own block-averaged standard error (so its diagonal is
+    exactly the reported stderr²). Columns without data or without an error get NaN
+    rows and columns. Returns ``(covariance, n_blocks, block_length)``; with n_blocks blocks the
+    sample correlation has rank ≤ n_blocks − 1, so a consumer regularises it
+    (:func:`granflow.fitting.regularised_covariance`).
+    """
+    residuals, errors, lengths = [], [], []
+    for x, d, st in estimates:
+        x = np.asarray(x, float)
+        d = np.broadcast_to(np.asarray(d, float), x.shape)
+        has = np.isfinite(st.mean)
+        mean = np.where(has, st.mean, 0.0)
+        residuals.append(np.where(has, x - mean * d, 0.0))
+        errors.append(np.where(has, st.stderr, np.nan))
+        lengths.append(st.block_length[has])
+    r = np.concatenate(residuals, axis=1)
+    sigma = np.concatenate(errors)
+    n = r.shape[0]
+    used = np.concatenate(lengths)
+    b = int(np.ceil(np.median(used))) if used.size else 1
+    rb = np.add.reduceat(r, np.arange(0, n, b), axis=0) if n else np.zeros((0, r.shape[1]))
+    n_blocks = int(rb.shape[0])
+    s = rb.T @ rb
+    scale = np.sqrt(np.diag(s))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = s / np.outer(scale, scale)
+    good = np.isfinite(sigma) & (scale > 0)
+    cov = np.outer(sigma, sigma) * corr
+    cov[~good, :] = np.nan
+    cov[:, ~good] = np.nan
+    return cov, n_blocks, b

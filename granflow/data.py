@@ -150,21 +150,70 @@ class FitResult:
         with np.errstate(divide="ignore", invalid="ignore"):
             return cov / np.outer(d, d)
 
+    def status(self, name: str) -> str:
+        """'determined', 'at a bound', 'undetermined' or 'fixed' (``docs/models.md``): the
+        fit's own verdict where it gives one, else 'determined' exactly when the error is
+        finite."""
+        detail = self.info.get("parameter_details", {}).get(name, {})
+        if "status" in detail:
+            return str(detail["status"])
+        err = self.parameters[name][1]
+        return "determined" if np.isfinite(err) else "undetermined"
+
     def to_json(self) -> dict[str, Any]:
-        """The ``granflow fit --json`` object."""
+        """The ``granflow fit --json`` object: per parameter its value, stderr (scaled where the
+        fit was rejected), status, and what the fit adds (unscaled stderr, 95 % limits)."""
 
-        def num(x: float) -> float | None:
-            return float(x) if np.isfinite(x) else None
+        def num(x: Any) -> Any:
+            if isinstance(x, (float, int, np.floating, np.integer)) and not isinstance(x, bool):
+                return float(x) if np.isfinite(x) else None
+            return x
 
-        return {
+        details = self.info.get("parameter_details", {})
+        out = {
             "model": self.model,
             "parameters": {
-                k: {"value": num(v), "stderr": num(e)} for k, (v, e) in self.parameters.items()
+                k: {
+                    "value": num(v),
+                    "stderr": num(e),
+                    "status": self.status(k),
+                    **{dk: num(dv) for dk, dv in details.get(k, {}).items() if dk != "status"},
+                }
+                for k, (v, e) in self.parameters.items()
             },
             "chi2_dof": num(self.chi2_dof),
             "dof": self.dof,
             "warnings": list(self.warnings),
         }
+        if "uncertainty" in self.info:
+            out["uncertainty"] = {k: num(v) for k, v in self.info["uncertainty"].items()}
+        return out
+
+
+@dataclass
+class ProfileCovariance:
+    """Covariance of the profile means between layers and fields, from common time blocks
+    (``granflow.blocking.ratio_covariance``). ``matrix`` is field-major: row
+    ``i * L + k`` is field ``fields[i]``, layer k. NaN rows mark layers without data or error.
+    With ``n_blocks`` blocks it is a sample estimate of rank ≤ n_blocks − 1: fits regularise
+    it (``granflow.fitting.regularised_covariance``)."""
+
+    fields: tuple[str, ...]
+    matrix: np.ndarray
+    n_blocks: int
+    block_length: int  # time bins per block
+
+    @property
+    def n_layers(self) -> int:
+        return self.matrix.shape[0] // max(len(self.fields), 1)
+
+    def select(self, picks: list[tuple[str, np.ndarray]]) -> np.ndarray:
+        """The covariance of the stacked vector [field a at layers i..., field b at ...]."""
+        L = self.n_layers
+        index = np.concatenate(
+            [self.fields.index(name) * L + np.asarray(layers, int) for name, layers in picks]
+        )
+        return self.matrix[np.ix_(index, index)]
 
 
 @dataclass
@@ -183,6 +232,7 @@ class ProfileSet:
     fits: dict[str, FitResult] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
     attrs: dict[str, Any] = field(default_factory=dict)  # extra scalars, e.g. steadiness checks
+    covariance: ProfileCovariance | None = None  # between layers and fields; None: unknown
 
     def valid(self, name: str) -> np.ndarray:
         """Mask of layers where ``name`` has data (finite mean, count not zero)."""

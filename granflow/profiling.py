@@ -32,7 +32,7 @@ from pydantic import Field as PydanticField
 from pydantic import model_validator
 
 from granflow.blocking import ratio_estimate
-from granflow.data import Field, Frame, ProfileSet, SceneMeta
+from granflow.data import Field, Frame, ProfileCovariance, ProfileSet, SceneMeta
 from granflow.errors import GranflowError
 from granflow.plugin import PluginConfig
 from granflow.progress import ProgressCallback, report
@@ -559,6 +559,7 @@ class LayerAccumulator:
         diag.update(steady)
         n_blocks = diag.pop("_n_blocks")
         diag.pop("_stats")
+        covariance = diag.pop("_covariance")
         if n_blocks < 2:
             messages.append(
                 f"only {self._n_frames} frame(s) in {series.shape[0]} time bin(s): no error bars "
@@ -597,6 +598,7 @@ class LayerAccumulator:
                 "coarse_graining": (
                     f"gaussian sd={s.cg_width} cut at {CG_CUTOFF} sd" if s.cg_width else "bins"
                 ),
+                "cg_width": s.cg_width,
                 "warnings": messages,
             }
         )
@@ -611,6 +613,7 @@ class LayerAccumulator:
             n_frames=self._n_frames,
             source=dict(source or {}),
             attrs=diag,
+            covariance=covariance,
         )
 
 
@@ -620,6 +623,7 @@ def _profile_fields(
     s: ProfileSettings,
     has_omega: bool,
     has_contact: bool,
+    covariance: bool = True,
 ) -> tuple[dict[str, Field], dict[str, Any]]:
     """Ratio estimators of every field from the bin series (B, L, NQ) and bin areas (B,)."""
     q = series
@@ -628,13 +632,17 @@ def _profile_fields(
     has = mass > 0
     bf = s.block_factor
 
-    def est(num, den):
+    ratios: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # the fields of the covariance
+
+    def est(num, den, name: str | None = None):
+        if name is not None:
+            ratios[name] = (num, den)
         return ratio_estimate(num, den, bf)
 
     stats = {}
-    stats["n"] = est(q[..., Q_N], frame_area)
+    stats["n"] = est(q[..., Q_N], frame_area, "n")
     stats["area_fraction"] = est(q[..., Q_A], frame_area)
-    stats["u"] = est(q[..., Q_PX], mass)
+    stats["u"] = est(q[..., Q_PX], mass, "u")
     stats["v"] = est(q[..., Q_PY], mass)
     u = np.nan_to_num(stats["u"].mean)
     v = np.nan_to_num(stats["v"].mean)
@@ -648,12 +656,12 @@ def _profile_fields(
     number = q[..., Q_N]
     stats["T_xx"] = est(sxx, number)
     stats["T_yy"] = est(syy, number)
-    stats["T"] = est(0.5 * (sxx + syy), number)
+    stats["T"] = est(0.5 * (sxx + syy), number, "T")
     stats["kinetic_stress_xx"] = est(sxx, frame_area)
     stats["kinetic_stress_xy"] = est(sxy, frame_area)
     stats["kinetic_stress_yy"] = est(syy, frame_area)
     if has_omega:
-        stats["omega"] = est(q[..., Q_OM], mass)
+        stats["omega"] = est(q[..., Q_OM], mass, "omega")
         inertia = q[..., Q_I]
         wbar_all = np.divide(
             q[..., Q_IO].sum(0), inertia.sum(0), out=np.zeros(q.shape[1]), where=inertia.sum(0) > 0
@@ -674,13 +682,21 @@ def _profile_fields(
         empty = f.count == 0
         f.mean[empty] = np.nan
         f.stderr[empty] = np.nan
+    cov = None
+    if covariance:
+        cov = _covariance(ratios, stats, fields)
     if has_omega:
-        fields["spin_deviation"] = spin_deviation(fields["u"], fields["omega"], s.layer_width)
+        fields["spin_deviation"] = spin_deviation(
+            fields["u"], fields["omega"], s.layer_width, covariance=cov
+        )
+        if cov is not None:
+            cov = _with_spin_deviation(cov, fields, s.layer_width)
     n_blocks = int(np.max(stats["n"].n_blocks)) if stats["n"].n_blocks.size else 0
     tau = stats["u"].tau[np.isfinite(stats["u"].mean)]
     diag = {
         "_n_blocks": n_blocks,
         "_stats": stats,
+        "_covariance": cov,
         "n_time_bins": int(series.shape[0]),
         "tau_int_u_max_bins": float(tau.max()) if tau.size else 0.5,
         "block_factor": bf,
@@ -689,20 +705,18 @@ def _profile_fields(
     return fields, diag
 
 
-def velocity_gradient(u: Field, width: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """du/dy on the layer grid with its standard error and the smallest count involved.
+def gradient_matrix(valid: np.ndarray, width: float) -> np.ndarray:
+    """(L, L) matrix G of the profiler's du/dy = G u on the layer grid; rows where no derivative
+    is formed are NaN.
 
-    Second-order finite differences over each run of consecutive non-empty layers:
-    central (u[k+1] − u[k−1]) / 2w inside a run, one-sided (∓3u[k] ± 4u[k±1] ∓ u[k±2]) / 2w at its
-    ends; a run of two layers gets the first-order difference, a lone layer NaN. Errors assume
-    independent layers.
+    Second-order finite differences over each run of consecutive ``valid`` layers: central
+    (u[k+1] − u[k−1]) / 2w inside a run, one-sided (∓3u[k] ± 4u[k±1] ∓ u[k±2]) / 2w at its
+    ends; a run of two layers gets the first-order difference, a lone layer nothing. The fits'
+    forward model applies the same matrix to the model's layer means (granflow.measurement).
     """
-    mean, err, cnt = u.mean, np.nan_to_num(u.stderr, nan=np.inf), u.count
-    L = mean.size
-    grad = np.full(L, np.nan)
-    gerr = np.full(L, np.nan)
-    gcnt = np.zeros(L)
-    valid = np.isfinite(mean) & (cnt != 0)
+    valid = np.asarray(valid, bool)
+    L = valid.size
+    G = np.full((L, L), np.nan)
     k = 0
     while k < L:
         if not valid[k]:
@@ -722,25 +736,116 @@ def velocity_gradient(u: Field, width: float) -> tuple[np.ndarray, np.ndarray, n
                     stencil = {j + 1: 1.0, j - 1: -1.0}
                 else:
                     stencil = {idx[1]: 2.0, idx[0]: -2.0}
-                keys = np.array(list(stencil))
-                coef = np.array(list(stencil.values())) / (2.0 * width)
-                grad[j] = float(coef @ mean[keys])
-                var = float(np.sum((coef * err[keys]) ** 2))
-                gerr[j] = math.sqrt(var) if math.isfinite(var) else math.nan
-                gcnt[j] = float(np.min(cnt[keys]))
+                G[j] = 0.0
+                for col, c in stencil.items():
+                    G[j, col] = c / (2.0 * width)
         k = end + 1
+    return G
+
+
+def velocity_gradient(u: Field, width: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """du/dy on the layer grid (:func:`gradient_matrix`) with its standard error assuming
+    independent layers, and the smallest count involved."""
+    mean, err, cnt = u.mean, np.nan_to_num(u.stderr, nan=np.inf), u.count
+    valid = np.isfinite(mean) & (cnt != 0)
+    G = gradient_matrix(valid, width)
+    rows = ~np.isnan(G[:, 0])
+    grad = np.full(mean.size, np.nan)
+    gerr = np.full(mean.size, np.nan)
+    gcnt = np.zeros(mean.size)
+    if rows.any():
+        Gr = G[rows]
+        used = Gr != 0
+        grad[rows] = Gr @ np.where(valid, mean, 0.0)
+        with np.errstate(invalid="ignore"):
+            var = (Gr**2) @ np.where(valid, err, 0.0) ** 2
+        gerr[rows] = np.where(np.isfinite(var), np.sqrt(var), np.nan)
+        gcnt[rows] = np.where(used, cnt[None, :], np.inf).min(axis=1)
     return grad, gerr, gcnt
 
 
-def spin_deviation(u: Field, omega: Field, width: float) -> Field:
-    """The paper's Fig. 1(b) quantity ½(∇×v)_z − ω = −½ du/dy − ω per layer."""
+def spin_deviation(
+    u: Field, omega: Field, width: float, covariance: ProfileCovariance | None = None
+) -> Field:
+    """The paper's Fig. 1(b) quantity ½(∇×v)_z − ω = −½ du/dy − ω per layer. Its error comes
+    from the between-layer covariance of u and ω where it is known (``covariance``), else from
+    independent layers."""
     grad, gerr, gcnt = velocity_gradient(u, width)
     mean = -0.5 * grad - omega.mean
     err = np.sqrt(0.25 * gerr**2 + omega.stderr**2)
+    if covariance is not None and {"u", "omega"} <= set(covariance.fields):
+        A, rows = _spin_deviation_map(u, omega, width)
+        L = mean.size
+        C = np.nan_to_num(covariance.select([("u", np.arange(L)), ("omega", np.arange(L))]))
+        var = np.einsum("ij,jk,ik->i", A, C, A)
+        err = np.where(rows, np.sqrt(np.maximum(var, 0.0)), np.nan)
     count = np.minimum(gcnt, omega.count)
     empty = ~np.isfinite(mean) | (count == 0)
     mean[empty], err[empty], count[empty] = np.nan, np.nan, 0.0
     return Field.known("spin_deviation", mean, err, count)
+
+
+def _spin_deviation_map(u: Field, omega: Field, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """A with spin_deviation = A [u; ω] (L, 2L), and the rows where it is defined."""
+    L = u.mean.size
+    valid = np.isfinite(u.mean) & (u.count != 0)
+    G = gradient_matrix(valid, width)
+    rows = ~np.isnan(G[:, 0]) & np.isfinite(omega.mean) & (omega.count != 0)
+    A = np.zeros((L, 2 * L))
+    A[:, :L] = -0.5 * np.nan_to_num(G)
+    A[:, L:] = -np.eye(L)
+    A[~rows] = 0.0
+    return A, rows
+
+
+#: fields whose joint between-layer covariance the profiler stores (spin_deviation follows)
+COVARIANCE_FIELDS = ("n", "u", "omega", "T")
+#: store no covariance beyond this many rows (fields × layers): memory grows as its square
+MAX_COVARIANCE_SIZE = 2048
+#: fewer common blocks than this: no covariance (its correlations would be mostly noise)
+MIN_COVARIANCE_BLOCKS = 4
+
+
+def _covariance(ratios, stats, fields) -> ProfileCovariance | None:
+    from granflow.blocking import ratio_covariance
+
+    names = tuple(n for n in COVARIANCE_FIELDS if n in ratios)
+    if not names or len(names) * fields[names[0]].mean.size > MAX_COVARIANCE_SIZE:
+        return None
+    pieces = []
+    for name in names:
+        st = stats[name]
+        # the layers the profile reports (min_samples may have emptied some after estimation)
+        keep = fields[name].count != 0
+        masked = type(st)(
+            np.where(keep, st.mean, np.nan), np.where(keep, st.stderr, np.nan), st.count,
+            st.tau, st.block_length, st.n_blocks,
+        )  # fmt: skip
+        pieces.append((*ratios[name], masked))
+    matrix, n_blocks, length = ratio_covariance(pieces)
+    if n_blocks < MIN_COVARIANCE_BLOCKS:
+        return None
+    return ProfileCovariance(names, matrix, n_blocks, length)
+
+
+def _with_spin_deviation(cov: ProfileCovariance, fields, width: float) -> ProfileCovariance:
+    """Append spin_deviation = A [u; ω] to the joint covariance (exact linear propagation)."""
+    if not {"u", "omega"} <= set(cov.fields):
+        return cov
+    L = cov.n_layers
+    K = len(cov.fields)
+    A_uw, rows = _spin_deviation_map(fields["u"], fields["omega"], width)
+    A = np.zeros((L, K * L))
+    iu, iw = cov.fields.index("u"), cov.fields.index("omega")
+    A[:, iu * L : (iu + 1) * L] = A_uw[:, :L]
+    A[:, iw * L : (iw + 1) * L] = A_uw[:, L:]
+    C = np.nan_to_num(cov.matrix)
+    cross = A @ C
+    full = np.block([[C, cross.T], [cross, cross @ A.T]])
+    bad = np.concatenate([np.isnan(np.diag(cov.matrix)), ~rows])
+    full[bad, :] = np.nan
+    full[:, bad] = np.nan
+    return ProfileCovariance((*cov.fields, "spin_deviation"), full, cov.n_blocks, cov.block_length)
 
 
 def _steadiness(
@@ -762,7 +867,7 @@ def _steadiness(
         out["steadiness"] = f"not checked: {n} time bins (need 8)"
         return out
     halves = (slice(0, n // 2), slice(n // 2, n))
-    parts = [_profile_fields(series[h], area[h], s, False, False) for h in halves]
+    parts = [_profile_fields(series[h], area[h], s, False, False, False) for h in halves]
     unsteady = []
     for name in ("u", "T"):
         (fa, da), (fb, db) = ((f[name], d["_stats"][name]) for f, d in parts)

@@ -9,6 +9,8 @@ Layout, relative to a *profile root* (``/`` of a profile file, ``/profiles`` of 
     <root>/layers/<field>/     attrs units, long_name
         mean, stderr, count    (L,) each, attached to y; units and long_name on each
     <root>/layers/diagnostics  attrs: extra scalars (steadiness checks, ...), JSON-encoded
+    <root>/covariance          attrs fields (JSON list), n_blocks, block_length (since 1.2)
+        matrix                 (K L, K L) joint covariance of the fields' layer means
     <root>/scene/{sin_theta,g,diameter,mass}   scalar datasets with units and long_name
     <root>/source              attrs: where the profiles came from (JSON-encoded values)
     <root>/fits/<model>        attrs model, chi2, dof, chi2_dof, warnings, info (JSON)
@@ -34,11 +36,19 @@ from typing import Any
 import numpy as np
 
 from granflow.atomic import atomic_output
-from granflow.data import CSV_FIELDS, FIELD_SPECS, Field, FitResult, ProfileSet, SceneMeta
+from granflow.data import (
+    CSV_FIELDS,
+    FIELD_SPECS,
+    Field,
+    FitResult,
+    ProfileCovariance,
+    ProfileSet,
+    SceneMeta,
+)
 from granflow.errors import InputFileError, SchemaVersionError
 
 SCHEMA_NAME = "granflow.profiles"
-SCHEMA_VERSION = "1.1"  # 1.1: the sweep container (docs/sweep.md)
+SCHEMA_VERSION = "1.2"  # 1.1: the sweep container (docs/sweep.md); 1.2: /covariance
 SUPPORTED_MAJOR = 1
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
@@ -59,6 +69,7 @@ CSV_META: dict[str, type] = {
     "diameter": float,
     "mass": float,
     "layer_width": float,
+    "cg_width": float,
     "t_start": float,
     "t_end": float,
     "n_frames": int,
@@ -189,6 +200,8 @@ def write_profile_root(root, profiles: ProfileSet) -> None:
     diag = layers.create_group("diagnostics")
     for key, value in profiles.attrs.items():
         diag.attrs[key] = json.dumps(value, default=_json_default)
+    if profiles.covariance is not None:
+        _write_covariance(root, profiles.covariance, n_layers)
 
     scene = root.create_group("scene")
     for name, (units, long_name) in SCENE_SPECS.items():
@@ -204,6 +217,35 @@ def write_profile_root(root, profiles: ProfileSet) -> None:
 
     prov = root.create_group("provenance")
     write_provenance(prov, profiles.provenance)
+
+
+def _write_covariance(root, cov: ProfileCovariance, n_layers: int) -> None:
+    size = len(cov.fields) * n_layers
+    if cov.matrix.shape != (size, size):
+        raise ValueError(f"covariance has shape {cov.matrix.shape}, expected ({size}, {size})")
+    g = root.create_group("covariance")
+    g.attrs["fields"] = json.dumps(list(cov.fields))
+    g.attrs["n_blocks"] = int(cov.n_blocks)
+    g.attrs["block_length"] = int(cov.block_length)
+    _dataset(
+        g,
+        "matrix",
+        np.asarray(cov.matrix, float),
+        "various",
+        "covariance of the layer means, field-major (row i*L + k: field i, layer k)",
+    )
+
+
+def _read_covariance(root) -> ProfileCovariance | None:
+    g = root.get("covariance")
+    if g is None:
+        return None
+    return ProfileCovariance(
+        fields=tuple(_attr_json(g.attrs["fields"])),
+        matrix=g["matrix"][()],
+        n_blocks=int(g.attrs["n_blocks"]),
+        block_length=int(g.attrs["block_length"]),
+    )
 
 
 def write_profiles(target, profiles: ProfileSet) -> None:
@@ -316,6 +358,7 @@ def read_profile_root(root, path: str | Path) -> ProfileSet:
             fits={k: _read_fit(g) for k, g in root["fits"].items()},
             provenance={k: _attr_json(v) for k, v in root["provenance"].attrs.items()},
             attrs={k: _attr_json(v) for k, v in diag.items()},
+            covariance=_read_covariance(root),
         )
     except KeyError as exc:
         raise InputFileError(path, f"incomplete profile set: missing {exc}") from None
@@ -377,6 +420,9 @@ def profiles_to_csv_text(profiles: ProfileSet) -> str:
     for key, value in meta.items():
         text = repr(float(value)) if isinstance(value, float) else str(value)
         out.write(f"# {key} = {text}\n")
+    cg = profiles.attrs.get("cg_width")
+    if isinstance(cg, (int, float)) and cg > 0:
+        out.write(f"# cg_width = {float(cg)!r}\n")
     out.write(f"# origin = {profiles.origin}\n")
     present = [name for name in CSV_FIELDS if name in profiles.fields]
     header = ["y"] + [c for name in present for c in (name, f"{name}_err")]
@@ -501,9 +547,7 @@ def read_profiles_csv(
         raise InputFileError(
             p, "no inclination: add a comment line '# sin_theta = 0.45' or pass --sin-theta"
         )
-    layer_width = meta.get("layer_width")
-    if layer_width is None:
-        layer_width = float(np.median(np.diff(col["y"]))) if len(rows) > 1 else 1.0
+    layer_width, sampling = _csv_sampling(meta, col["y"])
     return ProfileSet(
         y=col["y"],
         fields=fields,
@@ -514,4 +558,19 @@ def read_profiles_csv(
         t_end=meta.get("t_end", float("nan")),
         n_frames=meta.get("n_frames", 0),
         source={"kind": "csv", "inputs": [str(p)]},
+        attrs=sampling,
     )
+
+
+def _csv_sampling(meta: dict[str, Any], y: np.ndarray) -> tuple[float, dict[str, Any]]:
+    """Layer width and how the values were measured, from the ``# layer_width`` (and
+    ``# cg_width``) comments: with ``layer_width`` the rows are layer averages (Gaussian
+    coarse-grained with ``cg_width``); without it they are point values at y (fits then
+    evaluate models at y) and the width is the median row spacing, for finite differences."""
+    if "layer_width" in meta:
+        attrs: dict[str, Any] = {"sampling": "layers"}
+        if "cg_width" in meta:
+            attrs["cg_width"] = meta["cg_width"]
+        return meta["layer_width"], attrs
+    spacing = float(np.median(np.diff(y))) if y.size > 1 else 1.0
+    return spacing, {"sampling": "points"}

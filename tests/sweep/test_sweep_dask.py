@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from granflow.schema import SCHEMA_VERSION
 from granflow.sweep import build_plan, read_run, read_sweep, run_sweep
 from granflow.sweep.cache import result_done
 from granflow.sweep.gather import write_outputs
@@ -201,7 +202,7 @@ def test_gathered_file_is_the_profile_schema_with_a_sweep_dimension(
     outcome = run_sweep(plan, client=dask_client)
     written = write_outputs(plan, outcome)
     with h5py.File(written["sweep_file"], "r") as f:
-        assert f.attrs["schema"] == "granflow.sweep" and f.attrs["schema_version"] == "1.1"
+        assert f.attrs["schema"] == "granflow.sweep" and f.attrs["schema_version"] == SCHEMA_VERSION
         assert list(f["sweep/values/engine.gravity.sin_theta"][()]) == [0.40, 0.45]
         assert list(f["sweep/values/run.seed"][()]) == [3, 3]
         assert f["sweep/index"].attrs["CLASS"] == b"DIMENSION_SCALE"
@@ -218,8 +219,15 @@ def test_gathered_file_is_the_profile_schema_with_a_sweep_dimension(
             assert f["sweep/summary/h/value"][i] == h[0]
             assert f["sweep/summary/h/stderr"][i] == h[1]
     csv = written["summary_csv"].read_text().splitlines()
-    assert csv[0].startswith("index,engine.gravity.sin_theta,run.seed,status,h,h_err")
+    assert csv[0].startswith("index,engine.gravity.sin_theta,run.seed,status,h,h_err,h_status")
     assert len(csv) == 3
+    # every number carries its fit's status, so an undetermined one never reads as measured
+    header = csv[0].split(",")
+    for line in csv[1:]:
+        row = dict(zip(header, line.split(","), strict=True))
+        assert row["h_status"] in ("determined", "at a bound", "undetermined")
+    with h5py.File(written["sweep_file"], "r") as f:
+        assert f["sweep/summary/h/status"].shape == (2,)
     assert sorted(p.name for p in written["figures"]) == sorted(
         f"sweep_{a}.{e}" for a in ("engine_gravity_sin_theta", "run_seed") for e in ("png", "pdf")
     )
