@@ -1,12 +1,30 @@
-"""Weighted least squares with honest uncertainties, shared by every model plugin.
+"""Least squares with honest uncertainties, shared by every model plugin.
 
-A model supplies a function from its natural parameter vector to *weighted* residuals
-(model − data)/σ; :func:`fit` minimises their squares with ``scipy.optimize.least_squares``
-(trust-region reflective), in transformed coordinates where a parameter must stay positive
-(log), and returns values, the covariance (JᵀJ)⁻¹ from a central-difference Jacobian at the
-optimum, χ²/dof and the numbers needed to judge identifiability (correlations, singular values
-of the column-equilibrated Jacobian and its weakest direction). :func:`multi_start` runs several
-starts where the objective is not convex. Third-party model plugins are welcome to use all of it.
+A model supplies a function from its natural parameter vector to *whitened* residuals: with a
+diagonal data covariance (model − data)/σ, with a full one L⁻¹(model − data) for C = L Lᵀ
+(:class:`Whitening`), so that Σ r² is the generalised χ² = (m − d)ᵀ C⁻¹ (m − d).
+:func:`fit` minimises it with ``scipy.optimize.least_squares`` (trust-region reflective), in
+transformed coordinates where a parameter must stay positive (log), and returns values, the
+covariance (JᵀJ)⁻¹ from a central-difference Jacobian at the optimum, χ²/dof and the numbers
+needed to judge identifiability (correlations, singular values of the column-equilibrated
+Jacobian and its weakest direction).
+
+The rules (``docs/models.md``):
+
+- a weighted fit that the data reject (χ² p-value below :data:`REJECT_P` = 0.01) reports its
+  errors scaled by √(χ²/dof): the misfit says the declared errors are too small for this model,
+  and unscaled Jacobian errors would then overstate the precision (the unscaled ones are kept
+  beside them);
+- every parameter gets a status (:func:`parameter_status`): ``determined``, ``at a bound`` (a
+  limit the data push towards, not an estimate) or ``undetermined`` (an error that is infinite
+  or, for a scale parameter, larger than the value);
+- where that status is not ``determined``, :func:`profile_limits` gives one-sided 95 % limits
+  from the profile likelihood (Δχ² = 2.71, times the error scale² of a rejected fit);
+- a between-layer covariance estimated from n_B time blocks is regularised by
+  :func:`regularised_covariance` (shrinkage towards its diagonal, Schäfer & Strimmer 2005).
+
+:func:`multi_start` runs several starts where the objective is not convex. Third-party model
+plugins are welcome to use all of it.
 """
 
 from __future__ import annotations
@@ -18,7 +36,19 @@ from typing import Any
 
 import numpy as np
 
-from granflow.errors import FitError, NumericalError
+from granflow.errors import FitError, GranflowError, NumericalError
+
+#: a weighted fit with a χ² p-value below this is rejected: its errors are scaled by √(χ²/dof)
+REJECT_P = 0.01
+#: Δχ² of a one-sided 95 % limit for one parameter (the 90 % two-sided χ²₁ quantile)
+DELTA_CHI2_95_ONE_SIDED = 2.705543454095404
+
+
+class DataError(GranflowError):
+    """Profiles that cannot support the fit asked for: a missing field, no usable layers, fewer
+    layers than free parameters. Bad input (exit 2); the commands name the file."""
+
+    exit_code = 2
 
 
 @dataclass(frozen=True)
@@ -74,6 +104,9 @@ class LeastSquaresResult:
     message: str
     at_bound: tuple[str, ...] = ()
     scaled_by_residuals: bool = False  # errors unknown: covariance scaled by chi2/dof
+    error_scale: float = 1.0  # sqrt(chi2/dof) for a rejected weighted fit, else 1
+    unscaled_covariance: np.ndarray | None = None  # (JᵀJ)⁻¹ before any χ²/dof scaling
+    noise_factor: np.ndarray | None = None  # sd factor for a covariance estimated from blocks
     singular_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
     weakest_direction: np.ndarray = field(default_factory=lambda: np.zeros(0))
     starts: list[dict[str, Any]] = field(default_factory=list)  # multi-start record
@@ -90,6 +123,20 @@ class LeastSquaresResult:
     @property
     def stderr(self) -> np.ndarray:
         return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    @property
+    def stderr_unscaled(self) -> np.ndarray:
+        cov = self.covariance if self.unscaled_covariance is None else self.unscaled_covariance
+        return np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+    @property
+    def p_value(self) -> float:
+        return chi2_p_value(self.chi2, self.dof)
+
+    @property
+    def rejected(self) -> bool:
+        """A weighted fit whose χ² the data reject (p < REJECT_P)."""
+        return self.error_scale > 1.0
 
     @property
     def correlation(self) -> np.ndarray:
@@ -214,11 +261,16 @@ def fit(
     errors_known: bool = True,
     max_evaluations: int = 2000,
     xtol: float = 1e-12,
+    whitening: Whitening | None = None,
+    optimise: bool = True,
 ) -> LeastSquaresResult:
     """Minimise Σ r² where ``residual_fn(natural values) -> r`` (length ``n_data``).
 
     With ``errors_known=False`` (no error bars), the covariance is scaled by χ²/dof, so the
-    standard errors reflect the scatter of the residuals."""
+    standard errors reflect the scatter of the residuals. With ``whitening`` a full covariance
+    estimated from time blocks, the covariance is corrected for that estimate's own noise
+    (:func:`covariance_noise_factors`). ``optimise=False`` takes the start values as the
+    optimum (found by another method) and only measures the fit there."""
     from scipy.optimize import least_squares
 
     params = list(parameters)
@@ -226,7 +278,7 @@ def fit(
     if k == 0:
         raise FitError("nothing to fit: no free parameters")
     if n_data <= k:
-        raise FitError(
+        raise DataError(
             f"{n_data} data points cannot determine {k} free parameters "
             f"({', '.join(p.name for p in params)}); at least {k + 1} are needed"
         )
@@ -247,22 +299,25 @@ def fit(
             "the model cannot be evaluated at the start values "
             + ", ".join(f"{p.name}={p.start:g}" for p in params)
         )
-    sol = least_squares(
-        internal,
-        z0,
-        bounds=(lo, hi),
-        method="trf",
-        x_scale="jac",
-        xtol=xtol,
-        ftol=1e-14,
-        gtol=1e-14,
-        max_nfev=max_evaluations,
-    )
-    if sol.status == 0:
-        raise FitError(
-            f"the fit did not converge in {max_evaluations} model evaluations ({sol.message})"
+    if optimise:
+        sol = least_squares(
+            internal,
+            z0,
+            bounds=(lo, hi),
+            method="trf",
+            x_scale="jac",
+            xtol=xtol,
+            ftol=1e-14,
+            gtol=1e-14,
+            max_nfev=max_evaluations,
         )
-    z = sol.x
+        if sol.status == 0:
+            raise FitError(
+                f"the fit did not converge in {max_evaluations} model evaluations ({sol.message})"
+            )
+        z, nfev, message = sol.x, int(sol.nfev), str(sol.message)
+    else:
+        z, nfev, message = z0, 1, "evaluated at the given optimum"
     values = to_natural(z)
     r = internal(z)
     if np.all(r == _PENALTY):
@@ -306,13 +361,23 @@ def fit(
         inv = (Vt.T / s**2) @ Vt
         cov = inv / np.outer(norms, norms)
     dof = n_data - k
-    if not errors_known:
-        cov = cov * (chi2 / dof)
+    noise = None
+    if whitening is not None and whitening.kind == "full" and whitening.n_blocks > 0:
+        if np.all(np.isfinite(cov)):
+            noise = np.sqrt(covariance_noise_factors(J, whitening))
+            cov = cov * np.outer(noise, noise)
     for name in at_bound:  # a limit, not an estimate: no finite error, no correlations
         i = [p.name for p in params].index(name)
         cov[i, :] = 0.0
         cov[:, i] = 0.0
         cov[i, i] = np.inf
+    unscaled = cov.copy()
+    scale = 1.0
+    if not errors_known:
+        cov = cov * (chi2 / dof)
+    elif chi2_p_value(chi2, dof) < REJECT_P:
+        scale = math.sqrt(chi2 / dof)
+        cov = cov * (chi2 / dof)
     weakest = Vt[-1] * np.sign(Vt[-1][np.argmax(np.abs(Vt[-1]))])
     return LeastSquaresResult(
         names=tuple(p.name for p in params),
@@ -322,10 +387,13 @@ def fit(
         n_data=n_data,
         jacobian=J,
         residuals=r,
-        n_evaluations=int(sol.nfev) + 2 * k,
-        message=str(sol.message),
+        n_evaluations=nfev + 2 * k,
+        message=message,
         at_bound=at_bound,
         scaled_by_residuals=not errors_known,
+        error_scale=scale,
+        unscaled_covariance=unscaled,
+        noise_factor=noise,
         singular_values=s,
         weakest_direction=weakest,
         positive=tuple(p.positive for p in params),
@@ -363,10 +431,11 @@ def multi_start(
 
 
 def propagate(
-    fn: Callable[[np.ndarray], float], result, *, rel_step: float = 1e-6
+    fn: Callable[[np.ndarray], float], result, *, rel_step: float = 1e-6, unscaled: bool = False
 ) -> tuple[float, float]:
     """Value and standard error of a derived quantity ``fn(values)`` (delta method);
-    ``result`` is anything with ``values`` and ``covariance`` (a fit, an :class:`Estimate`)."""
+    ``result`` is anything with ``values`` and ``covariance`` (a fit, an :class:`Estimate`).
+    ``unscaled=True`` propagates the covariance before any χ²/dof scaling."""
     x = result.values
     value = float(fn(x))
     grad = np.empty(x.size)
@@ -382,6 +451,8 @@ def propagate(
             # solver can represent): the value stands, its error is not determined
             return value, math.inf
     cov = result.covariance
+    if unscaled and getattr(result, "unscaled_covariance", None) is not None:
+        cov = result.unscaled_covariance
     used = grad != 0
     if np.any(~np.isfinite(cov[np.ix_(used, used)])):
         return value, math.inf
@@ -431,15 +502,6 @@ def runs_test(groups: Sequence[np.ndarray]) -> RunsTest:
     return RunsTest(runs, expected, z, 0.5 * math.erfc(-z / math.sqrt(2.0)))
 
 
-def weighted_residual_block(
-    name: str, model: np.ndarray, mean: np.ndarray, sigma: np.ndarray
-) -> np.ndarray:
-    """(model − data)/σ for one field; a helper so models do not repeat the shape checks."""
-    if model.shape != mean.shape:
-        raise ValueError(f"{name}: model shape {model.shape} != data shape {mean.shape}")
-    return (model - mean) / sigma
-
-
 @dataclass(frozen=True)
 class FieldData:
     """The layers of one profile field that a fit uses."""
@@ -449,6 +511,19 @@ class FieldData:
     mean: np.ndarray
     sigma: np.ndarray  # ones when the fit is unweighted
     n_masked: int  # layers dropped because they hold no data
+    layers: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # indices into y
+    dropped: tuple[float, ...] = ()  # y of layers left out for want of a usable error
+
+    def warnings(self) -> list[str]:
+        if not self.dropped:
+            return []
+        where = ", ".join(f"{v:g}" for v in self.dropped[:8]) + (
+            " ..." if len(self.dropped) > 8 else ""
+        )
+        return [
+            f"field {self.name!r}: {len(self.dropped)} layer(s) at y = {where} have no usable "
+            "standard error (missing, zero or negative) and are left out of the fit"
+        ]
 
 
 def field_data(
@@ -459,12 +534,12 @@ def field_data(
     y_min: float | None = None,
     y_max: float | None = None,
 ) -> FieldData:
-    """Valid layers of ``profiles.fields[name]`` (finite mean, count ≠ 0, y_min ≤ y ≤ y_max), their
-    standard errors. ``weights='stderr'`` needs a finite, positive error on every such layer and
-    says which layers lack one; ``weights='none'`` fits unweighted."""
+    """Valid layers of ``profiles.fields[name]`` (finite mean, count ≠ 0, y_min ≤ y ≤ y_max) and
+    their standard errors. ``weights='stderr'`` leaves out layers without a finite, positive
+    error (naming them in :meth:`FieldData.warnings`); ``weights='none'`` fits unweighted."""
     if name not in profiles.fields:
         have = ", ".join(sorted(profiles.fields)) or "none"
-        raise FitError(f"the profiles have no field {name!r} (fields present: {have})")
+        raise DataError(f"the profiles have no field {name!r} (fields present: {have})")
     f = profiles.fields[name]
     y = np.asarray(profiles.y, float)
     ok = profiles.valid(name) & np.isfinite(y)
@@ -473,24 +548,188 @@ def field_data(
     if y_max is not None:
         ok &= y <= y_max
     n_masked = int(np.count_nonzero(~profiles.valid(name)))
-    mean = np.asarray(f.mean, float)[ok]
-    yy = y[ok]
-    if weights == "none":
-        sigma = np.ones_like(mean)
-    elif weights == "stderr":
-        sigma = np.asarray(f.stderr, float)[ok]
-        bad = ~(np.isfinite(sigma) & (sigma > 0))
-        if np.any(bad):
-            where = ", ".join(f"{v:g}" for v in yy[bad][:8]) + (" ..." if bad.sum() > 8 else "")
-            raise FitError(
-                f"field {name!r} has no usable standard error (missing, zero or negative) in "
-                f"{int(bad.sum())} layer(s) at y = {where}; a weighted fit needs one per layer. "
-                "Set weights = 'none' to fit unweighted (errors then come from the scatter), or "
-                "y_max to leave those layers out"
-            )
-    else:
+    dropped: tuple[float, ...] = ()
+    if weights == "stderr":
+        sigma_all = np.asarray(f.stderr, float)
+        bad = ok & ~(np.isfinite(sigma_all) & (sigma_all > 0))
+        dropped = tuple(float(v) for v in y[bad])
+        ok &= ~bad
+    elif weights != "none":
         raise FitError(f"weights must be 'stderr' or 'none', got {weights!r}")
-    return FieldData(name, yy, mean, sigma, n_masked)
+    layers = np.flatnonzero(ok)
+    mean = np.asarray(f.mean, float)[layers]
+    sigma = np.ones_like(mean) if weights == "none" else np.asarray(f.stderr, float)[layers]
+    return FieldData(name, y[layers], mean, sigma, n_masked, layers, dropped)
+
+
+#: the between-layer covariance is used only with at least this many time blocks
+MIN_BLOCKS = 4
+
+
+def regularised_covariance(sample: np.ndarray, n_blocks: int) -> tuple[np.ndarray, float]:
+    """Shrink a sample covariance from ``n_blocks`` time blocks towards its own diagonal.
+
+    C = D^½ [(1 − λ) R + λ I] D^½ with R the sample correlation and the intensity λ of
+    Schäfer & Strimmer (2005, target "D"): λ = Σ_{i≠j} Var(r_ij) / Σ_{i≠j} r_ij², clipped to
+    [0, 1], with Var(r_ij) ≈ (1 − r_ij²)² / (n_B − 1) (normal data). λ → 0 when the blocks are
+    many and the correlations strong; λ → 1 (independent layers) when the correlations are
+    within their own noise. The result is positive definite for λ > 0, and the variances are
+    untouched. Returns (C, λ)."""
+    sample = np.asarray(sample, float)
+    d = np.sqrt(np.diag(sample))
+    R = sample / np.outer(d, d)
+    off = ~np.eye(R.shape[0], dtype=bool)
+    r = R[off]
+    if r.size == 0 or n_blocks < 2:
+        return np.diag(d**2), 1.0
+    var = (1.0 - r**2) ** 2 / (n_blocks - 1)
+    total = float(np.sum(r**2))
+    lam = 1.0 if total <= 0 else float(np.clip(np.sum(var) / total, 0.0, 1.0))
+    shrunk = (1.0 - lam) * R + lam * np.eye(R.shape[0])
+    # round-off can leave the smallest eigenvalue of a λ = 0 sample matrix at -1e-17
+    return shrunk * np.outer(d, d), lam
+
+
+@dataclass(frozen=True)
+class Whitening:
+    """How a fit turns model − data into independent unit-variance residuals."""
+
+    kind: str  # "diagonal" or "full"
+    factor: np.ndarray  # lower Cholesky factor L of C (full), or σ (diagonal)
+    shrinkage: float = 1.0  # λ of regularised_covariance (1: diagonal)
+    n_blocks: int = 0
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind == "full":
+            # fits are a few dozen rows: an explicit L⁻¹ (well conditioned after shrinkage) is
+            # one small matrix product per evaluation, far cheaper than a triangular solve call
+            object.__setattr__(self, "_inverse", np.linalg.inv(self.factor))
+
+    def __call__(self, difference: np.ndarray) -> np.ndarray:
+        """L⁻¹ d for a vector or for each column of a matrix (rows: the data points)."""
+        d = np.asarray(difference, float)
+        if self.kind == "diagonal":
+            return d / self.factor.reshape((-1,) + (1,) * (d.ndim - 1))
+        return self._inverse @ d
+
+    @property
+    def covariance(self) -> np.ndarray:
+        if self.kind == "diagonal":
+            return np.diag(self.factor**2)
+        return self.factor @ self.factor.T
+
+
+#: Wishart draws of the covariance-noise correction (fixed seed: the same numbers everywhere)
+NOISE_SAMPLES = 200
+
+
+def covariance_noise_factors(jacobian: np.ndarray, white: Whitening) -> np.ndarray:
+    """Variance factors per parameter for a fit whose weights come from a covariance estimated
+    from ``white.n_blocks`` time blocks (regularised as the data's).
+
+    Such weights are noisy: the generalised least-squares estimate then varies more than the
+    (JᵀĈ⁻¹J)⁻¹ it reports (Dodelson & Schneider 2013 for the unregularised case). A
+    parametric bootstrap measures by how much: with the estimate C* as the truth, draw
+    ``NOISE_SAMPLES`` sample covariances of n_B blocks, regularise each, and compare the
+    estimator's actual variance A_k C* A_kᵀ (A_k the weighted least-squares map with those
+    weights) with the variance it would report, both averaged over the draws. ``jacobian`` is
+    the whitened one; the factor is the ratio of the diagonals (≥ 1 in practice; → 1 for many
+    blocks)."""
+    L = white.factor
+    X = L @ jacobian  # the unwhitened design
+    C = white.covariance
+    n, nb = C.shape[0], white.n_blocks
+    if nb < 3 or n / nb < 1e-3:  # so many blocks that the estimate's noise is negligible
+        return np.ones(X.shape[1])
+    rng = np.random.default_rng(0)
+    # the draws in chunks (memory), each: (k, n_B, n) blocks, their sample covariances,
+    # shrunk as the data's
+    chunk = max(1, min(NOISE_SAMPLES, int(2e6 // (nb * n))))
+    true_var = np.zeros(X.shape[1])
+    reported = np.zeros(X.shape[1])
+    done = 0
+    while done < NOISE_SAMPLES:
+        k = min(chunk, NOISE_SAMPLES - done)
+        t, r = _noise_chunk(rng.standard_normal((k, nb, n)) @ L.T, X, C, nb)
+        true_var += t
+        reported += r
+        done += k
+    return np.maximum(true_var / reported, 1.0)
+
+
+def _noise_chunk(draws: np.ndarray, X: np.ndarray, C: np.ndarray, nb: int):
+    """Σ over the draws of the estimator's actual and reported variances."""
+    n = C.shape[0]
+    draws = draws - draws.mean(axis=1, keepdims=True)
+    samples = np.swapaxes(draws, 1, 2) @ draws / (nb - 1)
+    d = np.sqrt(np.diagonal(samples, axis1=1, axis2=2))
+    R = samples / (d[:, :, None] * d[:, None, :])
+    off = ~np.eye(n, dtype=bool)
+    r = R[:, off]
+    lam = np.clip(((1 - r**2) ** 2).sum(axis=1) / (nb - 1) / np.maximum((r**2).sum(axis=1), 1e-300),
+                  0.0, 1.0)  # fmt: skip
+    shrunk = (1 - lam)[:, None, None] * R + lam[:, None, None] * np.eye(n)
+    shrunk *= d[:, :, None] * d[:, None, :]
+    W = np.linalg.inv(shrunk)
+    XtW = X.T @ W  # (K, p, n)
+    M = np.linalg.inv(XtW @ X)
+    A = M @ XtW
+    true_var = ((A @ C) * A).sum(axis=(0, 2))
+    reported = np.diagonal(M, axis1=1, axis2=2).sum(axis=0)
+    return true_var, reported
+
+
+def whitening(profiles, fields: Sequence[FieldData], mode: str = "full") -> Whitening:
+    """The data covariance of the stacked fields of a fit: the profile's between-layer
+    covariance (``mode='full'``, regularised) where the profile has one for every field, else
+    the diagonal σ², with a note saying why."""
+    sigma = np.concatenate([f.sigma for f in fields]) if fields else np.zeros(0)
+    cov = getattr(profiles, "covariance", None)
+    names = [f.name for f in fields]
+    if mode == "diagonal":
+        return Whitening("diagonal", sigma, note="diagonal covariance (as asked)")
+    if cov is None:
+        return Whitening(
+            "diagonal",
+            sigma,
+            note="the profiles carry no between-layer covariance (e.g. CSV input): the fit "
+            "treats the layers as independent, which overstates its precision where the "
+            "noise is collective",
+        )
+    missing = [n for n in names if n not in cov.fields]
+    if missing:
+        return Whitening(
+            "diagonal",
+            sigma,
+            note=f"no between-layer covariance for {', '.join(missing)}: layers independent",
+        )
+    if cov.n_blocks < MIN_BLOCKS:
+        return Whitening(
+            "diagonal",
+            sigma,
+            note=f"the covariance rests on {cov.n_blocks} time blocks (< {MIN_BLOCKS}): "
+            "layers independent",
+        )
+    sample = cov.select([(f.name, f.layers) for f in fields])
+    if not np.all(np.isfinite(sample)):
+        return Whitening("diagonal", sigma, note="the covariance has gaps: layers independent")
+    # the fit's own σ (equal to the profile's stderr) on the diagonal
+    d = np.sqrt(np.diag(sample))
+    sample = sample / np.outer(d, d) * np.outer(sigma, sigma)
+    C, lam = regularised_covariance(sample, cov.n_blocks)
+    try:
+        factor = np.linalg.cholesky(C)
+    except np.linalg.LinAlgError:
+        return Whitening("diagonal", sigma, note="the covariance is not positive definite")
+    return Whitening(
+        "full",
+        factor,
+        shrinkage=lam,
+        n_blocks=cov.n_blocks,
+        note=f"full between-layer covariance from {cov.n_blocks} time blocks, shrunk towards "
+        f"the diagonal with lambda = {lam:.2f}",
+    )
 
 
 @dataclass(frozen=True)
@@ -499,6 +738,7 @@ class Estimate:
 
     values: np.ndarray
     covariance: np.ndarray
+    unscaled_covariance: np.ndarray | None = None
 
 
 def include_fixed_uncertainty(
@@ -506,31 +746,38 @@ def include_fixed_uncertainty(
     value: float,
     sigma: float,
     refit: Callable[[float], np.ndarray],
+    *,
+    sigma_unscaled: float | None = None,
 ) -> tuple[LeastSquaresResult, Estimate]:
     """Two-stage error propagation for a parameter held fixed at ``value ± sigma`` (e.g. h from
-    the density fit): refit at value ± sigma, g = dθ̂/dvalue, and add g gᵀ σ² to the covariance.
+    the density fit): refit at value ± sigma, g = dθ̂/dvalue, and add g gᵀ σ² to the covariance
+    (and g gᵀ σ_u² to the unscaled one, σ_u = ``sigma_unscaled``, the fixed parameter's own
+    unscaled error; σ by default).
 
     Returns the result with the enlarged covariance, and the augmented estimate over
     (θ, value) for derived quantities that depend on the fixed parameter too."""
-    if not (math.isfinite(sigma) and sigma > 0):
-        k = len(result.names)
-        cov = np.zeros((k + 1, k + 1))
-        cov[:k, :k] = result.covariance
-        return result, Estimate(np.append(result.values, value), cov)
-    g = (np.asarray(refit(value + sigma)) - np.asarray(refit(value - sigma))) / (2.0 * sigma)
     k = len(result.names)
-    cov = np.zeros((k + 1, k + 1))
-    with np.errstate(invalid="ignore"):
-        cov[:k, :k] = result.covariance + np.outer(g, g) * sigma**2
-    cov[:k, k] = cov[k, :k] = g * sigma**2
-    cov[k, k] = sigma**2
-    for name in result.at_bound:  # keep "a limit, not an estimate"
-        i = result.names.index(name)
-        cov[i, :] = cov[:, i] = 0.0
-        cov[i, i] = np.inf
-    return replace(result, covariance=cov[:k, :k].copy()), Estimate(
-        np.append(result.values, value), cov
-    )
+    raw = result.covariance if result.unscaled_covariance is None else result.unscaled_covariance
+    if not (math.isfinite(sigma) and sigma > 0):
+        pad = [np.pad(c, (0, 1)) for c in (result.covariance, raw)]
+        return result, Estimate(np.append(result.values, value), pad[0], pad[1])
+    g = (np.asarray(refit(value + sigma)) - np.asarray(refit(value - sigma))) / (2.0 * sigma)
+    s_raw = sigma if sigma_unscaled is None or not math.isfinite(sigma_unscaled) else sigma_unscaled
+    out = []
+    for base, sd in ((result.covariance, sigma), (raw, s_raw)):
+        cov = np.zeros((k + 1, k + 1))
+        with np.errstate(invalid="ignore"):
+            cov[:k, :k] = base + np.outer(g, g) * sd**2
+        cov[:k, k] = cov[k, :k] = g * sd**2
+        cov[k, k] = sd**2
+        for name in result.at_bound:  # keep "a limit, not an estimate"
+            i = result.names.index(name)
+            cov[i, :] = cov[:, i] = 0.0
+            cov[i, i] = np.inf
+        out.append(cov)
+    return replace(
+        result, covariance=out[0][:k, :k].copy(), unscaled_covariance=out[1][:k, :k].copy()
+    ), Estimate(np.append(result.values, value), out[0], out[1])
 
 
 def chi2_p_value(chi2: float, dof: int) -> float:
@@ -540,14 +787,95 @@ def chi2_p_value(chi2: float, dof: int) -> float:
     return float(gammaincc(dof / 2.0, chi2 / 2.0)) if dof > 0 else math.nan
 
 
-def goodness_of_fit_warnings(chi2: float, dof: int, errors_known: bool, what: str) -> list[str]:
-    """A warning when a weighted fit does not describe the data within their errors."""
+def goodness_of_fit_warnings(
+    chi2: float, dof: int, errors_known: bool, what: str, *, scaled: bool | None = None
+) -> list[str]:
+    """A warning when a weighted fit does not describe the data within their errors
+    (p < REJECT_P), saying that its errors are scaled."""
     if not errors_known or dof <= 0:
         return []
     p = chi2_p_value(chi2, dof)
-    if chi2 / dof > 2.0 and p < 1e-3:
+    if p < REJECT_P:
+        scaled = True if scaled is None else scaled
+        tail = (
+            f"; its errors are scaled by sqrt(chi2/dof) = {math.sqrt(chi2 / dof):.3g} (the "
+            "unscaled ones are given beside them)"
+            if scaled
+            else ""
+        )
         return [
             f"{what} does not describe the data within their errors: chi2/dof = "
-            f"{chi2 / dof:.3g} (p = {p:.2g}); its parameters are those of the best misfit"
+            f"{chi2 / dof:.3g} (p = {p:.2g}); its parameters are those of the best misfit" + tail
         ]
     return []
+
+
+#: parameter statuses (docs/models.md)
+DETERMINED, AT_BOUND, UNDETERMINED, FIXED = "determined", "at a bound", "undetermined", "fixed"
+
+
+def parameter_status(value: float, stderr: float, *, positive: bool, at_bound: bool) -> str:
+    """``at a bound``, ``undetermined`` (no finite error; for a scale parameter also an error
+    larger than the value) or ``determined``."""
+    if at_bound:
+        return AT_BOUND
+    if not (math.isfinite(value) and math.isfinite(stderr)):
+        return UNDETERMINED
+    if positive and stderr > abs(value):
+        return UNDETERMINED
+    return DETERMINED
+
+
+def profile_limits(
+    chi2_at: Callable[[float], float],
+    x_best: float,
+    chi2_best: float,
+    *,
+    threshold: float,
+    lower: float,
+    upper: float,
+    step: float = 0.5,
+) -> tuple[float | None, float | None]:
+    """Where the profile χ² ``chi2_at(x)`` (the other parameters re-optimised at each x) rises
+    by ``threshold`` above ``chi2_best``, below and above ``x_best`` within [lower, upper]
+    (x is the coordinate the parameter is searched in, e.g. log α). A side on which χ² never
+    rises that far before the bound gives None: the data set no limit there. So does a side
+    where the model cannot be evaluated (``chi2_at`` returns inf or raises NumericalError)
+    before χ² has risen that far."""
+    from scipy.optimize import brentq
+
+    memo: dict[float, float] = {}
+
+    def excess(x: float) -> float:
+        # memoised: a profile that follows the valley depends on where it was evaluated
+        # before, and brentq must see the same value at its bracket ends as the bracketing did
+        x = float(x)
+        if x not in memo:
+            try:
+                c = float(chi2_at(x))
+            except NumericalError:
+                c = math.inf
+            # an unevaluable point is excluded: a large finite value keeps brentq's bracket
+            memo[x] = (c if math.isfinite(c) else 1e300) - chi2_best - threshold
+        return memo[x]
+
+    out: list[float | None] = []
+    if excess(x_best) >= 0:  # the profile does not reach the best fit here: no honest limit
+        return None, None
+    for direction, bound in ((-1.0, lower), (1.0, upper)):
+        inner, d = x_best, step
+        found = None
+        while (bound - inner) * direction > 1e-12:
+            outer = min(inner + d, bound) if direction > 0 else max(inner - d, bound)
+            if excess(outer) >= 1e299:  # cannot be evaluated there: no limit can be told
+                break
+            if excess(outer) >= 0:
+                a, b = sorted((inner, outer))
+                if excess(a) * excess(b) < 0:
+                    found = float(brentq(excess, a, b, xtol=1e-4))
+                else:
+                    found = outer
+                break
+            inner, d = outer, d * 2.0
+        out.append(found)
+    return out[0], out[1]

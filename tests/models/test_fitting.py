@@ -10,13 +10,18 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from granflow.fitting import (
+    DELTA_CHI2_95_ONE_SIDED,
+    DataError,
     FitError,
     Parameter,
+    Whitening,
     fit,
     include_fixed_uncertainty,
     information_criteria,
     multi_start,
+    profile_limits,
     propagate,
+    regularised_covariance,
     runs_test,
 )
 
@@ -45,7 +50,10 @@ def test_straight_line_matches_the_closed_form(a, b, n, seed):
     # 1.5e-8), so its minimum sits that far from the exact one, times the residuals' size:
     # with 4 points and no trend a value came out 1.5e-8 off
     assert res.values == pytest.approx(coef, abs=1e-7 * (1 + np.abs(coef).max()))
-    assert res.covariance == pytest.approx(cov, rel=1e-5, abs=1e-12)
+    assert res.unscaled_covariance == pytest.approx(cov, rel=1e-5, abs=1e-12)
+    # a fit the data reject (p < 0.01) reports the covariance scaled by chi2/dof
+    scale = res.chi2 / res.dof if res.p_value < 0.01 else 1.0
+    assert res.covariance == pytest.approx(cov * scale, rel=1e-5, abs=1e-12)
     assert res.dof == n - 2
 
 
@@ -80,7 +88,7 @@ def test_unweighted_fit_scales_errors_by_the_scatter():
 
 
 def test_too_few_data_and_dead_parameters_are_errors():
-    with pytest.raises(FitError, match="at least 3"):
+    with pytest.raises(DataError, match="at least 3"):
         fit(lambda p: np.zeros(2), [Parameter("a", 0), Parameter("b", 0)], 2)
     x = np.linspace(0, 1, 10)
     with pytest.raises(FitError, match="do not depend on b"):
@@ -161,3 +169,64 @@ def test_information_criteria_and_runs():
     assert r.runs == 2 and r.expected == pytest.approx(11.0) and r.p_value < 1e-4
     pooled = runs_test([blocks[:10], blocks[10:]])  # one-signed groups: no information
     assert math.isnan(pooled.z)
+
+
+def test_rejected_fit_reports_errors_scaled_by_the_misfit():
+    """A straight line through data whose errors are declared 10x too small: p < 0.01, so the
+    errors are the Jacobian ones times sqrt(chi2/dof); the unscaled ones are kept."""
+    rng = np.random.default_rng(2)
+    x = np.linspace(0, 1, 40)
+    y = 1 + 2 * x + rng.normal(size=x.size) * 0.3
+    honest = fit(lambda p: (p[0] + p[1] * x - y) / 0.3, [Parameter("a", 0), Parameter("b", 0)], 40)
+    small = fit(lambda p: (p[0] + p[1] * x - y) / 0.03, [Parameter("a", 0), Parameter("b", 0)], 40)
+    assert not honest.rejected and honest.error_scale == 1.0
+    assert small.rejected and small.p_value < 0.01
+    assert small.error_scale == pytest.approx(math.sqrt(small.chi2 / small.dof))
+    assert small.stderr == pytest.approx(honest.stderr * math.sqrt(honest.chi2 / honest.dof))
+    assert small.stderr_unscaled == pytest.approx(honest.stderr / 10)
+
+
+def test_shrinkage_goes_to_the_diagonal_for_noise_and_keeps_strong_correlations():
+    rng = np.random.default_rng(3)
+    L, n = 12, 40
+    white = np.cov(rng.normal(size=(n, L)), rowvar=False)
+    C, lam = regularised_covariance(white, n)
+    assert lam > 0.7  # sample correlations of white noise are within their own noise
+    assert np.diag(C) == pytest.approx(np.diag(white))
+    i = np.arange(L)
+    true = 0.9 ** np.abs(i[:, None] - i[None, :])
+    chol = np.linalg.cholesky(true)
+    sample = np.cov(rng.normal(size=(2000, L)) @ chol.T, rowvar=False)
+    C, lam = regularised_covariance(sample, 2000)
+    assert lam < 0.05
+    assert np.all(np.linalg.eigvalsh(C) > 0)
+    few = np.cov(rng.normal(size=(5, L)) @ chol.T, rowvar=False)  # rank 4: singular
+    C, lam = regularised_covariance(few, 5)
+    assert lam > 0 and np.all(np.linalg.eigvalsh(C) > 0)
+
+
+def test_whitened_chi2_is_the_generalised_chi2():
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(6, 6))
+    C = A @ A.T + np.eye(6)
+    w = Whitening("full", np.linalg.cholesky(C))
+    r = rng.normal(size=6)
+    assert float(w(r) @ w(r)) == pytest.approx(float(r @ np.linalg.solve(C, r)), rel=1e-12)
+    M = rng.normal(size=(6, 3))
+    assert w(M) == pytest.approx(np.column_stack([w(M[:, j]) for j in range(3)]))
+
+
+def test_profile_limits_of_a_parabola_are_at_the_threshold():
+    """chi2(x) = ((x - 1)/0.5)^2: the one-sided 95 % limits are 1 -/+ 0.5 sqrt(2.71)."""
+    lo, hi = profile_limits(
+        lambda x: ((x - 1.0) / 0.5) ** 2, 1.0, 0.0, threshold=DELTA_CHI2_95_ONE_SIDED,
+        lower=-10, upper=10,
+    )  # fmt: skip
+    half = 0.5 * math.sqrt(DELTA_CHI2_95_ONE_SIDED)
+    assert lo == pytest.approx(1 - half, abs=1e-3) and hi == pytest.approx(1 + half, abs=1e-3)
+    # a flat side gives no limit there
+    lo, hi = profile_limits(
+        lambda x: max(x - 1.0, 0.0) ** 2 / 0.25, 1.0, 0.0, threshold=DELTA_CHI2_95_ONE_SIDED,
+        lower=-10, upper=10,
+    )  # fmt: skip
+    assert lo is None and hi == pytest.approx(1 + half, abs=1e-3)
