@@ -4,7 +4,8 @@ With ρ = ρ₀e^{−y/h} and μ uniform, the down-slope momentum balance and a 
 give ũ = −e^{−Y} + A₀, i.e. u = u0 + u_s (1 − e^{−y/h}) with u_s = g h² sinθ/(μ/ρ₀), and a
 Newtonian fluid's particles spin with half the vorticity, ω = ½(∇×v)_z = −½ du/dy =
 −(u_s/2h) e^{−y/h}. Free parameters: μ/ρ₀ and u0 (A₀ = 1 + u0/u_s is reported); h is fixed by
-the density fit that runs first.
+the density fit that runs first. The fields are compared as the profiler measured the data
+(layer means, ``granflow_model_ns.flow``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,17 @@ import numpy as np
 
 from granflow.data import FitResult, ProfileSet
 from granflow.plugin import Model, PluginConfig
-from granflow_model_ns.flow import FlowConfig, Scales, collect, density_parameters, shear_start
+from granflow_model_ns.flow import (
+    FlowConfig,
+    Scales,
+    collect,
+    density_details,
+    density_parameters,
+    measured_curves,
+    merge_warnings,
+    report,
+    shear_start,
+)
 
 
 class NavierStokesConfig(FlowConfig):
@@ -49,35 +60,46 @@ class NavierStokesModel(Model):
 
     name: ClassVar[str] = "navier-stokes"
     Config: ClassVar[type[PluginConfig]] = NavierStokesConfig
-    parameters: ClassVar[tuple[str, ...]] = ("mu_over_rho0", "u0", "A0", "h", "T")
+    parameters: ClassVar[tuple[str, ...]] = ("mu_over_rho0", "u0", "A0", "omega0", "domega0",
+                                             "h", "T")  # fmt: skip
     description: ClassVar[str] = "Navier-Stokes on the slope: u = -exp(-Y) + A0, omega = -du/dy/2"
 
-    def fit(self, profiles: ProfileSet, config: PluginConfig) -> FitResult:
+    def fit(
+        self, profiles: ProfileSet, config: PluginConfig, *, density: FitResult | None = None
+    ) -> FitResult:
+        """Fit to ``profiles``; ``density`` is the density fit to take h from (fitted here
+        when not given)."""
         from granflow.fitting import (
             Parameter,
             fit,
             goodness_of_fit_warnings,
             include_fixed_uncertainty,
-            propagate,
             runs_test,
         )
 
-        data = collect(profiles, config)  # type: ignore[arg-type]
+        cfg: NavierStokesConfig = config  # type: ignore[assignment]
+        data = collect(profiles, cfg, density=density)
         h = data.h
         mu_start, u0_start = shear_start(profiles, data)
         fit_u = "u" in data.fields
+        nodes = data.measurement.nodes
+        matrices: dict[float, dict] = {}
 
         def model(x: np.ndarray, hv: float = h) -> dict[str, np.ndarray]:
-            mu, u0 = x[0], (x[1] if fit_u else 0.0)
-            return {
-                name: ns_fields(profiles, hv, mu, u0, d.y)[name] for name, d in data.fields.items()
-            }
+            if hv not in matrices:
+                matrices[hv] = data.measurement.matrices(hv)
+            f = ns_fields(profiles, hv, x[0], x[1] if fit_u else 0.0, nodes)
+            return {name: m @ f[name] for name, m in matrices[hv].items()}
 
         params = [Parameter("mu_over_rho0", mu_start, True, mu_start * 1e-6, mu_start * 1e6)]
         if fit_u:
             params.append(Parameter("u0", u0_start))
         res = fit(
-            lambda x: data.residuals(model(x)), params, data.n_data, errors_known=data.errors_known
+            lambda x: data.residuals(model(x)),
+            params,
+            data.n_data,
+            errors_known=data.errors_known,
+            whitening=data.white,
         )
 
         def refit(hv: float) -> np.ndarray:
@@ -90,21 +112,30 @@ class NavierStokesModel(Model):
             ).values
 
         # h is held at the density fit's value: add its uncertainty (two-stage propagation)
-        res, with_h = include_fixed_uncertainty(res, h, data.density.parameters["h"][1], refit)
+        h_err = data.density.parameters["h"][1]
+        h_err_raw = density_details(data.density).get("h", {}).get("stderr_unscaled", h_err)
+        res, with_h = include_fixed_uncertainty(res, h, h_err, refit, sigma_unscaled=h_err_raw)
         mu = res.value("mu_over_rho0")
         u0 = res.value("u0") if fit_u else float("nan")
         sc = Scales.of(profiles, h, mu)
-        parameters = {
-            name: (float(v), float(e))
-            for name, v, e in zip(res.names, res.values, res.stderr, strict=False)
-        }
         g = profiles.scene.g * profiles.scene.sin_theta
+        derived = {
+            "omega0": (lambda x: -0.5 * g * x[-1] / x[0], False),
+            "domega0": (lambda x: 0.5 * g / x[0], True),
+        }
         if fit_u:
-            parameters["A0"] = propagate(lambda x: 1.0 + x[1] * x[0] / (g * x[-1] ** 2), with_h)
-        parameters["omega0"] = propagate(lambda x: -0.5 * g * x[-1] / x[0], with_h)
-        parameters["domega0"] = propagate(lambda x: 0.5 * g / x[0], with_h)
+            derived["A0"] = (lambda x: 1.0 + x[1] * x[0] / (g * x[-1] ** 2), False)
+        parameters, details = report(res, with_h, derived)
         parameters.update(density_parameters(data.density))
-        curves = ns_fields(profiles, h, mu, 0.0 if not fit_u else u0, profiles.y)
+        details.update(density_details(data.density))
+        u_curve = 0.0 if not fit_u else u0
+        curves = measured_curves(
+            profiles,
+            lambda y: ns_fields(profiles, h, mu, u_curve, y),
+            h,
+            y_min=cfg.y_min,
+            centre=cfg.measurement == "centre",
+        )
         runs = runs_test(data.residual_groups(res.residuals))
         return FitResult(
             model=self.name,
@@ -113,14 +144,21 @@ class NavierStokesModel(Model):
             free=res.names,
             chi2=res.chi2,
             dof=res.dof,
-            curves={k: curves[k] for k in ("u", "omega", "spin_deviation")},
-            warnings=data.density.warnings
-            + goodness_of_fit_warnings(res.chi2, res.dof, data.errors_known, "Navier-Stokes")
-            + res.identifiability_warnings(),
+            curves=curves,
+            warnings=merge_warnings(
+                data.density.warnings,
+                data.notes,
+                goodness_of_fit_warnings(res.chi2, res.dof, data.errors_known, "Navier-Stokes"),
+                res.identifiability_warnings(),
+            ),
             info={
                 "fields": list(data.fields),
                 "n_data": data.n_data,
                 "weights": "stderr" if data.errors_known else "none",
+                "y_range": [
+                    float(min(d.y.min() for d in data.fields.values())),
+                    float(max(d.y.max() for d in data.fields.values())),
+                ],  # fmt: skip
                 "scales": {"u_s": sc.u_s, "omega_s": sc.omega_s, "h": h},
                 "density": {"chi2_dof": data.density.chi2_dof, **data.density.info},
                 "runs_test": {
@@ -131,6 +169,8 @@ class NavierStokesModel(Model):
                 },
                 "correlation": res.correlation.tolist(),
                 "n_evaluations": res.n_evaluations,
+                "parameter_details": details,
+                "uncertainty": data.uncertainty(res),
                 "h_fixed": "h is taken from the density fit and held in the flow fit; the errors "
                 "include its uncertainty",
             },
