@@ -1,9 +1,12 @@
 """`granflow compare-models PROFILES [--models navier-stokes,micropolar] [-o DIR]`.
 
-Fits every requested model on the same profiles (and, for micropolar, also with the paper's
-kinetic estimates of α and β), prints a table (parameters with errors, χ²/dof, AIC, BIC, a runs
-test of the residual signs), and writes the figures (PNG and PDF) and ``comparison.json``.
-Options of a model are set with ``--set MODEL.KEY=VALUE`` (e.g. ``micropolar.solver=stable``).
+Fits the density once and every requested model on the same profiles with it (plus the
+variants a model adds, e.g. the micropolar fit with the paper's kinetic estimates of α and β),
+prints a table (χ²/dof, AIC, BIC, a runs test of the residual signs) and the parameters with
+their errors and statuses, and writes the figures (PNG and PDF, the α–β χ² map among them) and
+``comparison.json``. Options of a model are set with ``--set MODEL.KEY=VALUE`` (e.g.
+``micropolar.solver=stable``); ``--y-min``/``--y-max`` set every model's fitted range and
+``--sin-theta`` the inclination.
 """
 
 from __future__ import annotations
@@ -15,10 +18,10 @@ from pathlib import Path
 import click
 
 from granflow.commands._common import config_options, console, dry_run_exit, stdout
-from granflow.comparison import SHOWN
+from granflow.commands.fit import as_input_error, profile_options, range_settings, read_for_fit
 
 
-def _resolve(models: list[str], overrides: tuple[str, ...]):
+def _resolve(models: list[str], overrides: tuple[str, ...], extra: dict | None = None):
     from granflow.config import apply_overrides, dump_model, resolve_plugin_section
     from granflow.errors import ConfigError
 
@@ -33,18 +36,30 @@ def _resolve(models: list[str], overrides: tuple[str, ...]):
         )
     out, resolved = [], {}
     for m in models:
-        cls, cfg = resolve_plugin_section("model", {**data[m], "kind": m}, source="--set", prefix=m)
+        body = {**data[m], **(extra or {}), "kind": m}
+        cls, cfg = resolve_plugin_section("model", body, source="--set", prefix=m)
         out.append((m, cls, cfg))
         resolved[m] = {"kind": m, **dump_model(cfg)}
     return out, resolved
 
 
-def _fmt(value: float, err: float) -> str:
+def _fmt(result, name: str) -> str:
+    """value ± error, with the status where the number is not a measurement."""
+    if name not in result.parameters:
+        return ""
+    value, err = result.parameters[name]
+    status = result.status(name)
     if not math.isfinite(value):
         return "-"
-    if not math.isfinite(err):
-        return f"{value:.4g} ± ∞"
-    return f"{value:.4g} ± {err:.2g}"
+    text = f"{value:.4g}" + (f" ± {err:.2g}" if math.isfinite(err) else " ± ∞")
+    if status == "fixed":
+        return f"{value:.4g} (fixed)"
+    if status != "determined":
+        detail = result.info.get("parameter_details", {}).get(name, {})
+        hi, lo = detail.get("upper_95"), detail.get("lower_95")
+        limit = f", < {hi:.3g}" if hi is not None else (f", > {lo:.3g}" if lo is not None else "")
+        text += f" ({status}{limit})"
+    return text
 
 
 @click.command("compare-models")
@@ -63,13 +78,23 @@ def _fmt(value: float, err: float) -> str:
     default=None,
     help="Directory for figures and comparison.json (default: <PROFILES stem>_compare/).",
 )
-@click.option("--no-kinetic", is_flag=True, help="Do not add the micropolar kinetic-estimate fit.")
+@click.option(
+    "--no-kinetic",
+    is_flag=True,
+    help="Do not add the models' comparison variants (micropolar: the kinetic estimates).",
+)
+@click.option("--no-map", is_flag=True, help="Do not compute the models' chi2 maps.")
+@profile_options
 @config_options
 def command(
     profiles: Path,
     models: str,
     output: Path | None,
     no_kinetic: bool,
+    no_map: bool,
+    sin_theta: float | None,
+    y_min: float | None,
+    y_max: float | None,
     overrides: tuple[str, ...],
     dry_run: bool,
 ) -> None:
@@ -79,7 +104,6 @@ def command(
     from granflow.atomic import atomic_output
     from granflow.comparison import compare
     from granflow.errors import ConfigError
-    from granflow.schema import read_profiles
 
     names = [m.strip() for m in models.split(",") if m.strip()]
     if not names:
@@ -88,42 +112,49 @@ def command(
         )
     if len(set(names)) != len(names):
         raise ConfigError(f"--models names a model twice: {models}", source="--models")
-    chosen, resolved = _resolve(names, overrides)
+    chosen, resolved = _resolve(names, overrides, range_settings(y_min, y_max))
     out_dir = output if output is not None else profiles.with_name(profiles.stem + "_compare")
     if dry_run:
-        plan = [f"read profiles from {profiles}", "fit density (h, T)"]
+        plan = [f"read profiles from {profiles}", "fit density (h, T) once, for every model"]
         plan += [f"fit {m}" for m in names]
-        if "micropolar" in names and not no_kinetic:
-            plan.append("fit micropolar with the kinetic estimates alpha=(n0 sigma^2)^2, beta=1/8")
+        if not no_kinetic:
+            plan.append("fit the models' comparison variants (micropolar: kinetic estimates)")
+        if not no_map:
+            plan.append("chi2 maps of the models that have one (micropolar: alpha x beta)")
         plan.append(
-            f"write figures spin, spin_deviation, velocity, density (png, pdf) to {out_dir}"
+            f"write figures spin, spin_deviation, velocity, density, maps (png, pdf) to {out_dir}"
         )
         dry_run_exit(resolved, plan)
 
-    ps = read_profiles(profiles)
-    cmp = compare(ps, chosen, kinetic=not no_kinetic, figures_dir=out_dir)
+    ps = read_for_fit(profiles, sin_theta)
+    with as_input_error(profiles):
+        cmp = compare(ps, chosen, variants=not no_kinetic, maps=not no_map, figures_dir=out_dir)
     table = Table(title=f"model comparison: {profiles}")
-    for col in ("model", "free", "χ²/dof", "AIC", "BIC", "runs z (p)"):
+    for col in ("model", "free", "χ²/dof", "p", "error scale", "AIC", "BIC", "runs z (p)"):
         table.add_column(col, justify="right" if col != "model" else "left")
-    params = Table(title="parameters (value ± stderr; no error: derived or fixed)")
+    params = Table(
+        title="parameters (value ± stderr, scaled by the error scale where a fit is rejected; "
+        "a status where the number is not a measurement)"
+    )
     params.add_column("parameter")
     for f in cmp.fits:
         r = f.result
         params.add_column(f.label, justify="right")
         runs = r.info.get("runs_test", {})
         z, p = runs.get("z", math.nan), runs.get("p_value", math.nan)
+        unc = r.info.get("uncertainty", {})
         table.add_row(
             f.label,
             str(len(r.free)),
             f"{r.chi2_dof:.3g}",
+            f"{unc.get('p_value', math.nan):.2g}",
+            f"{unc.get('error_scale', 1.0):.3g}",
             f"{f.aic:.1f}",
             f"{f.bic:.1f}",
             f"{z:+.2f} ({p:.2g})" if math.isfinite(z) else "-",
         )
-    for k in SHOWN:
-        params.add_row(
-            k, *[_fmt(*f.result.parameters.get(k, (math.nan, math.nan))) for f in cmp.fits]
-        )
+    for k in cmp.shown_parameters():
+        params.add_row(k, *[_fmt(f.result, k) for f in cmp.fits])
     stdout.print(table)
     stdout.print(params)
     h, dh = cmp.density.parameters["h"]
@@ -147,6 +178,8 @@ def command(
                     "profiles": str(profiles),
                     "density": cmp.density.to_json(),
                     "models": cmp.summary(),
+                    "maps": cmp.map_records(),
+                    "notes": cmp.notes,
                 },
                 indent=1,
                 allow_nan=False,

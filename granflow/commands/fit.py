@@ -1,9 +1,11 @@
 """`granflow fit PROFILES --model NAME [--json]`: fit a continuum model to layer profiles.
 
-The density fit runs first (h, T̄); a flow model then fits its free parameters by weighted least
-squares. Model options are set with ``--set model.KEY=VALUE`` (e.g. ``model.solver=stable``,
-``model.boundary=couple-stress-free``, ``model.weights=none``). Results are stored in the profile
-file's ``/fits/<model>`` group (HDF5 inputs) unless ``--no-store``.
+The density fit runs first (h, T̄, core: ``granflow.density``) and the flow model takes h from
+it; both are fitted as the profiler measured the data, with the profile's between-layer
+covariance. Model options are set with ``--set model.KEY=VALUE`` (e.g. ``model.solver=stable``,
+``model.boundary=couple-stress-free``, ``model.weights=none``); ``--y-min``/``--y-max`` set the
+fitted range and ``--sin-theta`` the inclination (required for a CSV file without it). Results
+are stored in the profile file's ``/fits/<model>`` group (HDF5 inputs) unless ``--no-store``.
 """
 
 from __future__ import annotations
@@ -47,18 +49,45 @@ def resolve_model(
     return cls, cfg, resolved
 
 
+def _limits_text(result, name: str) -> str:
+    detail = result.info.get("parameter_details", {}).get(name, {})
+    lo, hi = detail.get("lower_95"), detail.get("upper_95")
+    if "lower_95" not in detail and "upper_95" not in detail:
+        return ""
+    parts = ([f"> {lo:.3g}"] if lo is not None else []) + (
+        [f"< {hi:.3g}"] if hi is not None else []
+    )
+    return " and ".join(parts) if parts else "none"
+
+
 def parameter_table(result, title: str | None = None):
-    """A rich table of one fit's parameters (free ones marked)."""
+    """A rich table of one fit's parameters: value, error (scaled by √(χ²/dof) where the fit
+    is rejected, the unscaled one beside it), status, profile-likelihood limits, free mark."""
     from rich.table import Table
 
+    details = result.info.get("parameter_details", {})
+    scale = result.info.get("uncertainty", {}).get("error_scale", 1.0) or 1.0
+    limits = {n: _limits_text(result, n) for n in result.parameters}
     table = Table(title=title or f"{result.model} fit", show_lines=False)
     table.add_column("parameter")
     table.add_column("value", justify="right")
-    table.add_column("stderr", justify="right")
+    table.add_column("stderr" if scale == 1.0 else f"stderr (×{scale:.3g})", justify="right")
+    if scale != 1.0:
+        table.add_column("unscaled", justify="right")
+    table.add_column("status")
+    if any(limits.values()):
+        table.add_column("95 % limits (profile)", justify="right")
     table.add_column("")
     for name, (value, err) in result.parameters.items():
-        mark = "free" if name in result.free else ""
-        table.add_row(name, f"{value:.6g}", f"{err:.3g}", mark)
+        row = [name, f"{value:.6g}", f"{err:.3g}"]
+        if scale != 1.0:
+            raw = details.get(name, {}).get("stderr_unscaled")
+            row.append("" if raw is None else f"{raw:.3g}")
+        row.append(result.status(name))
+        if any(limits.values()):
+            row.append(limits[name])
+        row.append("free" if name in result.free else "")
+        table.add_row(*row)
     return table
 
 
@@ -94,6 +123,67 @@ def store_fits(path: Path, results) -> bool:
     return True
 
 
+def profile_options(func):
+    """``--sin-theta``, ``--y-min`` and ``--y-max`` for the commands that fit profiles."""
+    func = click.option(
+        "--y-max", type=float, default=None, help="Fit only layers with y <= Y_MAX (sigma)."
+    )(func)
+    func = click.option(
+        "--y-min",
+        type=float,
+        default=None,
+        help="Fit only layers with y >= Y_MIN (sigma; default 0: the flow models are defined "
+        "above the profile origin).",
+    )(func)
+    func = click.option(
+        "--sin-theta",
+        type=float,
+        default=None,
+        help="Sine of the inclination; overrides the file's (required for a CSV file without "
+        "a '# sin_theta' line).",
+    )(func)
+    return func
+
+
+def range_settings(y_min: float | None, y_max: float | None) -> dict[str, float]:
+    out = {}
+    if y_min is not None:
+        out["y_min"] = y_min
+    if y_max is not None:
+        out["y_max"] = y_max
+    return out
+
+
+def read_for_fit(path: Path, sin_theta: float | None):
+    """The profiles, with ``--sin-theta`` applied (checked: 0 < sin theta < 1)."""
+    from granflow.errors import ConfigError
+    from granflow.schema import read_profiles
+
+    if sin_theta is not None and not 0 < sin_theta < 1:
+        raise ConfigError(
+            f"{sin_theta!r} is not the sine of a slope; give 0 < sin(theta) < 1",
+            source="--sin-theta",
+        )
+    return read_profiles(path, scene_overrides={"sin_theta": sin_theta})
+
+
+def as_input_error(path: Path):
+    """A context manager that turns a fit's :class:`DataError` into an error naming ``path``."""
+    import contextlib
+
+    from granflow.errors import InputFileError
+    from granflow.fitting import DataError
+
+    @contextlib.contextmanager
+    def guard():
+        try:
+            yield
+        except DataError as exc:
+            raise InputFileError(path, str(exc)) from None
+
+    return guard()
+
+
 @click.command("fit")
 @click.argument("profiles", type=click.Path(path_type=Path, dir_okay=False))
 @click.option(
@@ -108,6 +198,7 @@ def store_fits(path: Path, results) -> bool:
     "alpha = (n0 sigma^2)^2, beta = 1/8.",
 )
 @click.option("--no-store", is_flag=True, help="Do not write the fit into the profile file.")
+@profile_options
 @config_options
 def command(
     profiles: Path,
@@ -115,15 +206,18 @@ def command(
     as_json: bool,
     parameters: str | None,
     no_store: bool,
+    sin_theta: float | None,
+    y_min: float | None,
+    y_max: float | None,
     overrides: tuple[str, ...],
     dry_run: bool,
 ) -> None:
     """Fit a continuum model to layer profiles (density first, then the flow model)."""
+    from granflow.comparison import density_for, fit_with_density
     from granflow.config import to_toml
     from granflow.errors import ConfigError
-    from granflow.schema import read_profiles
 
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = range_settings(y_min, y_max)
     if parameters is not None:
         extra["parameters"] = parameters
     cls, cfg, resolved = resolve_model(model_name, overrides, extra=extra)
@@ -142,20 +236,19 @@ def command(
             "store the fit(s) in the file's /fits group" if not no_store else "do not store"
         )
         dry_run_exit(resolved, plan)
-    ps = read_profiles(profiles)
-    result = cls().fit(ps, cfg)
+    ps = read_for_fit(profiles, sin_theta)
+    model = cls()
+    with as_input_error(profiles):
+        # the density fit the flow models take h from, fitted once and stored beside them (a
+        # third-party model of, say, u alone may be fitted to profiles without a density)
+        density = None
+        if model_name != "density" and "n" in ps.fields:
+            density = density_for(ps, cfg)
+        result = fit_with_density(model, ps, cfg, density)
     from granflow.provenance import collect
 
     result.info["provenance"] = collect(config_toml=to_toml(resolved), plugins=[cls])
-    to_store = [result]
-    # the density fit the flow models start from is stored beside them (a third-party model
-    # of, say, u alone may be fitted to profiles without a density)
-    if model_name != "density" and "n" in ps.fields:
-        from granflow_model_density import DensityConfig, DensityModel
-
-        weights = getattr(cfg, "weights", "stderr")
-        y_max = getattr(cfg, "density_y_max", None)
-        to_store.insert(0, DensityModel().fit(ps, DensityConfig(weights=weights, y_max=y_max)))
+    to_store = [result] if density is None else [density, result]
     stored = False if no_store else store_fits(profiles, to_store)
     if as_json:
         click.echo(json.dumps(result.to_json(), allow_nan=False))
@@ -167,6 +260,9 @@ def command(
         stdout.print(
             f"chi2/dof = {result.chi2_dof:.4g} (chi2 = {result.chi2:.4g}, dof = {result.dof})"
         )
+        unc = result.info.get("uncertainty", {})
+        if unc.get("note"):
+            stdout.print(f"errors: {unc['note']}")
         if "solver" in result.info:
             stdout.print(f"solver: {result.info['solver']} ({result.info['solver_reason']})")
     for w in result.warnings:
