@@ -1,4 +1,11 @@
-"""The comparison stage of `reproduce`: fits, the paper's checks, figures."""
+"""The comparison stage of `reproduce`: fits, the paper's checks, figures, and the variants that
+show what the forward model and the covariance change.
+
+The default fits compare each model with the data as the profiler measured them (layer means)
+and with the profile's between-layer covariance. Two variants are fitted beside them on the
+same profiles: ``centre`` (the models evaluated at the layer centres, the usual shortcut and
+probably the paper's) and ``diagonal`` (layers treated as independent); the report gives how
+much each moves every parameter and χ²/dof."""
 
 from __future__ import annotations
 
@@ -21,18 +28,33 @@ NEAR_BASE = 3.0
 DENSITY_Y_MAX = 5.5
 MODEL_SETTINGS = {"navier-stokes": {"density_y_max": DENSITY_Y_MAX},
                   "micropolar": {"density_y_max": DENSITY_Y_MAX}}  # fmt: skip
+#: the variants fitted beside the default: what each changes in every model's settings
+VARIANTS = {"centre": {"measurement": "centre"}, "diagonal": {"covariance": "diagonal"}}
+#: the quantities the variants table compares
+VARIANT_QUANTITIES = ("alpha", "beta", "alpha_over_beta", "mu_over_rho0", "domega0", "omega0")
 
 
-def _models():
+def _models(changes: dict | None = None):
     from granflow.config import resolve_plugin_section
 
     chosen = []
     for name, settings in MODEL_SETTINGS.items():
         cls, cfg = resolve_plugin_section(
-            "model", {"kind": name, **settings}, source="reproduce", prefix=name
-        )
+            "model", {"kind": name, **settings, **(changes or {})}, source="reproduce",
+            prefix=name,
+        )  # fmt: skip
         chosen.append((name, cls, cfg))
     return chosen
+
+
+def variants(ps) -> dict[str, Any]:
+    """The micropolar and Navier–Stokes fits (and the density) with each of :data:`VARIANTS`,
+    as JSON-able records: {variant: {"density": ..., "models": [...]}}."""
+    out = {}
+    for name, changes in VARIANTS.items():
+        cmp = compare(ps, _models(changes), variants=False, maps=False)
+        out[name] = {"density": cmp.density.to_json(), "models": cmp.summary()}
+    return out
 
 
 def _chi2(profiles, curve: np.ndarray, field: str, mask: np.ndarray) -> tuple[float, int]:
@@ -72,56 +94,64 @@ def checks(cmp: Comparison) -> dict[str, Any]:
         )
         out["micropolar_better_near_base"] = mp["omega_chi2_near_base"] < ns["omega_chi2_near_base"]
         out["micropolar_lower_aic"] = mp["aic"] < ns["aic"]
-    if "spin_deviation" in ps.fields:
-        sd = ps.fields["spin_deviation"]
-        ok = ps.valid("spin_deviation") & above
-        if ok.any():
-            i0 = int(np.flatnonzero(ok)[0])
-            # the paper's Fig. 1(b): large at the base, small a few layers up, large again in
-            # the dilute top (few spinning particles); compare the first layer with the
-            # smallest deviation among the next layers up to 6σ
-            above_first = ok & (ps.y > ps.y[i0]) & (ps.y < 6.0)
-            err0 = float(sd.stderr[i0])
-            out["spin_deviation_first_layer"] = {
-                "y": float(ps.y[i0]),
-                "value": float(sd.mean[i0]),
-                "stderr": err0,
-                "significance": abs(float(sd.mean[i0])) / err0 if err0 > 0 else math.inf,
+    from granflow.figures import spin_deviation_data
+
+    data = spin_deviation_data(ps)  # over the layers y >= 0, as Fig. 1(b) draws it
+    if data is not None:
+        y, value, err, _ = data
+        i0 = 0
+        # the paper's Fig. 1(b): large at the base, small a few layers up, large again in
+        # the dilute top (few spinning particles); compare the first layer with the
+        # smallest deviation among the next layers up to 6σ
+        further = (y > y[i0]) & (y < 6.0)
+        err0 = float(err[i0])
+        out["spin_deviation_first_layer"] = {
+            "y": float(y[i0]),
+            "value": float(value[i0]),
+            "stderr": err0,
+            "significance": abs(float(value[i0])) / err0 if err0 > 0 else math.inf,
+        }
+        if further.any():
+            j = int(np.flatnonzero(further)[np.argmin(np.abs(value[further]))])
+            out["spin_deviation_smallest_above"] = {
+                "y": float(y[j]),
+                "value": float(value[j]),
+                "stderr": float(err[j]),
             }
-            if above_first.any():
-                j = int(np.flatnonzero(above_first)[np.argmin(np.abs(sd.mean[above_first]))])
-                out["spin_deviation_smallest_above"] = {
-                    "y": float(ps.y[j]),
-                    "value": float(sd.mean[j]),
-                    "stderr": float(sd.stderr[j]),
-                }
-                out["spin_deviation_large_near_base"] = bool(
-                    abs(sd.mean[i0]) > 3 * err0 and abs(sd.mean[i0]) > 2 * abs(sd.mean[j])
-                )
+            out["spin_deviation_large_near_base"] = bool(
+                abs(value[i0]) > 3 * err0 and abs(value[i0]) > 2 * abs(value[j])
+            )
     return out
 
 
 def analyse(profiles_path: Path, figures_dir: Path) -> dict[str, Any]:
-    """Fit, store the fits in the profile file, draw, and return a JSON-able record."""
+    """Fit, store the fits in the profile file, draw, fit the variants, and return a JSON-able
+    record."""
+    from granflow.density import DensitySettings, fit_density
     from granflow.schema import add_fit, read_profiles
 
     ps = read_profiles(profiles_path)
-    cmp = compare(ps, _models(), kinetic=True, figures_dir=figures_dir)
+    cmp = compare(ps, _models(), variants=True, maps=True, figures_dir=figures_dir)
     add_fit(profiles_path, cmp.density)
     for f in cmp.fits:
         if f.label in ("navier-stokes", "micropolar"):
             add_fit(profiles_path, f.result)
-    from granflow_model_density import DensityConfig, DensityModel
-
-    all_layers = DensityModel().fit(ps, DensityConfig())
+    all_layers = fit_density(ps, DensitySettings())
     record = {
         "density": cmp.density.to_json(),
         "density_all_layers": all_layers.to_json(),
         "density_y_max": DENSITY_Y_MAX,
         "models": cmp.summary(),
         "info": {f.label: finite(_jsonable(f.result.info)) for f in cmp.fits},
+        "maps": cmp.map_records(),
+        "variants": finite(variants(ps)),
         "checks": finite(checks(cmp)),
         "steadiness": finite({k: v for k, v in ps.attrs.items() if k.startswith("stead")}),
+        "covariance": (
+            {"n_blocks": ps.covariance.n_blocks, "block_length": ps.covariance.block_length}
+            if ps.covariance is not None
+            else None
+        ),
         "n0": finite(cmp.density.parameters.get("n0", (math.nan, math.nan))[0]),
         "figures": sorted(p.name for p in cmp.figures),
         "notes": cmp.notes,

@@ -19,17 +19,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from granflow.paper import PAPER  # noqa: F401  (the paper's numbers, re-exported)
 from granflow.progress import ProgressCallback, report
 
-#: the paper's numbers (Mitarai, Hayakawa & Nakanishi, PRL 88, 174301 (2002))
-PAPER: dict[str, float] = {
-    "h": 2.24,
-    "T": 2.0,
-    "alpha": 0.10,
-    "beta": 0.12,
-    "mu_over_rho0": 0.95,
-    "domega0": 2.9,
-}
 PRESETS = {"paper": "mn01_paper.toml", "quick": "mn01_quick.toml"}
 
 

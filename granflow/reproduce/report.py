@@ -13,22 +13,30 @@ from typing import Any
 
 from granflow.atomic import atomic_output
 
-PAPER_RATIO = 0.10 / 0.12  # the paper's alpha / beta
 QUANTITIES = {
     "h": ("density scale height h", "σ"),
     "T": ("mean granular temperature T̄ = m g cosθ h", "m σ²/τ²"),
     "alpha": ("α = μ_r/μ at y = 0", ""),
     "beta": ("β = μ_B/(μ σ²)", ""),
+    "alpha_over_beta": ("α/β", ""),
     "mu_over_rho0": ("μ/ρ₀", "σ²/τ"),
     "domega0": ("ω'(0) = dω/dy at y = 0", "1/(στ)"),
 }
 FIGURES = [
-    ("spin", "Fig. 1(a): spin ω(y), data against both models; dashed: the series with K = 1…5"),
-    ("spin_deviation", "Fig. 1(b): ½(∇×v)_z − ω, data against both models"),
+    ("spin", "Fig. 1(a): spin ω(y), data against the models (segments: each model as the "
+             "profiler measures it; thin lines: its point values); dashed: the series K = 1…5"),
+    ("spin_deviation", "Fig. 1(b): ½(∇×v)_z − ω over the layers y ≥ 0, data and models by the "
+                       "profiler's finite differences"),
     ("velocity", "mean velocity u(y)"),
     ("density", "number density n(y) with the exponential fit (log axis)"),
     ("temperature", "granular temperature T(y) and its mean T̄ from h"),
-]
+    ("alpha_beta_map", "the α–β valley: profile χ² of the micropolar fit over α and β (the "
+                       "other parameters fitted at each point), Δχ² contours 2.30/6.18/11.8"),
+]  # fmt: skip
+VARIANT_LABELS = {
+    "centre": "models at the layer centres",
+    "diagonal": "layers independent (diagonal covariance)",
+}
 
 
 @dataclass
@@ -45,30 +53,72 @@ def _num(x: Any, digits: int = 3) -> str:
     return str(x)
 
 
-def _param(model: dict | None, name: str) -> tuple[float | None, float | None]:
+def _param(model: dict | None, name: str) -> dict:
     if not model:
-        return None, None
-    p = model.get("parameters", {}).get(name)
-    return (p["value"], p["stderr"]) if p else (None, None)
+        return {}
+    return model.get("parameters", {}).get(name) or {}
+
+
+def _source(models: list[dict], name: str) -> dict | None:
+    return next((m for m in models if m.get("label") == name), None)
 
 
 def summary_record(comparison: dict[str, Any], paper: dict[str, float]) -> dict[str, Any]:
-    """``{"h": {"ours", "stderr", "paper"}, ...}`` from the comparison record."""
-    models = {m["label"]: m for m in comparison["models"]}
-    density = comparison["density"]
-    mp = models.get("micropolar")
+    """``{"h": {"ours", "stderr", "stderr_unscaled", "status", "lower_95", "upper_95", "paper",
+    "centre", "diagonal"}, ...}`` from the comparison record."""
+    from granflow.paper import ALPHA_OVER_BETA
+
+    targets = {**paper, "alpha_over_beta": ALPHA_OVER_BETA}
+    variants = comparison.get("variants", {})
     out: dict[str, Any] = {}
+
+    def pick(record: dict | None, name: str) -> dict:
+        if not record:
+            return {}
+        if name in ("h", "T"):
+            return _param(record.get("density"), name)
+        return _param(_source(record.get("models", []), "micropolar"), name)
+
     for name in QUANTITIES:
-        source = density if name in ("h", "T") else mp
-        value, err = _param(source, name)
-        out[name] = {"ours": value, "stderr": err, "paper": paper[name]}
+        p = pick(comparison, name)
+        entry = {
+            "ours": p.get("value"),
+            "stderr": p.get("stderr"),
+            "stderr_unscaled": p.get("stderr_unscaled"),
+            "status": p.get("status", "determined" if p.get("stderr") is not None else None),
+            "lower_95": p.get("lower_95"),
+            "upper_95": p.get("upper_95"),
+            "paper": targets[name],
+        }
+        for key in VARIANT_LABELS:
+            v = pick(variants.get(key), name)
+            entry[key] = {"value": v.get("value"), "stderr": v.get("stderr"),
+                          "status": v.get("status")}  # fmt: skip
+        out[name] = entry
     return out
+
+
+def _limit_text(entry: dict) -> str:
+    parts = []
+    if entry.get("lower_95") is not None:
+        parts.append(f"> {_num(entry['lower_95'])}")
+    if entry.get("upper_95") is not None:
+        parts.append(f"< {_num(entry['upper_95'])}")
+    return " and ".join(parts)
 
 
 def _deviation(entry: dict) -> str:
     ours, err, paper = entry["ours"], entry["stderr"], entry["paper"]
     if ours is None:
         return "not determined"
+    status = entry.get("status") or "determined"
+    if status != "determined":
+        limit = _limit_text(entry)
+        if limit and entry.get("upper_95") is not None and paper > entry["upper_95"]:
+            return f"{status}; the paper's value lies above our 95 % limit"
+        if limit and entry.get("lower_95") is not None and paper < entry["lower_95"]:
+            return f"{status}; the paper's value lies below our 95 % limit"
+        return f"{status}" + ("; the paper's value is inside our 95 % limits" if limit else "")
     rel = (ours - paper) / paper
     if err:
         return f"{rel:+.0%} ({(ours - paper) / err:+.1f} σ)"
@@ -77,58 +127,85 @@ def _deviation(entry: dict) -> str:
 
 def _explain(summary: dict, comparison: dict) -> list[str]:
     """Honest words on where our α, β differ from the paper's, and why."""
-    mp = next((m for m in comparison["models"] if m["label"] == "micropolar"), None)
+    mp = _source(comparison["models"], "micropolar")
     lines = []
     warnings = (mp or {}).get("warnings", [])
-    degenerate = [w for w in warnings if "degenera" in w or "not determined" in w or "corr" in w]
-    for name in ("alpha", "beta"):
+    degenerate = [w for w in warnings if "degenera" in w or "not determined" in w
+                  or "profile likelihood" in w]  # fmt: skip
+    for name in ("alpha", "beta", "alpha_over_beta"):
         e = summary[name]
+        label = name.replace("_over_", "/")
+        status = e.get("status") or "determined"
         if e["ours"] is None:
-            lines.append(
-                f"{name}: not determined by these data (the fit reports it as a limit with "
-                "infinite error)."
-            )
+            lines.append(f"{label}: not determined by these data.")
             continue
-        if e["stderr"] is None or e["stderr"] > abs(e["ours"]):
+        if status == "determined" and (e["stderr"] is None or e["stderr"] > abs(e["ours"])):
+            status = "undetermined"
+        if status != "determined":
+            limit = _limit_text(e)
             lines.append(
-                f"{name} = {_num(e['ours'])} ± {_num(e['stderr'])}: not determined by these data "
-                f"(its error exceeds its value), so it neither confirms nor contradicts the "
-                f"paper's {e['paper']}."
+                f"{label} = {_num(e['ours'])} ± {_num(e['stderr'])}: {status} by these data"
+                + (f"; profile-likelihood 95 % limit {label} {limit}" if limit else "")
+                + f" (paper: {_num(e['paper'])}). It is a limit, not a measurement."
             )
             continue
         rel = abs(e["ours"] - e["paper"]) / e["paper"]
         within = e["stderr"] is not None and abs(e["ours"] - e["paper"]) <= 2 * e["stderr"]
-        if rel < 0.25 or within:
-            lines.append(
-                f"{name} = {_num(e['ours'])} ± {_num(e['stderr'])} agrees with the paper's "
-                f"{e['paper']} ({_deviation(e)})."
-            )
-        else:
-            lines.append(
-                f"{name} = {_num(e['ours'])} ± {_num(e['stderr'])} differs from the paper's "
-                f"{e['paper']} by {_deviation(e)}."
-            )
-    ratio = (mp or {}).get("parameters", {}).get("alpha_over_beta")
-    if ratio and ratio.get("value") is not None:
-        paper_ratio = PAPER_RATIO
+        verb = "agrees with" if rel < 0.25 or within else "differs from"
         lines.append(
-            f"What the data do fix is the ratio: α/β = {_num(ratio['value'])} ± "
-            f"{_num(ratio['stderr'])}, against the paper's {paper_ratio:.3g} (= 0.10/0.12)."
+            f"{label} = {_num(e['ours'])} ± {_num(e['stderr'])} {verb} the paper's "
+            f"{_num(e['paper'])} ({_deviation(e)})."
         )
     lines.append(
         "Why α and β can differ: in this dilute flow u(y) barely constrains α (the paper: "
         '"the data can be reasonably fit with any small value of α, as long as α/β is chosen '
         'appropriately"), so α and β are strongly correlated and only their ratio and the '
-        "spin profile near the base pin them down; and our silent choices (contact stiffness, "
-        "friction, damping convention, base geometry, below) are ours, not the paper's, and "
-        "move h and T by tens of percent (docs/mn01-calibration.md)."
+        "spin profile near the base pin them down (the α–β map below shows the valley); and "
+        "our silent choices (contact stiffness, friction, damping convention, base geometry, "
+        "below) are ours, not the paper's, and move h and T by tens of percent "
+        "(docs/mn01-calibration.md)."
     )
     if degenerate:
         lines.append("The fit's own identifiability warnings: " + "; ".join(degenerate))
-    corr = (mp or {}).get("correlation_alpha_beta")
-    if corr is not None:
-        lines.append(f"Correlation of α and β in this fit: {corr:+.3f}.")
     return lines
+
+
+def _variant_rows(comparison: dict) -> list[list[str]]:
+    """Default fit against the centre-evaluated and diagonal-covariance variants."""
+    from granflow.reproduce.analysis import VARIANT_QUANTITIES
+
+    variants = comparison.get("variants", {})
+    head = ["", "default (layer means, full covariance)",
+            *[VARIANT_LABELS[k] for k in VARIANT_LABELS if k in variants]]  # fmt: skip
+    rows = [head]
+
+    def cell(p: dict) -> str:
+        if not p or p.get("value") is None:
+            return "–"
+        text = f"{_num(p['value'], 4)} ± {_num(p.get('stderr'), 2)}"
+        if p.get("status") not in (None, "determined"):
+            text += f" ({p['status']})"
+        return text
+
+    for model in ("micropolar", "navier-stokes"):
+        for name in VARIANT_QUANTITIES + ("chi2_dof",):
+            base = _source(comparison["models"], model)
+            if base is None or (name != "chi2_dof" and name not in base["parameters"]):
+                continue
+            row = [f"{model}: {name}"]
+            for record in [comparison, *[variants[k] for k in VARIANT_LABELS if k in variants]]:
+                m = _source(record.get("models", []), model)
+                if name == "chi2_dof":
+                    row.append(_num((m or {}).get("chi2_dof"), 4))
+                else:
+                    row.append(cell(_param(m, name)))
+            rows.append(row)
+    for name in ("h",):
+        row = [f"density: {name}"]
+        for record in [comparison, *[variants[k] for k in VARIANT_LABELS if k in variants]]:
+            row.append(cell(_param(record.get("density"), name)))
+        rows.append(row)
+    return rows
 
 
 def blocks(
@@ -153,7 +230,11 @@ def blocks(
             "p",
             "Mitarai, Hayakawa & Nakanishi, PRL 88, 174301 (2002), reproduced end to end: the "
             f"MN01 scene simulated with granflow's DEM (preset '{preset}'), profiled in 1σ "
-            "layers, fitted with the density, Navier–Stokes and micropolar models.",
+            "layers, fitted with the density, Navier–Stokes and micropolar models. Every model "
+            "is compared with the data as the profiler measured them (number-weighted layer "
+            "means, ½(∇×v)_z − ω by the profiler's finite differences), with the profiles' "
+            "between-layer covariance from the same time blocks; a fit the data reject "
+            "(p < 0.01) reports its errors scaled by √(χ²/dof) (docs/models.md).",
         )
     )
     ratio = checks.get("omega_chi2_ratio_near_base")
@@ -203,15 +284,43 @@ def blocks(
     b.append(Block("list", verdict))
 
     b.append(Block("h2", "Our numbers beside the paper's"))
-    rows = [["quantity", "ours", "± stderr", "paper", "difference"]]
+    rows = [["quantity", "ours", "± stderr", "(unscaled)", "status", "95 % limits (profile)",
+             "paper", "difference", "at the layer centres"]]  # fmt: skip
     for name, (label, unit) in QUANTITIES.items():
         e = summary[name]
+        centre = e.get("centre", {})
         rows.append(
             [f"{label}" + (f" [{unit}]" if unit else ""), _num(e["ours"], 4), _num(e["stderr"], 2),
-             str(e["paper"]), _deviation(e)]
+             _num(e.get("stderr_unscaled"), 2), str(e.get("status") or "–"),
+             _limit_text(e) or "–", _num(e["paper"], 3), _deviation(e),
+             _num(centre.get("value"), 4)
+             + (f" ({centre['status']})" if centre.get("status") not in (None, "determined")
+                else "")]
         )  # fmt: skip
     b.append(Block("table", rows))
+    b.append(
+        Block(
+            "p",
+            "± stderr is the reported error: for a fit the data reject (p < 0.01) it is the "
+            "Jacobian error scaled by √(χ²/dof), and the unscaled one stands beside it. A "
+            "parameter at a bound or undetermined is a limit, not a measurement: its "
+            "profile-likelihood one-sided 95 % limits are given instead. The last column is "
+            "the same fit with the models evaluated at the layer centres (what the paper's "
+            "own fit likely did).",
+        )
+    )
     b.append(Block("list", _explain(summary, comparison)))
+    if comparison.get("variants"):
+        b.append(Block("h2", "What the forward model and the covariance change"))
+        b.append(
+            Block(
+                "p",
+                "The same profiles fitted three ways: the default (each model measured as the "
+                "profiler measured the data, full between-layer covariance), with the models "
+                "at the layer centres, and with the layers treated as independent.",
+            )
+        )
+        b.append(Block("table", _variant_rows(comparison)))
 
     b.append(Block("h2", "All fits"))
     rows = [["model", "free", "χ²/dof", "AIC", "BIC", "warnings"]]
@@ -388,6 +497,18 @@ def temperature_figure(profiles_path: Path, directory: Path) -> list[Path]:
     return save(draw(ps, dens.parameters["T"] if dens else None), directory, "temperature")
 
 
+def _chi2_record(comparison: dict) -> dict[str, dict[str, float | None]]:
+    """χ²/dof of each paper model in the default fit and in each variant."""
+    records = {"default": comparison, **comparison.get("variants", {})}
+    out = {}
+    for model in ("navier-stokes", "micropolar"):
+        out[model] = {
+            key: (_source(rec.get("models", []), model) or {}).get("chi2_dof")
+            for key, rec in records.items()
+        }
+    return out
+
+
 def write_report(
     out: Path,
     *,
@@ -398,8 +519,8 @@ def write_report(
     stages: dict,
     comparison: dict,
 ) -> dict:
+    from granflow.paper import PAPER
     from granflow.provenance import collect
-    from granflow.reproduce.pipeline import PAPER
 
     temperature_figure(out / "fitted.h5", out / "figures")
     summary = summary_record(comparison, PAPER)
@@ -431,6 +552,7 @@ def write_report(
                 "spin_deviation_large_near_base",
             )
         },
+        "chi2_dof": _chi2_record(comparison),
         "preset": preset,
         "cost": {k: v for k, v in sim.items() if k in ("steps", "wall_s", "steps_per_s", "dt")},
     }

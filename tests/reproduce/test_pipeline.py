@@ -7,7 +7,8 @@ import pytest
 from click.testing import CliRunner
 
 from granflow.cli import main
-from granflow.reproduce.pipeline import PAPER, run_pipeline
+from granflow.paper import PAPER
+from granflow.reproduce.pipeline import run_pipeline
 from granflow.reproduce.report import _explain, summary_record
 from granflow.schema import read_profiles
 
@@ -32,7 +33,7 @@ def test_every_output_is_written(outcome):
     for name in ("run.h5", "profiles.h5", "profiles.csv", "fitted.h5", "report.md",
                  "report.html", "summary.json", "comparison.json"):  # fmt: skip
         assert (out / name).stat().st_size > 0, name
-    for stem in ("spin", "spin_deviation", "velocity", "density", "temperature"):
+    for stem in ("spin", "spin_deviation", "velocity", "density", "temperature", "alpha_beta_map"):
         assert (out / "figures" / f"{stem}.png").stat().st_size > 1000
         assert (out / "figures" / f"{stem}.pdf").exists()
 
@@ -41,8 +42,12 @@ def test_summary_has_ours_stderr_paper_for_each_quantity(outcome):
     summary = json.loads((outcome.out_dir / "summary.json").read_text())
     for name, paper in PAPER.items():
         entry = summary[name]
-        assert set(entry) == {"ours", "stderr", "paper"}
+        assert {"ours", "stderr", "stderr_unscaled", "status", "lower_95", "upper_95", "paper",
+                "centre", "diagonal"} == set(entry)  # fmt: skip
         assert entry["paper"] == paper
+        assert entry["status"] in ("determined", "at a bound", "undetermined", "fixed")
+    assert summary["alpha_over_beta"]["paper"] == pytest.approx(0.10 / 0.12)
+    assert set(summary["chi2_dof"]["micropolar"]) == {"default", "centre", "diagonal"}
     fitted = read_profiles(outcome.out_dir / "fitted.h5")
     assert {"density", "navier-stokes", "micropolar"} <= set(fitted.fits)
     h, h_err = fitted.fits["density"].parameters["h"]
@@ -53,12 +58,15 @@ def test_summary_has_ours_stderr_paper_for_each_quantity(outcome):
 
 def test_report_shows_numbers_figures_and_settings(outcome):
     md = (outcome.out_dir / "report.md").read_text()
-    assert "| quantity | ours | ± stderr | paper | difference |" in md
+    head = "| quantity | ours | ± stderr | (unscaled) | status | 95 % limits (profile) | paper |"
+    assert head in md
     assert "figures/spin.png" in md and "Fig. 1(b)" in md
     assert "clip_normal_force = true" in md  # the preset verbatim, silent choices marked
     assert "silent, calibrated" in md
     html = (outcome.out_dir / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 5  # figures inline
+    assert html.count("data:image/png;base64,") == 6  # figures inline
+    assert "What the forward model and the covariance change" in md
+    assert "at the layer centres" in md
     assert "What the run cost" in html
 
 
@@ -101,6 +109,6 @@ def test_undetermined_parameters_are_called_so():
     }  # fmt: skip
     summary = summary_record(comparison, PAPER)
     lines = " ".join(_explain(summary, comparison))
-    assert "alpha = 1e-08 ± 0.2: not determined" in lines
-    assert "beta = 1e-08 ± –: not determined" in lines
-    assert "What the data do fix" not in lines  # no ratio given, none invented
+    assert "alpha = 1e-08 ± 0.2: undetermined" in lines  # its error exceeds its value
+    assert "beta = 1e-08 ± –: undetermined" in lines
+    assert "alpha/beta: not determined" in lines  # no ratio given, none invented
