@@ -8,7 +8,8 @@ and a summary CSV. Layout (docs/sweep.md)::
     /sweep/index          (R,) int64, dimension scale "run"
     /sweep/values/<key>   (R,) the axis value of each run (float64, int64 or string)
     /sweep/status         (R,) "ok" | "failed";  stage, error, key: (R,) strings
-    /sweep/summary/<q>/{value,stderr}   (R,) h, T, u_mean, alpha, beta, mu_over_rho0_<model>
+    /sweep/summary/<q>/{value,stderr,status}   (R,) h, T, u_mean, alpha, beta,
+                          mu_over_rho0_<model>; status: determined | at a bound | undetermined
     /runs/<index>         a full profile root (schema 1.1) per run that produced profiles
 """
 
@@ -28,7 +29,7 @@ from granflow.atomic import atomic_output
 from granflow.data import ProfileSet
 from granflow.errors import InputFileError
 from granflow.schema import SCHEMA_VERSION
-from granflow.sweep.quantities import QUANTITIES, quantities
+from granflow.sweep.quantities import QUANTITIES, quantities, statuses
 
 SWEEP_SCHEMA = "granflow.sweep"
 SWEEP_SCHEMA_VERSION = SCHEMA_VERSION
@@ -81,6 +82,7 @@ def write_sweep_file(path: Path, plan, outcome, profiles: dict[int, ProfileSet])
     records = outcome.records
     n = len(records)
     summary = {i: quantities(ps) for i, ps in profiles.items()}
+    status = {i: statuses(ps) for i, ps in profiles.items()}
     with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["schema"] = SWEEP_SCHEMA
         f.attrs["schema_version"] = SWEEP_SCHEMA_VERSION
@@ -120,6 +122,13 @@ def write_sweep_file(path: Path, plan, outcome, profiles: dict[int, ProfileSet])
                 ds = g.create_dataset(part, data=data)
                 ds.attrs["units"] = q.units
                 ds.dims[0].attach_scale(index)
+            _strings(
+                g,
+                "status",
+                [status.get(i, {}).get(q.name, "") for i in range(n)],
+                "determined, at a bound, undetermined or fixed ('' where missing)",
+                index,
+            )
         runs = f.create_group("runs", track_order=True)
         for i in sorted(profiles):
             g = runs.create_group(str(i))
@@ -137,16 +146,19 @@ def summary_csv_text(plan, outcome, profiles: dict[int, ProfileSet]) -> str:
     w = csv.writer(out, lineterminator="\n")
     header = ["index", *plan.axes, "status"]
     for q in QUANTITIES:
-        header += [q.name, f"{q.name}_err"]
+        header += [q.name, f"{q.name}_err", f"{q.name}_status"]
     w.writerow(header)
     for run, record in zip(plan.runs, outcome.records, strict=True):
-        qs = quantities(profiles[run.index]) if run.index in profiles else {}
+        ps = profiles.get(run.index)
+        qs = quantities(ps) if ps is not None else {}
+        st = statuses(ps) if ps is not None else {}
         row = [run.index, *(run.values[k] for k in plan.axes), record["status"]]
         for q in QUANTITIES:
             v, e = qs.get(q.name, (math.nan, math.nan))
             row += [
                 "" if not math.isfinite(v) else repr(v),
                 "" if not math.isfinite(e) else repr(e),
+                st.get(q.name, ""),
             ]
         w.writerow(row)
     return out.getvalue()

@@ -79,3 +79,32 @@ def quantities(profiles: ProfileSet) -> dict[str, tuple[float, float]]:
         "mu_over_rho0_navier-stokes": _param(profiles, "navier-stokes", "mu_over_rho0"),
         "mu_over_rho0_micropolar": _param(profiles, "micropolar", "mu_over_rho0"),
     }
+
+
+#: which stored fit parameter each fitted quantity is (u_mean is computed from the profiles)
+SOURCES: dict[str, tuple[tuple[str, str], ...]] = {
+    "h": (("density", "h"), ("navier-stokes", "h"), ("micropolar", "h")),
+    "T": (("density", "T"), ("navier-stokes", "T"), ("micropolar", "T")),
+    "alpha": (("micropolar", "alpha"),),
+    "beta": (("micropolar", "beta"),),
+    "mu_over_rho0_navier-stokes": (("navier-stokes", "mu_over_rho0"),),
+    "mu_over_rho0_micropolar": (("micropolar", "mu_over_rho0"),),
+}
+
+
+def statuses(profiles: ProfileSet) -> dict[str, str]:
+    """Each quantity's status, as its fit reports it (docs/models.md: determined, at a bound,
+    undetermined, fixed); '' where the quantity is missing."""
+    out: dict[str, str] = {}
+    values = quantities(profiles)
+    for q in QUANTITIES:
+        status = ""
+        for model, name in SOURCES.get(q.name, ()):
+            fit = profiles.fits.get(model)
+            if fit is not None and name in fit.parameters:
+                status = fit.status(name)
+                break
+        if q.name not in SOURCES and math.isfinite(values[q.name][0]):
+            status = "determined" if math.isfinite(values[q.name][1]) else "undetermined"
+        out[q.name] = status
+    return out
