@@ -29,8 +29,9 @@ DOMEGA0 = 2.9  # dω/dy at y = 0, 1/(στ)
 #: the paper's "simple estimate": α ~ (n₀σ²)², β ~ I/(mσ²) = 1/8 for disks
 KINETIC_BETA = 1.0 / 8.0
 
-#: ω(0) of the paper-point solution with a bounded far-field spin (see the module docstring)
-OMEGA0_BOUNDED = -2.34
+#: ω(0) of the paper-point solution with a bounded far-field spin (see the module docstring):
+#: −2.33609 by the plugin's series and by scipy's solve_bvp alike (tests/models)
+OMEGA0_BOUNDED = -2.33609
 #: u(0) of the synthetic paper-point profiles (the paper gives none; a typical measured value)
 U0_SYNTHETIC = 2.0
 

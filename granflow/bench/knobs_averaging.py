@@ -145,6 +145,7 @@ def measure_window(settings: Sequence[float], quick: bool) -> list[Measurement]:
                 seconds=length * sim_cost + profiling_s,
                 extra={
                     "window_used": length,
+                    "setting_used": length,  # what the plots label (requested -> used)
                     **err,
                     **window_scatter(quick, length, DEFAULT_WIDTH, whole),
                     "simulate_s": length * sim_cost,

@@ -19,11 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
+from granflow import paper
 from granflow.bench import Knob, Measurement, register
 from granflow.bench.knobs_timing import best_time
 
-#: the paper's point (Mitarai, Hayakawa & Nakanishi 2002); omega(0), u(0) are not in the paper
-PAPER = dict(alpha=0.10, beta=0.12, mu_over_rho0=0.95, h=2.24, domega0=2.9, omega0=-1.0, u0=2.0)
+#: the paper's point (granflow.paper). The paper gives neither omega(0) nor u(0): with its
+#: omega'(0) = 2.9 and a bounded spin far from the base (domega_inf = 0) omega(0) = -2.34, the
+#: solution the model tests use (docs/models.md)
+PAPER = dict(alpha=paper.ALPHA, beta=paper.BETA, mu_over_rho0=paper.MU_OVER_RHO0, h=paper.H,
+             domega0=paper.DOMEGA0, domega_inf=0.0, u0=paper.U0_SYNTHETIC)  # fmt: skip
 PAPER_B_EPS2 = PAPER["beta"] / PAPER["h"] ** 2
 BASIS = ("U", "dU", "V", "dV", "R", "dR")
 REFERENCE = Path(
@@ -83,24 +87,26 @@ def solve_seconds(case: dict, **solver) -> float:
 # ---------------------------------------------------------------------- fits
 @lru_cache(maxsize=1)
 def paper_truth() -> dict:
-    """The paper's parameters plus the far-field slope that gives omega'(0) = 2.9."""
+    """The paper's parameters plus the omega(0) that gives omega'(0) = 2.9 with a bounded
+    far-field spin: omega~'(0) = omega~0 U'(0) + s V'(0) + R'(0) with s = 0."""
     from granflow_model_micropolar.solution import spin_basis
     from granflow_model_ns.flow import Scales
 
     from granflow.data import ProfileSet, SceneMeta
 
     p = dict(PAPER)
-    dummy = ProfileSet(y=np.zeros(1), fields={}, scene=SceneMeta(sin_theta=0.45))
+    dummy = ProfileSet(y=np.zeros(1), fields={}, scene=SceneMeta(sin_theta=paper.SIN_THETA))
     basis, _ = spin_basis(p["alpha"], PAPER_B_EPS2, [0.0])
     sc = Scales.of(dummy, p["h"], p["mu_over_rho0"])
-    s = basis.slope_inf_from_domega0(p["omega0"] / sc.omega_s, p["domega0"] * p["h"] / sc.omega_s)
-    p["domega_inf"] = s * sc.omega_s / p["h"]
+    dw0 = p["domega0"] * p["h"] / sc.omega_s
+    s = p["domega_inf"] * p["h"] / sc.omega_s
+    p["omega0"] = (dw0 - s * basis.dV[0] - basis.dR[0]) / basis.dU[0] * sc.omega_s
     return p
 
 
 @lru_cache(maxsize=1)
 def paper_profiles():
-    """Exact paper-point micropolar profiles of n, u, omega on 1-sigma layers, with the
+    """Exact paper-point micropolar profiles of n, u, omega at 1-sigma spacing, with the
     standard errors of a typical DEM profile (u 0.05, omega 0.02, n 2%) but no noise, so
     the fit's answer is the truth and its distance from it is the solver's doing."""
     from granflow_model_micropolar.model import micropolar_fields
@@ -109,7 +115,7 @@ def paper_profiles():
 
     t = paper_truth()
     y = np.arange(0.5, 10.0, 1.0)
-    scene = SceneMeta(sin_theta=0.45)
+    scene = SceneMeta(sin_theta=paper.SIN_THETA)
     dummy = ProfileSet(y=y, fields={}, scene=scene)
     keys = ("alpha", "beta", "mu_over_rho0", "omega0", "domega_inf", "u0")
     f = micropolar_fields(dummy, h=t["h"], y=y, **{k: t[k] for k in keys})
@@ -119,7 +125,9 @@ def paper_profiles():
     fields = {
         k: Field.known(k, means[k], errs[k], np.full(y.size, 200.0)) for k in ("n", "u", "omega")
     }
-    return ProfileSet(y=y, fields=fields, scene=scene)
+    # point values (as a CSV without a layer width): the fit evaluates the model at y, so its
+    # distance from the truth is the solver's doing alone
+    return ProfileSet(y=y, fields=fields, scene=scene, attrs={"sampling": "points"})
 
 
 def fit_cost(**config) -> dict[str, float]:

@@ -12,15 +12,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from granflow import paper
 from granflow.bench import Knob, Measurement, register
 
 FRAMES = 20
-SIN_THETA = 0.45
+SIN_THETA = paper.SIN_THETA
 
 
 def synthetic_frames(n_flow: int, n_frames: int, seed: int = 0):
     """MN01-like frames: N flowing disks on a slope N sigma long above a line of base disks,
-    heights exponential (h = 2.24), velocities a shear profile plus noise, random spins."""
+    heights exponential (the paper's h), velocities a shear profile plus noise, random spins."""
     from granflow.data import Box, Frame
 
     rng = np.random.default_rng(seed)
@@ -30,7 +31,7 @@ def synthetic_frames(n_flow: int, n_frames: int, seed: int = 0):
     frames = []
     for k in range(n_frames):
         x = rng.uniform(0, length, n_flow)
-        y = 1.5 + rng.exponential(2.24, n_flow) - 0.5
+        y = 1.5 + rng.exponential(paper.H, n_flow) - 0.5
         v = np.column_stack([1.0 + 0.8 * y + rng.normal(0, 1, n_flow), rng.normal(0, 1, n_flow)])
         n = n_flow + n_base
         frames.append(

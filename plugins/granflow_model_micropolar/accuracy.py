@@ -6,8 +6,9 @@ Both sweeps measure against a high-precision reference computed here with mpmath
 
     error = max over Y of |ω̃ − ω̃_ref| / max(1, |ω̃_ref|)  (and the same for ω̃')
 
-for the solution ω̃ = ω̃₀ U + s Ṽ + R with ω̃₀ = −1, s = 0 unless given, and seconds the median
-wall time of one solve on the grid. For the benchmark harness (granflow bench).
+for the solution ω̃ = ω̃₀ U + s Ṽ + R with s = 0 and ω̃₀ that of the paper's point (ω'(0) = 2.9
+with a bounded far field: ω(0) = −2.34, ω̃₀ = −2.20) unless given, and seconds the median wall
+time of one solve on the grid. For the benchmark harness (granflow bench).
 """
 
 from __future__ import annotations
@@ -17,7 +18,11 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-PAPER_B_EPS2 = 0.12 / 2.24**2
+from granflow import paper
+
+PAPER_B_EPS2 = paper.BETA / paper.H**2
+#: ω̃(0) = ω(0)/ω_s of the paper's point with a bounded far-field spin (ω_s = g h sinθ/(μ/ρ₀))
+PAPER_OMEGA0_SCALED = paper.OMEGA0_BOUNDED / (paper.H * paper.SIN_THETA / paper.MU_OVER_RHO0)
 DEFAULT_Y = tuple(np.linspace(0.0, 8.0, 33))
 
 
@@ -25,7 +30,7 @@ def reference(
     alpha: float,
     b_eps2: float,
     Y: Sequence[float],
-    omega0: float = -1.0,
+    omega0: float = PAPER_OMEGA0_SCALED,
     slope: float = 0.0,
     digits: int = 50,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +114,7 @@ def sweep_series_order(
     alpha: float = 0.1,
     b_eps2: float = PAPER_B_EPS2,
     Y: Sequence[float] = DEFAULT_Y,
-    omega0: float = -1.0,
+    omega0: float = PAPER_OMEGA0_SCALED,
     slope: float = 0.0,
     repeats: int = 20,
 ) -> list[tuple[int, float, float]]:
@@ -133,7 +138,7 @@ def sweep_tolerance(
     alpha: float = 0.1,
     b_eps2: float = PAPER_B_EPS2,
     Y: Sequence[float] = DEFAULT_Y,
-    omega0: float = -1.0,
+    omega0: float = PAPER_OMEGA0_SCALED,
     slope: float = 0.0,
     repeats: int = 20,
 ) -> list[tuple[float, float, float]]:
