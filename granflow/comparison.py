@@ -96,7 +96,7 @@ class Comparison:
 
     def map_records(self) -> dict[str, Any]:
         """The χ² maps as JSON-safe lists."""
-        return {label: finite(_jsonable(m)) for label, m in self.maps.items()}
+        return {label: finite(jsonable(m)) for label, m in self.maps.items()}
 
 
 def finite(obj):
@@ -110,16 +110,22 @@ def finite(obj):
     return obj
 
 
-def _jsonable(obj):
+def jsonable(obj, *, max_array: int | None = None):
+    """Plain Python containers and numbers for JSON: arrays become lists (or, beyond
+    ``max_array`` elements, a placeholder naming their shape); anything else unknown a str."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v, max_array=max_array) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v, max_array=max_array) for v in obj]
     if isinstance(obj, np.ndarray):
+        if max_array is not None and obj.size > max_array:
+            return f"array{obj.shape}"
         return obj.tolist()
     if isinstance(obj, np.generic):
         return obj.item()
-    return obj
+    if isinstance(obj, (str, int, float, bool)) or obj is None:
+        return obj
+    return str(obj)
 
 
 def fit_with_density(model, profiles: ProfileSet, config, density: FitResult | None) -> FitResult:

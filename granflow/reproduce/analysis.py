@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from granflow.comparison import Comparison, compare, finite
+from granflow.comparison import Comparison, compare, finite, jsonable
 
 #: "within a few diameters of the base": the layers the paper's Fig. 1(a) calls the sharp change
 NEAR_BASE = 3.0
@@ -142,7 +142,7 @@ def analyse(profiles_path: Path, figures_dir: Path) -> dict[str, Any]:
         "density_all_layers": all_layers.to_json(),
         "density_y_max": DENSITY_Y_MAX,
         "models": cmp.summary(),
-        "info": {f.label: finite(_jsonable(f.result.info)) for f in cmp.fits},
+        "info": {f.label: finite(jsonable(f.result.info, max_array=64)) for f in cmp.fits},
         "maps": cmp.map_records(),
         "variants": finite(variants(ps)),
         "checks": finite(checks(cmp)),
@@ -157,17 +157,3 @@ def analyse(profiles_path: Path, figures_dir: Path) -> dict[str, Any]:
         "notes": cmp.notes,
     }
     return record
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist() if obj.size <= 64 else f"array{obj.shape}"
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, (str, int, float, bool)) or obj is None:
-        return obj
-    return str(obj)

@@ -336,7 +336,12 @@ def blocks(
         row = [k]
         for m in comparison["models"]:
             p = m["parameters"].get(k)
-            row.append(f"{_num(p['value'], 4)} ± {_num(p['stderr'], 2)}" if p else "")
+            if not p:
+                row.append("")
+                continue
+            status = p.get("status")
+            mark = f" ({status})" if status not in (None, "determined") else ""
+            row.append(f"{_num(p['value'], 4)} ± {_num(p['stderr'], 2)}{mark}")
         rows.append(row)
     b.append(Block("table", rows))
     d = comparison["density"]["parameters"]
@@ -354,6 +359,14 @@ def blocks(
             f"{_num(w['h']['stderr'], 2)} (χ²/dof = {_num(whole['chi2_dof'])}). The two differ "
             "because the measured n(y) is not a single exponential: T rises with height, and "
             "the dilute top is nearly ballistic. The flow fits use the first."
+        )
+    diag = _param((comparison.get("variants", {}).get("diagonal") or {}).get("density"), "h")
+    if diag.get("value") is not None:
+        text += (
+            f" With the layers treated as independent the same fit gives h = "
+            f"{_num(diag['value'], 4)} ± {_num(diag.get('stderr'), 2)}: a single exponential "
+            "does not describe n(y) within its errors, so its best misfit depends on how the "
+            "layers are weighted; the error, scaled by √(χ²/dof), covers the difference."
         )
     b.append(Block("p", text))
 

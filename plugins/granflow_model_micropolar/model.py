@@ -557,11 +557,12 @@ class MicropolarModel(Model):
 
 
 def _map_axis(values: list[float], points: int) -> np.ndarray:
-    """ln of a log-spaced axis a decade beyond the given values (clipped to the bounds)."""
+    """ln of a log-spaced axis from two decades below the given values (the α–β valley runs
+    down to small α) to one above them, clipped to the bounds."""
     from granflow_model_micropolar.problem import LOG_BOUNDS
 
     v = np.log([x for x in values if x is not None and x > 0])
-    lo = max(float(v.min()) - math.log(10.0), LOG_BOUNDS[0])
+    lo = max(float(v.min()) - math.log(100.0), LOG_BOUNDS[0])
     hi = min(float(v.max()) + math.log(10.0), LOG_BOUNDS[1])
     return np.linspace(lo, hi, points)
 
