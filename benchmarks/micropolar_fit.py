@@ -10,7 +10,8 @@ Prints, on this machine, in one run:
 - a naive fit of the paper's four parameters (alpha, beta, mu/rho0, omega'(0); omega(0) and u(0)
   fixed from the first layers) that integrates the initial-value problem from (omega(0),
   omega'(0)) with scipy solve_ivp (RK45, rtol 1e-8) at every evaluation;
-and the ratios. The synthetic data are the test suite's paper point with noise.
+and the ratios. The synthetic data are the test suite's paper point (tests/models/truth.py:
+layer-averaged, DEM-like correlated noise).
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "models"))
 
-from conftest import paper_truth, synthetic_profiles  # noqa: E402
 from granflow_model_micropolar import MicropolarConfig, MicropolarModel, accuracy  # noqa: E402
 from granflow_model_micropolar.solution import spin_basis  # noqa: E402
+from truth import Truth, synthetic_profiles  # noqa: E402
 
 
 def timed(fn, repeats):
@@ -77,14 +78,14 @@ def naive_fit(ps, h):
 
 
 def main() -> None:
-    truth = paper_truth()
+    truth = Truth()
     ps = synthetic_profiles(truth, rng=np.random.default_rng(11))
-    b = truth["beta"] / truth["h"] ** 2
-    Y = ps.y / truth["h"]
+    b = truth.b_eps2
+    Y = ps.y / truth.h
 
     print("== one solve (10 layers), median of 200 ==")
-    t_auto = timed(lambda: spin_basis(truth["alpha"], b, Y), 200)
-    t_stable = timed(lambda: spin_basis(truth["alpha"], b, Y, solver="stable", rtol=1e-10), 200)
+    t_auto = timed(lambda: spin_basis(truth.alpha, b, Y), 200)
+    t_stable = timed(lambda: spin_basis(truth.alpha, b, Y, solver="stable", rtol=1e-10), 200)
     err = {r[0]: r[1] for r in accuracy.sweep_tolerance([1e-10], b_eps2=b, repeats=3)}
     print(f"auto (series):        {t_auto * 1e3:.3f} ms")
     print(f"stable rtol 1e-10:    {t_stable * 1e3:.3f} ms, error vs mpmath {err[1e-10]:.2e}")

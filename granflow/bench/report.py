@@ -70,11 +70,13 @@ def _axis(ax, which: str, values) -> None:
 
 
 def turns_back(rows) -> bool:
-    """In setting order, the time goes back by less than the noise somewhere: a line through
-    the points would double back on itself for no real reason."""
+    """In setting order, the time goes back somewhere by less than the machine's noise: a line
+    through the points would double back on itself for no real reason."""
     t = [r.seconds for r in sorted(rows, key=lambda r: r.setting)]
-    steps = [b - a for a, b in zip(t, t[1:], strict=False)]
-    return any(s < 0 for s in steps) and any(s > 0 for s in steps)
+    noise = (1.0 + TIME_NOISE) / (1.0 - TIME_NOISE)
+    pairs = list(zip(t, t[1:], strict=False))
+    ups = any(b > a for a, b in pairs)
+    return ups and any(b < a <= b * noise for a, b in pairs)
 
 
 def plot(path_stem: str | Path, result: KnobResult) -> list[Path]:
