@@ -52,15 +52,24 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
         state = "reused" if s["reused"] else f"{s['seconds']:.1f} s"
         console.print(f"stage {name}: {state}", highlight=False)
     s = outcome.summary
-    for key in ("h", "T", "alpha", "beta", "mu_over_rho0", "domega0"):
+    for key in ("h", "T", "alpha", "beta", "alpha_over_beta", "mu_over_rho0", "domega0"):
         e = s[key]
+        status = e.get("status") or "determined"
         if e["ours"] is None:
             ours = "not determined"
         elif e["stderr"] is None:
-            ours = f"{e['ours']:.4g} ± ∞ (not determined)"
+            ours = f"{e['ours']:.4g} ± ∞ ({status})"
         else:
             ours = f"{e['ours']:.4g} ± {e['stderr']:.2g}"
-        stdout.print(f"{key:14s} ours {ours:24s} paper {e['paper']}")
+            if status != "determined":
+                limit = " ".join(
+                    t for t in (
+                        f"> {e['lower_95']:.3g}" if e.get("lower_95") is not None else "",
+                        f"< {e['upper_95']:.3g}" if e.get("upper_95") is not None else "",
+                    ) if t
+                )  # fmt: skip
+                ours += f" ({status}{', 95 % ' + limit if limit else ''})"
+        stdout.print(f"{key:16s} ours {ours:40s} paper {e['paper']:.3g}")
     console.print(f"wrote {', '.join(str(f) for f in outcome.files)}", highlight=False)
     if quick:
         console.print(
