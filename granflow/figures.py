@@ -280,9 +280,13 @@ def map_figure(m: dict[str, Any], *, title: str):
                         colors=["white", "0.2", "0.2"], linewidths=[1.6, 1.1, 0.8],
                         linestyles=["-", "--", ":"])  # fmt: skip
         ax.clabel(cs, fmt={lv: f"{lv:g}" for lv in MAP_LEVELS}, fontsize=7)
+    paper = m.get("paper")
+    paper_label = (
+        f"paper ({paper[0]:.2f}, {paper[1]:.2f})" if paper and None not in paper else "paper"
+    )
     marks = [  # the paper's point and the kinetic estimate nearly coincide: open and small
-        (m.get("paper"), {"marker": "s", "ms": 11, "mfc": "none", "mec": "black", "mew": 1.6},
-         "paper (0.10, 0.12)"),
+        (paper, {"marker": "s", "ms": 11, "mfc": "none", "mec": "black", "mew": 1.6},
+         paper_label),
         (m.get("kinetic"), {"marker": "D", "ms": 5, "color": "tab:orange", "mec": "black",
                             "mew": 0.6}, "kinetic estimate"),
         (m.get("best"), {"marker": "*", "ms": 12, "color": "tab:red", "mec": "white"},

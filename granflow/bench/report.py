@@ -56,13 +56,14 @@ def times_within_noise(rows) -> bool:
 
 
 def _axis(ax, which: str, values) -> None:
-    """Log scale where the values span a decade or more; else linear with plain labels (a log
-    axis over a range of 10 % labels every minor tick into an unreadable band)."""
+    """Log scale where the values span a factor 2.5 or more (power laws stay straight lines);
+    else linear with plain labels (a log axis over a range of 10 % labels every minor tick into
+    an unreadable band)."""
     from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
     v = [x for x in values if x > 0]
     axis = ax.xaxis if which == "x" else ax.yaxis
-    if v and max(v) / min(v) >= 10:
+    if v and max(v) / min(v) >= 2.5:
         (ax.set_xscale if which == "x" else ax.set_yscale)("log")
         return
     axis.set_major_locator(MaxNLocator(5))
@@ -97,6 +98,7 @@ def plot(path_stem: str | Path, result: KnobResult) -> list[Path]:
     fig, ax = plt.subplots(figsize=(5.4, 4.0), layout="constrained")
     # an exact zero (bitwise-equal trajectories) is drawn at 1e-17, below double round-off
     ys = [max(r.error, 1e-17) for r in rows]
+    exact = all(r.error == 0 for r in rows)
     flat = times_within_noise(rows)
     if flat:
         xs = [r.setting for r in rows]
@@ -132,6 +134,11 @@ def plot(path_stem: str | Path, result: KnobResult) -> list[Path]:
         ax.plot([dx], [max(d.error, 1e-17)], "*", ms=14, color="C3",
                 label=f"default ({_setting_text(d)})")  # fmt: skip
         ax.legend(loc="best", fontsize=8)
+    if exact:  # nothing to scale: a log axis around the 1e-17 floor, and say why
+        ax.set_yscale("log")
+        ax.set_ylim(1e-19, 1e-15)
+        zero = "the error is exactly 0 for every setting (drawn at 1e-17)"
+        note = f"{zero}; {note}" if note else zero
     ax.set_ylabel(result.error_label, fontsize=9)
     ax.set_title("\n".join(textwrap.wrap(result.description, 60)), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
