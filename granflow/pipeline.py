@@ -124,15 +124,22 @@ def run_profiles(run_file: Path, scene: ResolvedScene, **provenance_args) -> Pro
 def fit_models(
     profiles: ProfileSet, models: Sequence[tuple[str, type, Any]]
 ) -> tuple[dict[str, FitResult], dict[str, str], str]:
-    """Fit each (name, model class, validated config) to ``profiles``. Returns the fits, the
+    """Fit each (name, model class, validated config) to ``profiles``, the density (a
+    precondition of the flow models) once for all of them. Returns the fits, the
     error of each model that failed (a GranflowError's message, or the type and message of
     anything else) and the tracebacks of the failures that are bugs."""
+    from granflow.comparison import density_for, fit_with_density, takes_density
+
     fits: dict[str, FitResult] = {}
     errors: dict[str, str] = {}
     tracebacks = ""
+    density = None  # fitted once, with the first flow model's density settings
     for name, cls, config in models:
         try:
-            fits[name] = cls().fit(profiles, config)
+            model = cls()
+            if density is None and takes_density(model) and "n" in profiles.fields:
+                density = density_for(profiles, config)
+            fits[name] = fit_with_density(model, profiles, config, density)
         except Exception as exc:  # one model failing must not lose the others
             errors[name] = error_text(exc)
             if not isinstance(exc, GranflowError):

@@ -18,10 +18,6 @@ ROOT = Path(__file__).resolve().parents[2] / "granflow"
 #: core modules that still import a plugin package directly, each with the reason and the
 #: issue that removes it; the test fails when one of them stops doing so (shrink the list)
 KNOWN_PLUGIN_IMPORTS = {
-    # the density fit becomes core, fitted once per comparison (issue 15 / 17)
-    ("granflow.comparison", "granflow_model_density"),
-    ("granflow.reproduce.analysis", "granflow_model_density"),
-    ("granflow.commands.fit", "granflow_model_density"),
     # bench knobs that need engine / model internals move to their plugins (issue 17, after
     # the kernel and model rewrites that edit these two files)
     ("granflow.bench.knobs_dem", "granflow_dem"),
