@@ -100,7 +100,7 @@ def test_any_renumbering_with_live_contacts_keeps_every_particle_whole(scene, mo
     cfg = SceneConfig.model_validate({**SMALL, **dense, **SCENES[scene]})
     plain, renumbered = Simulation(cfg, seed=8), Simulation(cfg, seed=8)
     for sim in (plain, renumbered):
-        sim.advance(12000)  # landed: a pile with lasting contacts
+        sim.advance(16000)  # landed: a pile with lasting contacts
     st = renumbered.state
     assert renumbered.contact_count > 10
     if cfg.has("tangential_friction"):

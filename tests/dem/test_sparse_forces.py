@@ -26,7 +26,7 @@ PILE = {
     "contact": {"k_n": 2e4},
     "gravity": {"sin_theta": 0.1},
 }
-STEPS = 12000  # landed: a pile with lasting base and pair contacts
+STEPS = 16000  # landed: a pile with lasting base and pair contacts
 
 
 def variant(sparse: bool, block: int) -> str:

@@ -47,7 +47,7 @@ def test_thread_count_never_changes_a_number(threaded):
     one, two = Simulation(pile(1), seed=8), Simulation(pile(TWO), seed=8)
     assert one.flags.threads and two.threads == TWO and one.kernels is two.kernels
     for sim in (one, two):
-        sim.advance(12000)  # landed: a pile with lasting contacts
+        sim.advance(16000)  # landed: a pile with lasting contacts
     assert one.contact_count > 10
     for name in ("x", "v", "w", "tq", "pair_xi", "base_xi", "acc", "order"):
         np.testing.assert_array_equal(getattr(two.state, name), getattr(one.state, name))
@@ -61,7 +61,7 @@ def test_threaded_loop_matches_the_one_thread_loop(threaded, monkeypatch):
     # the same renumbering on both sides, so that only the loop differs
     serial.state.order = np.arange(serial.n_total)
     for sim in (two, serial):
-        sim.advance(12000)
+        sim.advance(16000)
     assert_same_to_round_off(serial, two)
 
 

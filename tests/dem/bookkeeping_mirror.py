@@ -1,7 +1,12 @@
-"""A slow, readable numpy implementation of one DEM step: the kernels must match it.
+"""A slow, readable numpy mirror of one DEM step, for the bookkeeping of the compiled loop.
 
-Same physics and the same discretisation as granflow_dem/_step_template.py, written for
-clarity: all pairs by brute force, every base disk tried, springs in a dict keyed by contact.
+It copies the kernels' discretisation (granflow_dem/_step_template.py) on purpose, so it proves
+nothing about the physics or the accuracy (tests/dem/test_oblique.py and test_collisions.py do
+that against independent truth). What it checks is the bookkeeping the step loop does that a
+plain loop does not: the Verlet list and its rebuilds, the base disks found from x / spacing
+and their spring slots, springs carried with their pair, periodic images, the force and torque
+assembly and the specialised effect flags. All pairs by brute force, every base disk tried,
+springs in a dict keyed by contact.
 """
 
 from __future__ import annotations
@@ -18,8 +23,16 @@ def contact(delta, vn, vt_half, vt_pred, xi_old, meff, p):
     else:
         gamma = p["gcoef"] * math.sqrt(meff)
     band = abs(vn) * p["dt"]
-    if p["onset"] and delta < 0.5 * band:
-        gamma *= max(0.5 + delta / band, 0.0) if band > 0 else 0.0
+    weight, touched, spring_weight = 1.0, 1.0, 1.0
+    if p["onset"] and delta < band:
+        travel = delta / band if band > 0 else -1.0
+        if delta < 0.5 * band:
+            weight = max(0.5 + travel, 0.0)
+            gamma *= weight
+        if vn < 0:
+            touched = max(travel, 0.0)
+        else:
+            touched, spring_weight = min(max(1.0 + travel, 0.0), 1.0), weight
     spring = p["kn"] * delta if delta > 0 else 0.0
     fn = spring - gamma * vn
     if p["clip"]:
@@ -27,12 +40,12 @@ def contact(delta, vn, vt_half, vt_pred, xi_old, meff, p):
     ft, xi = 0.0, 0.0
     if p["friction"]:
         gamma_t = p["gt_ratio"] * gamma
-        xi = xi_old + vt_half * p["dt"]
-        ft = -p["kt"] * xi - gamma_t * vt_pred
+        xi = xi_old + vt_half * (touched * p["dt"])
+        ft = -p["kt"] * xi * spring_weight - gamma_t * vt_pred
         cap = p["mu"] * (abs(fn) if p["lammps"] else max(fn, 0.0))
         if abs(ft) > cap:
             ft = math.copysign(cap, ft)
-            xi = -(ft + gamma_t * vt_pred) / p["kt"]
+            xi = -(ft + gamma_t * vt_pred) / (p["kt"] * spring_weight)
     return fn, ft, xi
 
 

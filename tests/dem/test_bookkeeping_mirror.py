@@ -1,4 +1,6 @@
-"""The numba kernels against the numpy reference (tests/dem/reference.py) on random scenes."""
+"""The compiled step loop against its numpy mirror (tests/dem/bookkeeping_mirror.py) on random
+scenes: a check of the loop's bookkeeping, not of the physics (the mirror copies the
+discretisation; tests/dem/test_oblique.py holds the physics to an independent integration)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from granflow_dem.simulation import Simulation
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from . import reference
+from . import bookkeeping_mirror as mirror
 from .conftest import particles, scene
 
 LENGTH = 6.0
@@ -32,7 +34,7 @@ def kernel_springs(sim):
     return out
 
 
-def reference_params(sim):
+def mirror_params(sim):
     prm = sim.prm
     b = sim.regular_base
     fl = sim.flags
@@ -62,7 +64,7 @@ def reference_params(sim):
     }
 
 
-def reference_state(sim):
+def mirror_state(sim):
     s = sim.state
     n = sim.n_total
     return {
@@ -101,7 +103,7 @@ configs = st.fixed_dictionaries(
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(configs)
-def test_kernels_match_numpy_reference(c):
+def test_kernels_match_their_numpy_mirror(c):
     rng = np.random.default_rng(c["seed"])
     n = c["n"]
     floor, (clip, lammps, onset) = c["case"]
@@ -126,10 +128,10 @@ def test_kernels_match_numpy_reference(c):
         numerics={"steps_per_contact": 20},
     )
     sim = Simulation(cfg, particles=particles(x, v, omega, d))
-    p = reference_params(sim)
-    ref = reference_state(sim)
+    p = mirror_params(sim)
+    ref = mirror_state(sim)
     for _ in range(30):
-        ref = reference.step(ref, p)
+        ref = mirror.step(ref, p)
         sim.advance(1)
     s = sim.state
     np.testing.assert_allclose(s.x, ref["x"], rtol=1e-9, atol=1e-10)
