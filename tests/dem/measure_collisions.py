@@ -1,19 +1,36 @@
-"""Print the collision numbers quoted in docs/dem.md:
-`.venv/bin/python tests/dem/measure_collisions.py` (from the repository root)."""
+"""Print the collision numbers quoted in docs/dem.md (from the repository root):
+
+    .venv/bin/python tests/dem/measure_collisions.py              # head-on, formulas, oblique
+    .venv/bin/python tests/dem/measure_collisions.py --rev main   # the same with main's loop
+    .venv/bin/python tests/dem/measure_collisions.py --only knob  # the bench knob's friction
+
+``--rev`` compiles ``plugins/granflow_dem/_step_template.py`` of that git revision instead of
+the working tree's (as benchmarks/dem_ab.py does), to show what a change of the loop did.
+"""
 
 from __future__ import annotations
 
+import argparse
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from dem_ab import step_loop, template_at  # noqa: E402
+
+import tests.dem.oblique as ob  # noqa: E402
 import tests.dem.test_collisions as tc  # noqa: E402
 
+N_CS = (50.0, 100.0, 200.0, 400.0)
+NC_KNOB = (5.0, 10.0, 20.0, 35.0, 50.0, 75.0, 100.0, 200.0)  # the knob's full settings
 
-def main() -> None:
+
+def head_on() -> None:
     for name, collide in (("flow-flow", tc.head_on), ("flow-base", tc.on_base)):
         e = np.array([collide(50, p) for p in tc.PHASES])
         n_cs = np.array([25.0, 50.0, 100.0, 200.0])
@@ -29,9 +46,66 @@ def main() -> None:
     print("clipped exact", tc.clipped_exact(0.7), "measured", tc.head_on(50, 0.3, clip=True))
     print("lammps flow-base", tc.on_base(50, 0.3, convention="lammps"))
     print("plain phase 0:", tc.head_on(50, 0.0, onset=False), "corrected:", tc.head_on(50, 0.0))
-    print("sticking beta_t", tc.oblique(0.05, k_t=tc.K_N_OBLIQUE / 4, mu=1e3, convention="lammps"))
-    print("sliding beta_t", tc.oblique(5.0, k_t=2 * tc.K_N_OBLIQUE / 7, mu=0.1))
+
+
+def formulas() -> None:
+    """beta_t of the sticking (formula 0.9197) and sliding (-0.898) collisions over 8 phases."""
+    k = tc.K_N_OBLIQUE
+    for n_c in N_CS:
+        stick = [
+            tc.oblique(0.05, k_t=k / 4, mu=1e3, n_c=n_c, phase=p, convention="lammps")
+            for p in tc.PHASES
+        ]
+        slide = [tc.oblique(5.0, k_t=2 * k / 7, mu=0.1, n_c=n_c, phase=p) for p in tc.PHASES]
+        print(
+            f"n_c = {n_c:g}: sticking beta_t {min(stick):.4f}..{max(stick):.4f}, "
+            f"sliding {min(slide):.4f}..{max(slide):.4f}"
+        )
+
+
+def oblique_table() -> None:
+    """The worst errors over 12 phases against the independent integration, per case."""
+    print(
+        "worst over 12 phases of e_v (velocity error / collision speed), e_w (spin error x "
+        "radius / speed), e_beta (relative error of beta_t); orders from n_c = 50 to 100"
+    )
+    cols = " | ".join(f"n_c={n:g}: e_v e_w e_beta" for n in N_CS)
+    print(f"{'case':20s} {'beta_t':>7s} | {cols} | order e_v e_w")
+    for case in ob.FLOW_FLOW + ob.FLOORS:
+        worst = {n: ob.worst(case, n, ob.PHASES) for n in N_CS}
+        beta = ob.compare(case, 50.0, 0.5)["beta_ref"]
+        row = " | ".join(f"{w['e_v']:.1e} {w['e_w']:.1e} {w['e_beta']:.1e}" for w in worst.values())
+        orders = [math.log2(worst[50.0][k] / worst[100.0][k]) for k in ("e_v", "e_w")]
+        print(f"{case.name:20s} {beta:+7.4f} | {row} | {orders[0]:.2f} {orders[1]:.2f}")
+
+
+def knob() -> None:
+    """The tangential errors of the nc_restitution bench knob (granflow/bench/knobs_dem.py)."""
+    from granflow.bench import knobs_dem as K
+
+    for n_c in NC_KNOB:
+        errors = K.tangential_errors(n_c)
+        print(f"n_c = {n_c:g}: tangential error flow-flow {errors[0]:.2e}, base {errors[1]:.2e}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rev", help="git revision whose step loop to measure")
+    parser.add_argument("--only", choices=("head-on", "formulas", "oblique", "knob"))
+    args = parser.parse_args(argv)
+    template = template_at(args.rev) if args.rev else None
+    if args.only in (None, "knob"):
+        from granflow.bench import knobs_dem as K
+
+        for collision in K.OBLIQUE:  # the knob's reference: always the working tree's loop
+            K._oblique_reference(collision)
+    parts = (("head-on", head_on), ("formulas", formulas), ("oblique", oblique_table))
+    with step_loop(template):
+        for name, part in (*parts, ("knob", knob)):
+            if args.only in (None, name):
+                part()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -2,7 +2,9 @@
 
 Head-on restitution (flow-flow and flow-base), the clipped model against an exact ODE solution
 (scipy solve_ivp with an event at F_n = 0), the order of convergence in dt, and oblique
-collisions against the sticking and sliding tangential-restitution formulas.
+collisions against the sticking and sliding tangential-restitution formulas at the default
+n_c = 50 (tests/dem/test_oblique.py holds general oblique collisions to an independent
+integration).
 """
 
 from __future__ import annotations
@@ -131,9 +133,10 @@ def test_lammps_convention_gives_base_restitution_060():
 K_N_OBLIQUE = 1e8
 
 
-def oblique(v_t_over_v_n, *, k_t, mu, n_c=400, convention="per_pair"):
+def oblique(v_t_over_v_n, *, k_t, mu, n_c=50, phase=0.5, convention="per_pair"):
     """Two unit disks, relative normal speed 2 and tangential speed 2 v_t/v_n at the contact
-    point. Returns beta_t = -(v_t after)/(v_t before) of the contact-point velocity.
+    point, the contact starting at ``phase`` of a step after two full steps. Returns
+    beta_t = -(v_t after)/(v_t before) of the contact-point velocity.
 
     The formulas assume a fixed contact normal; the disks slide v_t t_c past each other while
     in contact, which turns the normal by v_t t_c / sigma. Stiff springs (k_n = 1e8, so
@@ -151,7 +154,7 @@ def oblique(v_t_over_v_n, *, k_t, mu, n_c=400, convention="per_pair"):
     )
     probe = Simulation(cfg, particles=particles([[10, 5], [12, 5]]))
     dt = probe.dt
-    gap = 2 * dt * 2.5
+    gap = 2 * dt * (2 + phase)
     vt = v_t_over_v_n
     # i at left moving right, j at right moving left; tangential (y) velocities opposite
     sim = Simulation(cfg, particles=particles([[10, 5], [11 + gap, 5]], v=[[1, vt], [-1, -vt]]))
@@ -168,7 +171,7 @@ def oblique(v_t_over_v_n, *, k_t, mu, n_c=400, convention="per_pair"):
     return -vt_contact(v, w) / before
 
 
-def test_sticking_tangential_restitution_matches_formula():
+def test_sticking_tangential_restitution_matches_formula_at_50_steps():
     k_t = K_N_OBLIQUE / 4
     m_t = 0.5 * 0.5 / 1.5  # m_eff q / (1 + q), q = 1/2 for disks
     m_eff = 0.5
@@ -180,18 +183,19 @@ def test_sticking_tangential_restitution_matches_formula():
     # The formula assumes the spring acts over the whole overlap. An unclipped contact ends
     # with an attractive F_n; per_pair caps friction with max(F_n, 0), so that tail slides,
     # while LAMMPS' |F_n| cap (damping_convention = "lammps", the same damping for two equal
-    # disks) keeps it sticking: the formula's case.
-    beta = oblique(0.05, k_t=k_t, mu=1e3, convention="lammps")  # mu huge: always sticking
-    assert beta == pytest.approx(formula, abs=0.005)
+    # disks) keeps it sticking: the formula's case. At the default n_c = 50, for every phase
+    # of the touch (a spring credited a whole step on the first contact step gave 0.949).
+    betas = [oblique(0.05, k_t=k_t, mu=1e3, convention="lammps", phase=p) for p in PHASES]
+    assert np.all(np.abs(np.array(betas) - formula) < 1e-3), (betas, formula)
     # with per_pair the attractive tail slides with zero force and drops the spring: less
     # tangential rebound
     assert oblique(0.05, k_t=k_t, mu=1e3) < formula - 0.02
 
 
-def test_sliding_tangential_restitution_matches_formula():
+def test_sliding_tangential_restitution_matches_formula_at_50_steps():
     ratio = 5.0
     mu = 0.1
     formula = -1 + mu * (1 + E_N) * 3 / ratio
     assert formula == pytest.approx(-0.898, abs=1e-3)
-    beta = oblique(ratio, k_t=2 * K_N_OBLIQUE / 7, mu=mu)
-    assert beta == pytest.approx(formula, abs=0.005)
+    betas = [oblique(ratio, k_t=2 * K_N_OBLIQUE / 7, mu=mu, phase=p) for p in PHASES]
+    assert np.all(np.abs(np.array(betas) - formula) < 1e-3), (betas, formula)
