@@ -1,4 +1,4 @@
-"""DEM knobs: steps per collision n_c (binary restitution; MN01 profiles) and the Verlet skin.
+"""DEM knobs: steps per collision n_c (binary collisions; MN01 profiles) and the Verlet skin.
 
 Every DEM measurement runs the MN01 physics (examples/mn01.toml: e_n = 0.7, k_n = 2e5,
 k_t = 2k_n/7, mu = 0.5, bumpy base, periodic x) in a narrower box: N flowing disks on a slope
@@ -11,6 +11,7 @@ is no thread-count knob; see docs/accuracy.md.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import time
@@ -77,8 +78,10 @@ def scene_config(count: int, *, n_c: float = DEFAULT_N_C, skin: float = DEFAULT_
 
 # ---------------------------------------------------------------------- the long run
 def long_run(quick: bool, progress=None) -> Path:
-    """Simulate the bench scene once (cached by its config and granflow's version) and return
-    the trajectory file."""
+    """Simulate the bench scene once (cached by its config, granflow's version and the source
+    of the DEM step loop, so a changed loop never reuses an old run) and return the
+    trajectory file."""
+    import granflow_dem
     from granflow_dem import RunSettings, simulate
 
     from granflow import __version__
@@ -86,11 +89,14 @@ def long_run(quick: bool, progress=None) -> Path:
     bs = bench_scene(quick)
     config = scene_config(bs.count)
     run = RunSettings(t_end=bs.t_end, frame_interval=bs.frame_interval, seed=1)
+    loop = Path(granflow_dem.__file__).parent
+    sources = "".join((loop / n).read_text() for n in ("_step_template.py", "_kernels.py"))
     key = json.dumps(
         {
             "granflow": __version__,
             "engine": config.model_dump(mode="json"),
             "run": run.model_dump(mode="json"),
+            "step_loop": hashlib.sha256(sources.encode()).hexdigest(),
         },
         sort_keys=True,
     )
@@ -173,6 +179,76 @@ def head_on_restitution(n_c: float, phase: float) -> float:
     return float((v[1, 0] - v[0, 0]) / 2.0)
 
 
+#: oblique MN01 collisions with spins, each as the state at the instant of touching: the
+#: partner, the direction of the contact normal (towards disk 0, degrees), v0, w0, v1, w1.
+#: Sticking, then sliding as the normal force fades (flow-flow), and a slide on a base disk.
+OBLIQUE = (
+    ("flow-flow", 200.0, (0.6, 0.3), 2.0, (-0.4, -0.1), -1.0),
+    ("flow-base", 80.0, (0.8, -1.0), 3.0, (0.0, 0.0), 0.0),
+)
+#: the oblique collisions' reference: the engine at 64 times the default n_c, whose own error
+#: is 64^2 times smaller (second order: tests/dem/test_oblique.py holds the engine to an
+#: independent integration of the contact law)
+REFERENCE_OBLIQUE_N_C = 3200.0
+
+
+def oblique_rebound(n_c: float, phase: float, collision: tuple) -> np.ndarray:
+    """One oblique MN01 collision (k_n = 2e5, k_t = 2 k_n / 7, mu = 0.5, e_n = 0.7, no gravity)
+    started so that the contact begins at ``phase`` of a step after two full steps. Returns the
+    rebound: the relative velocity of the flowing disks (the velocity on a base disk) and the
+    spins times the radius, all in units of the relative speed at touching."""
+    from granflow_dem.config import SceneConfig
+    from granflow_dem.simulation import Simulation
+
+    partner, angle, v0, w0, v1, w1 = collision
+    base = scene_config(100, n_c=n_c).model_dump()
+    cfg = SceneConfig.model_validate(
+        {**base, "effects": [e for e in base["effects"] if e != "gravity"]}
+    )
+    n = np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+    v = np.array([v0, v1], float)
+    speed = float(np.hypot(*(v[0] - v[1])))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # coarse n_c on purpose
+        dt = Simulation(cfg, particles=_disks([[10, 30]], [[0, 0]], [0.0])).dt
+        t0 = (2.0 + phase) * dt
+        if partner == "flow-flow":
+            x1 = np.array([50.0, 30.0])
+            x = [x1 + n - v[0] * t0, x1 - v[1] * t0]
+            sim = Simulation(cfg, particles=_disks(x, v, [w0, w1]))
+        else:  # base disk 50 of the regular MN01 base (touching disks of diameter 1 at y = 0)
+            x = [np.array([50.5, 0.0]) + n - v[0] * t0]
+            sim = Simulation(cfg, particles=_disks(x, v[:1], [w0]))
+    sim.advance(int(4 * n_c) + 10)
+    vel, spin = sim.velocities(), sim.spins()
+    if partner == "flow-flow":
+        return np.concatenate([vel[0] - vel[1], 0.5 * spin]) / speed
+    return np.concatenate([vel[0], 0.5 * spin]) / speed
+
+
+def _disks(x, v, w):
+    from granflow_dem.scene import Particles
+
+    k = len(x)
+    return Particles(np.array(x, float), np.array(v, float), np.array(w, float), np.ones(k), k,
+                     np.arange(k))  # fmt: skip
+
+
+def tangential_errors(n_c: float) -> np.ndarray:
+    """The largest rebound error of each oblique collision over the 8 phases, against the
+    collision at REFERENCE_OBLIQUE_N_C."""
+    out = []
+    for collision in OBLIQUE:
+        ref = _oblique_reference(collision)
+        out.append(max(np.max(np.abs(oblique_rebound(n_c, p, collision) - ref)) for p in PHASES))
+    return np.array(out)
+
+
+@functools.cache
+def _oblique_reference(collision: tuple) -> np.ndarray:
+    return oblique_rebound(REFERENCE_OBLIQUE_N_C, 0.5, collision)
+
+
 def measure_nc_restitution(settings: Sequence[float], quick: bool) -> list[Measurement]:
     e_n = MN01_ENGINE["contact"]["e_n"]
     parts = steady_state(quick)
@@ -181,15 +257,22 @@ def measure_nc_restitution(settings: Sequence[float], quick: bool) -> list[Measu
     for n_c in settings:
         measured = np.array([head_on_restitution(n_c, p) for p in PHASES])
         errors = np.abs(measured / e_n - 1.0)
+        tangential = tangential_errors(n_c)
         rows.append(
             Measurement(
                 setting=float(n_c),
-                error=float(errors.max()),
+                error=float(max(errors.max(), tangential.max())),
                 seconds=seconds_per_tau(count, parts, n_c=n_c, t=timing_tau(quick)),
                 extra={
+                    "restitution_error": float(errors.max()),
                     "mean_relative_error": float(errors.mean()),
                     "restitution_min": float(measured.min()),
                     "restitution_max": float(measured.max()),
+                    **{
+                        f"tangential_error_{c[0].replace('-', '_')}": float(t)
+                        for c, t in zip(OBLIQUE, tangential, strict=True)
+                    },
+                    "tangential_reference_n_c": REFERENCE_OBLIQUE_N_C,
                     "phases": len(PHASES),
                 },
             )
@@ -305,9 +388,10 @@ def measure_skin(settings: Sequence[float], quick: bool) -> list[Measurement]:
 register(
     Knob(
         name="nc_restitution",
-        description="DEM steps per collision: head-on restitution error vs the configured e_n",
+        description="DEM steps per collision: collision error (head-on e_n, oblique rebound "
+        "with friction and spin)",
         setting_label="n_c (steps per contact)",
-        error_label="max |e_measured/e_n - 1| over 8 phases",
+        error_label="worst of |e/e_n - 1| and the oblique rebound error, 8 phases",
         time_label="wall s per tau (steady MN01 box)",
         default=DEFAULT_N_C,
         quick_settings=(10.0, 25.0, 50.0, 100.0),
@@ -317,7 +401,11 @@ register(
         slack=1.05,
         notes=(
             "flow-flow head-on collisions of MN01 disks (k_n = 2e5, e_n = 0.7), contact "
-            "starting at 8 phases of a step; time: the same n_c on the steady MN01 box",
+            "starting at 8 phases of a step; and oblique ones with spins (k_t = 2k_n/7, "
+            "mu = 0.5), flow-flow and on a base disk: the largest rebound velocity or spin x "
+            "radius error over the phases, in units of the collision speed, against n_c = 3200 "
+            "(extra: restitution_error, tangential_error_*); time: the same n_c on the steady "
+            "MN01 box",
         ),
     )
 )

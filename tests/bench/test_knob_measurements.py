@@ -75,6 +75,16 @@ def test_head_on_restitution_is_the_configured_one(n_c):
     assert np.all(np.abs(np.array(e) / 0.7 - 1) < 0.7 * (50 / n_c) ** 2 * 1e-3 * 1.5)
 
 
+def test_oblique_rebound_error_of_the_nc_knob_falls_at_second_order():
+    from granflow.bench.knobs_dem import tangential_errors
+
+    # flow-flow and flow-base, worst over 8 phases: 4.7e-4 and 2.6e-4 at n_c = 50 (the spring
+    # counting slip from the instant of touching; a whole first step gave 7e-3 and 1.5e-2)
+    at_50, at_100 = tangential_errors(50.0), tangential_errors(100.0)
+    assert np.all(at_50 < 1e-3)
+    assert np.all(np.log2(at_50 / at_100) > 1.8)
+
+
 def test_band_errors_of_a_synthetic_profile():
     from granflow.bench.knobs_averaging import FIELDS, field_scales, statistical_error
     from granflow.data import Field, ProfileSet, SceneMeta
