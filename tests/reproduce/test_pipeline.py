@@ -15,9 +15,9 @@ TINY = (
     "engine.particles.count=60",
     "engine.domain.length=60",
     "engine.base.spacing=1.0",
-    "run.t_end=40",
+    "run.t_end=60",
     "profile.t_start=20",
-    "profile.t_end=40",
+    "profile.t_end=60",  # 40 tau: layers enough for the 6-parameter micropolar fit (6 valid)
 )
 
 
@@ -70,9 +70,9 @@ def test_second_run_reuses_every_stage_and_force_redoes_them(outcome):
 
 
 def test_a_changed_setting_reruns_from_the_simulation(outcome):
-    changed = run_pipeline(outcome.out_dir, preset="quick", overrides=(*TINY, "run.t_end=41"))
+    changed = run_pipeline(outcome.out_dir, preset="quick", overrides=(*TINY, "run.t_end=61"))
     assert not changed.stages["simulate"]["reused"]
-    assert changed.stages["simulate"]["resumed"]  # continued from the t = 40 checkpoint
+    assert changed.stages["simulate"]["resumed"]  # continued from the t = 60 checkpoint
     assert (
         changed.stages["simulate"]["steps"]
         < 0.1 * changed.stages["simulate"]["time"] / (changed.stages["simulate"]["dt"])
