@@ -1,38 +1,125 @@
-"""Indices into the parameter vector ``prm`` and the accumulator vector ``acc`` that the time
-loop takes (one float array each, so the loop's signature does not change with the physics)."""
+"""What the kernels take and return: named tuples of arrays and of numbers, and status codes.
 
-P_DT = 0  # time step, tau
-P_L = 1  # periodic length in x, sigma
-P_GX = 2  # gravity, x component (g sin theta)
-P_GY = 3  # gravity, y component (-g cos theta)
-P_KN = 4  # normal spring, m g / sigma
-P_KT = 5  # tangential spring
-P_MU = 6  # Coulomb friction coefficient
-P_GN = 7  # damping coefficient: gamma_n = P_GN sqrt(m_eff) (per_pair) or P_GN m_eff (lammps)
-P_GT = 8  # gamma_t / gamma_n
-P_SKIN = 9  # Verlet skin, sigma
-P_BX0 = 10  # x of base disk 0
-P_BS = 11  # base spacing
-P_BY = 12  # y of the base disks' centres
-P_BR = 13  # base disk radius
-P_BN = 14  # number of base disks
-P_WY = 15  # flat wall height
-P_LY = 16  # lid height
-P_VMAX = 17  # a speed above this stops the run (not finite / runaway)
-P_BAND = 18  # set by the loop each step: dt * max predicted speed (bounds the onset band)
-P_BLOCK = 19  # velocity components per block of the kick-drift loops (even)
-N_PARAMS = 20
+numba compiles a named tuple's fields as separate values (a field read is free), so the
+kernels take the state as a few named tuples instead of two dozen positional arrays, and
+return what they measured instead of writing it into an input.
+"""
 
-A_DISSIPATED = 0  # cumulative dissipated energy
-A_ELASTIC = 1  # elastic energy of the last force evaluation
-A_CONTACTS = 2  # contacts in the last force evaluation
-A_REBUILDS = 3  # neighbour-list rebuilds so far
-A_BAD_PARTICLE = 4  # particle index behind a non-zero status
-N_ACC = 5
+from __future__ import annotations
+
+from collections import namedtuple
+
+from granflow_dem.effects import PAIRS, STATE
+
+#: the state arrays per particle (and per base slot) of granflow_dem.effects.STATE, every one
+#: of them: an array a scene's flags leave out is an empty placeholder of its type
+Arrays = namedtuple("Arrays", [a.name for a in STATE if a.rows != PAIRS], module=__name__)
+
+#: the Verlet neighbour list (i < j, sorted by (i, j)) and its tangential springs (FRICTION)
+Pairs = namedtuple("Pairs", ["i", "j", "xi"], module=__name__)
+
+#: per-particle constants in slot order (fixed particles: inv_m = inv_I = 0)
+Bodies = namedtuple(
+    "Bodies", ["diameter", "radius", "mass", "inv_m", "inertia", "inv_I"], module=__name__
+)
+
+#: the contact law's numbers (kernel/contact.py), out of Params (contact.law_of): the law,
+#: called once per contact, takes these five numbers and not every field of Params. (Not a
+#: field of Params: numba's threaded loops cannot take a tuple inside a tuple.)
+Law = namedtuple(
+    "Law",
+    [
+        "k_n",  # normal spring, m g / sigma
+        "k_t",  # tangential spring
+        "mu",  # Coulomb friction coefficient
+        "gamma_coef",  # gamma_n = gamma_coef sqrt(m_eff) (per_pair) or gamma_coef m_eff (LAMMPS)
+        "gamma_t_ratio",  # gamma_t / gamma_n
+    ],
+    module=__name__,
+)
+
+#: the scene's numbers, as the kernels read them
+Params = namedtuple(
+    "Params",
+    [
+        "n_flow",  # flowing particles (the first n_flow slots)
+        "dt",  # time step, tau
+        "length",  # periodic length in x, sigma
+        "gx",  # gravity: g sin theta
+        "gy",  # gravity: -g cos theta
+        "k_n",  # normal spring, m g / sigma
+        "k_t",  # tangential spring
+        "mu",  # Coulomb friction coefficient
+        "gamma_coef",  # gamma_n = gamma_coef sqrt(m_eff) (per_pair) or gamma_coef m_eff (LAMMPS)
+        "gamma_t_ratio",  # gamma_t / gamma_n
+        "skin",  # Verlet skin, sigma
+        "max_speed",  # a speed above this stops the run (not finite / runaway)
+        "kick_block",  # velocity components per block of the kick-drift loops (even)
+        "base_x0",  # x of base disk 0
+        "base_spacing",
+        "base_y",  # y of the base disks' centres
+        "base_radius",
+        "base_count",
+        "wall_y",  # flat wall height
+        "lid_y",  # lid height
+    ],
+    module=__name__,
+)
+
+#: one force evaluation: the dashpots' velocities are predicted ``pred`` ahead (dt/2 in a step,
+#: 0 when priming the forces of the initial state), the springs grow over ``spring_dt`` (dt,
+#: or 0), and ``band`` bounds dt |v_n| / 2 of every contact (the ONSET band's reach)
+Sample = namedtuple("Sample", ["pred", "spring_dt", "band"], module=__name__)
+
+#: the force buffers of a step: the forces and torques of the current positions (the kick
+#: and the predicted velocities read them) and the ones the force passes write, each with its
+#: bit set of the particles whose force it holds and whether it must be treated as dense
+#: (SPARSE_FORCES; see kernel/step.py)
+Forces = namedtuple(
+    "Forces",
+    ["f_old", "tq_old", "f_new", "tq_new", "mark_old", "mark_new", "dense_old", "dense_new"],
+    module=__name__,
+)
+
+#: a time loop call's workspace: flat views and per-component constants of the kick-drift
+#: loops (kernel/kick.py), each block's results, and scratch
+Work = namedtuple(
+    "Work",
+    [
+        "v",  # the velocity components (2 n_total), their bits as int64, the positions'
+        "v_bits",
+        "x",
+        "n_components",  # 2 n_flow: the flowing particles' components come first
+        "inv_m",  # 1/m per component; one block's worth when ``uniform_mass``
+        "uniform_mass",
+        "g",  # gravity per component (period 2: one block's worth)
+        "lo",  # the periodic range per component: [0, L) for x, all of y
+        "hi",
+        "block",  # components per block of the kick
+        "n_blocks",
+        "block_outside",  # each block's results: any x outside [0, L), the max of |v_k|'s bits
+        "block_top",
+        "bits",  # one int64: a scalar bit cast through memory
+        "visit",  # the boundary pass's list of particles to visit (THREADS)
+    ],
+    module=__name__,
+)
+
+#: what a force evaluation found: elastic energy, contacts, energy dissipated
+Tally = namedtuple("Tally", ["elastic", "contacts", "dissipated"], module=__name__)
+
+#: the running totals of a simulation, in and out of the time loop: cumulative dissipated
+#: energy, elastic energy and contacts of the last force evaluation, list rebuilds so far
+Totals = namedtuple("Totals", ["dissipated", "elastic", "contacts", "rebuilds"], module=__name__)
+NO_TOTALS = Totals(0.0, 0.0, 0, 0)
+
+#: what the time loop returns: steps done, status (below), the particle behind a non-OK
+#: status, the neighbour list (rebuilt inside) and the totals
+StepResult = namedtuple("StepResult", ["done", "status", "bad", "pairs", "totals"], module=__name__)
 
 # status codes returned by the time loop
 OK = 0
-NOT_FINITE = 1  # a speed is not finite or above P_VMAX
+NOT_FINITE = 1  # a speed is not finite or above max_speed
 TOO_FAST = 2  # a particle moved more than half the skin in one step
 BASE_SLOTS = 3  # more simultaneous base contacts than history slots
 FAR_AWAY = 4  # a position too far out for the cell hash

@@ -2,8 +2,9 @@
 of the core's run driver (granflow.driver), which writes the run file, the on-the-fly profiles
 and the checkpoints, and takes Ctrl-C / SIGTERM between two compiled chunks.
 
-The stepper's state (``/checkpoint/state`` of a run file) is the simulation's :class:`State`:
-its arrays, the step and the random generator's state (JSON).
+The stepper's state (``/checkpoint/state`` of a run file) is the simulation's
+:class:`~granflow_dem.state.State`: the arrays that exist for the scene's effects (the effects
+table, granflow_dem.effects), the step, the totals and the random generator's state (JSON).
 """
 
 from __future__ import annotations
@@ -19,9 +20,9 @@ import numpy as np
 from granflow.driver import simulate as drive
 from granflow.plugin import Engine, PluginConfig, Stepper
 from granflow.run import OnTheFlyProfile, RunSettings
-from granflow.scene import EFFECTS
 from granflow_dem import reorder
 from granflow_dem.config import SceneConfig
+from granflow_dem.effects import CAPABILITIES
 
 if TYPE_CHECKING:
     from granflow.data import Frame, SceneMeta
@@ -35,7 +36,11 @@ class DEMEngine(Engine):
 
     name: ClassVar[str] = "dem"
     Config: ClassVar[type[PluginConfig]] = SceneConfig
-    capabilities: ClassVar[frozenset[str]] = EFFECTS | {"spin", "on_the_fly_profiles", "resume"}
+    capabilities: ClassVar[frozenset[str]] = CAPABILITIES | {
+        "spin",
+        "on_the_fly_profiles",
+        "resume",
+    }
     description: ClassVar[str] = "built-in numba DEM (2D disks, spring-dashpot, Cundall-Strack)"
 
     def start(self, config: SceneConfig, seed: int, *, workdir: Path | None = None) -> DEMStepper:
@@ -109,14 +114,25 @@ class DEMStepper(Stepper):
     def state(self) -> dict[str, Any]:
         s = self.sim.state
         arrays = {name: arr.copy() for name, arr in s.arrays().items()}
-        return {**arrays, "step": s.step, "rng_state": json.dumps(s.rng_state, default=int)}
+        totals = {f"total_{k}": v for k, v in s.totals._asdict().items()}
+        return {
+            **arrays,
+            **totals,
+            "step": s.step,
+            "rng_state": json.dumps(s.rng_state, default=int),
+        }
 
     def restore(self, state: Mapping[str, Any]) -> None:
-        from granflow_dem.simulation import State
+        from granflow_dem.state import State, names_for, totals_from
 
-        arrays = {k: v for k, v in state.items() if isinstance(v, np.ndarray) and v.ndim > 0}
+        arrays = {k: np.asarray(state[k]) for k in names_for(self.sim.flags) if k in state}
         self.sim.restore(
-            State(step=int(state["step"]), rng_state=json.loads(state["rng_state"]), **arrays)
+            State(
+                int(state["step"]),
+                totals=totals_from(state),
+                rng_state=json.loads(state["rng_state"]),
+                **arrays,
+            )
         )
 
     def describe(self) -> dict[str, Any]:

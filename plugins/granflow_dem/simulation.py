@@ -1,13 +1,14 @@
-"""A running DEM scene: its state arrays, the specialised kernels, and advancing in time.
+"""A running DEM scene: its state, the specialised kernels, and advancing in time.
 
-State exists only for the effects a scene simulates: without tangential friction there are no
-springs (``pair_xi``, ``base_xi``, ... are None) and without rotation no spins or torques.
+State exists only for the effects a scene simulates (granflow_dem.effects): without tangential
+friction there are no springs (``pair_xi``, ``base_xi``, ... are None) and without rotation no
+spins or torques.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,12 +28,13 @@ from granflow.placement import (
 from granflow.scene import disk_mass
 from granflow_dem import _layout as L
 from granflow_dem import reorder
-from granflow_dem.compose import KernelFlags, kernels_for
+from granflow_dem._layout import Bodies, Params
 from granflow_dem.config import SceneConfig
+from granflow_dem.effects import KernelFlags, kernel_flags
+from granflow_dem.specialise import kernels_for
+from granflow_dem.state import Start, State, allocate, compact_base_slots, names_for
 
-_EMPTY_F = np.empty(0)
-_EMPTY_I = np.empty(0, np.int64)
-#: the step loop reads neighbour-list indices as unsigned 32-bit integers (_step_template)
+#: the step loop reads neighbour-list indices as unsigned 32-bit integers (kernel/pairs.py)
 MAX_PARTICLES = 2**32 - 1
 
 # The kick-drift loops run over blocks of velocity components once the arrays outgrow the
@@ -48,52 +50,6 @@ def kick_block(n_flow: int) -> int:
     """Velocity components per block of the kick-drift loops for ``n_flow`` particles."""
     components = 2 * n_flow
     return max(components, 2) if components <= ONE_BLOCK else BLOCK
-
-
-@dataclass
-class State:
-    """Everything that evolves (arrays are per particle: flowing first, then fixed)."""
-
-    step: int
-    x: np.ndarray
-    v: np.ndarray
-    f: np.ndarray
-    image: np.ndarray
-    x_build: np.ndarray
-    pair_i: np.ndarray
-    pair_j: np.ndarray
-    acc: np.ndarray
-    w: np.ndarray | None = None  # rotation
-    tq: np.ndarray | None = None  # rotation with friction
-    pair_xi: np.ndarray | None = None  # friction: one spring per neighbour-list entry
-    base_j: np.ndarray | None = None  # friction + regular base: base disk per slot, -1 free
-    base_xi: np.ndarray | None = None
-    wall_xi: np.ndarray | None = None  # friction + flat wall
-    lid_xi: np.ndarray | None = None  # friction + lid
-    order: np.ndarray | None = None  # large scenes: the input particle in each slot (reorder)
-    rng_state: dict = field(default_factory=dict)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {
-            f.name: getattr(self, f.name)
-            for f in fields(self)
-            if isinstance(getattr(self, f.name), np.ndarray)
-        }
-
-
-def compact_base_slots(base_j: np.ndarray, base_xi: np.ndarray) -> None:
-    """Move each particle's held base springs to its first slots, in place, keeping their order.
-
-    The step loop keeps a held spring in slot 0 (it reads only that slot to tell whether a
-    particle out of the base's reach still has history to drop); a state written by an earlier
-    version may not, so a loaded state is put in that form. Which slot holds a spring never
-    changes a force."""
-    free = base_j < 0
-    if not (free[:, 0] & ~free[:, 1:].all(axis=1)).any():  # already in that form
-        return
-    order = np.argsort(free, axis=1, kind="stable")
-    base_j[:] = np.take_along_axis(base_j, order, axis=1)
-    base_xi[:] = np.take_along_axis(base_xi, order, axis=1)
 
 
 def _status_message(status: int, particle: int, sim: Simulation) -> str:
@@ -138,7 +94,7 @@ class InitialScene:
     ids: np.ndarray
     n_flow: int
     numbers: ContactNumbers
-    threaded: bool  # a large scene: renumbered and run by the threaded kernel
+    flags: KernelFlags  # what the kernel compiles in (granflow_dem.effects)
     rng_state: dict
 
     @classmethod
@@ -185,9 +141,14 @@ class InitialScene:
         mass = disk_mass(diameter, cfg.particles.density)
         m_min = float(mass[:n_flow].min()) if n_flow else 1.0
         numbers = contact_numbers(cfg, m_min, has_fixed=n_total > n_flow, source=source)
-        threaded = n_flow >= reorder.REORDER_MIN_FLOW and cfg.has("normal_contact")
+        flags = kernel_flags(cfg, n_flow)
         state = rng.bit_generator.state
-        return cls(base, parts, x0, diameter, mass, ids, n_flow, numbers, threaded, state)
+        return cls(base, parts, x0, diameter, mass, ids, n_flow, numbers, flags, state)
+
+    @property
+    def threaded(self) -> bool:
+        """A large scene: renumbered, and run by the threaded kernel."""
+        return self.flags.threads
 
     @property
     def n_fixed(self) -> int:
@@ -216,40 +177,17 @@ class Simulation:
         cfg = config
         init = InitialScene.build(cfg, seed, particles=particles, source=source)
         self.regular_base: RegularBase | None = init.regular_base
-        parts = init.particles
         self.n_flow = init.n_flow
-        x0, diameter = init.x0, init.diameter
         self.ids = init.ids
-        self.n_total = x0.shape[0]
-        self.diameter = diameter
-        self.radius = diameter / 2
-        self.mass = init.mass
-        self.inv_m = np.zeros(self.n_total)
-        self.inv_m[: self.n_flow] = 1.0 / self.mass[: self.n_flow]
-        self.inertia = self.mass * diameter**2 / 8.0  # disk: I = m d^2 / 8
-        self.inv_I = np.zeros(self.n_total)
-        self.inv_I[: self.n_flow] = 1.0 / self.inertia[: self.n_flow]
+        self.n_total = init.x0.shape[0]
+        self.bodies = _bodies(init.diameter, init.mass, self.n_flow)
         self.numbers: ContactNumbers = init.numbers
         self.dt = self.numbers.dt
-        self.flags = KernelFlags(
-            gravity=cfg.has("gravity"),
-            contact=cfg.has("normal_contact"),
-            friction=cfg.has("tangential_friction"),
-            rotation=cfg.has("rotation"),
-            base=cfg.has("bumpy_base") and cfg.base.layout == "regular",
-            wall=cfg.has("flat_wall"),
-            lid=cfg.has("lid"),
-            periodic=cfg.has("periodic_x"),
-            clip=cfg.contact.clip_normal_force,
-            lammps=cfg.contact.damping_convention == "lammps",
-            onset=cfg.contact.onset_quadrature,
-            threads=init.threaded,
-        )
+        self.flags = init.flags
         self.threads = self._thread_count(source)
         self._check_box(source)
         self.kernels = kernels_for(self.flags)
-        self.prm = self._params()
-        self.slots = self._base_slots()
+        self.params = self._params()
         if state is None:
             if (
                 (cfg.particles.source == "file" or particles is not None)
@@ -257,32 +195,42 @@ class Simulation:
                 and cfg.has("normal_contact")
             ):
                 check_overlaps(
-                    x0,
-                    diameter,
+                    init.x0,
+                    init.diameter,
                     self.n_flow,
                     cfg.domain.length,
                     self.flags.periodic,
                     cfg.particles.file or "particles",
                 )
-            state = self._fresh_state(x0, parts.v, parts.omega)
-            state.rng_state = init.rng_state
-            self.state = state
+            self.state = allocate(self.flags, self._start(init))
+            self.state.rng_state = init.rng_state
             self._prime()
         else:
             self._adopt(state)
 
+    # per-particle constants in slot order (self.bodies; renumbered with the particles)
+    diameter = property(lambda self: self.bodies.diameter)
+    radius = property(lambda self: self.bodies.radius)
+    mass = property(lambda self: self.bodies.mass)
+    inv_m = property(lambda self: self.bodies.inv_m)
+    inertia = property(lambda self: self.bodies.inertia)
+    inv_I = property(lambda self: self.bodies.inv_I)
+
     def restore(self, state: State) -> None:
         """Continue from ``state``, a state of a simulation of the same config and seed."""
         if self.state.order is not None:  # the static arrays back in input order first
-            self._permute_static(np.argsort(self.state.order))
+            self._permute_bodies(np.argsort(self.state.order))
         self._adopt(state)
 
     def _adopt(self, state: State) -> None:
+        missing = [n for n in names_for(self.flags) if getattr(state, n) is None]
+        if missing:
+            raise ValueError(f"the state lacks the arrays {missing} of this scene's effects")
         self.state = state
         if state.base_j is not None:
             compact_base_slots(state.base_j, state.base_xi)
         if state.order is not None:  # a renumbered run: the static arrays follow its slots
-            self._permute_static(state.order)
+            self._permute_bodies(state.order)
 
     # ------------------------------------------------------------------ setup
     def _thread_count(self, source: str) -> int:
@@ -320,32 +268,36 @@ class Simulation:
                     key="engine.domain.length",
                 )
 
-    def _params(self) -> np.ndarray:
+    def _params(self) -> Params:
         cfg = self.config
         n = self.numbers
-        prm = np.zeros(L.N_PARAMS)
-        prm[L.P_DT] = self.dt
-        prm[L.P_L] = cfg.domain.length
         g = cfg.gravity
-        prm[L.P_GX] = g.g * g.sin if self.flags.gravity else 0.0
-        prm[L.P_GY] = -g.g * g.cos if self.flags.gravity else 0.0
-        prm[L.P_KN] = n.k_n
-        prm[L.P_KT] = n.k_t
-        prm[L.P_MU] = n.mu
-        prm[L.P_GN] = n.gamma_coef
-        prm[L.P_GT] = n.gamma_t_ratio
-        prm[L.P_SKIN] = cfg.numerics.skin
-        if self.regular_base is not None:
-            b = self.regular_base
-            prm[L.P_BX0], prm[L.P_BS], prm[L.P_BY] = b.x0, b.spacing, b.y
-            prm[L.P_BR], prm[L.P_BN] = b.diameter / 2, b.count
-        prm[L.P_WY] = cfg.wall.y
-        prm[L.P_LY] = cfg.lid.y
-        prm[L.P_VMAX] = cfg.numerics.max_speed
-        prm[L.P_BLOCK] = kick_block(self.n_flow)
-        return prm
+        b = self.regular_base
+        return Params(
+            n_flow=self.n_flow,
+            dt=self.dt,
+            length=cfg.domain.length,
+            gx=g.g * g.sin if self.flags.gravity else 0.0,
+            gy=-g.g * g.cos if self.flags.gravity else 0.0,
+            k_n=n.k_n,
+            k_t=n.k_t,
+            mu=n.mu,
+            gamma_coef=n.gamma_coef,
+            gamma_t_ratio=n.gamma_t_ratio,
+            skin=cfg.numerics.skin,
+            max_speed=cfg.numerics.max_speed,
+            kick_block=kick_block(self.n_flow),
+            base_x0=b.x0 if b is not None else 0.0,
+            base_spacing=b.spacing if b is not None else 0.0,
+            base_y=b.y if b is not None else 0.0,
+            base_radius=b.diameter / 2 if b is not None else 0.0,
+            base_count=b.count if b is not None else 0,
+            wall_y=cfg.wall.y,
+            lid_y=cfg.lid.y,
+        )
 
     def _base_slots(self) -> int:
+        """Base spring slots per particle: the base disks a particle can touch at once."""
         if self.regular_base is None:
             return 1
         b = self.regular_base
@@ -353,91 +305,29 @@ class Simulation:
         reach = r_max + b.diameter / 2 + self.config.numerics.skin / 2
         return int(math.floor(2 * reach / b.spacing)) + 2
 
-    def _fresh_state(self, x0, v0, omega0) -> State:
-        n = self.n_total
-        fl = self.flags
+    def _start(self, init: InitialScene) -> Start:
+        """The sizes and initial conditions a fresh state is made from (granflow_dem.state)."""
+        n, nf = self.n_total, self.n_flow
         v = np.zeros((n, 2))
-        v[: self.n_flow] = v0[: self.n_flow]
-        st = State(
-            step=0,
-            x=np.ascontiguousarray(x0, float),
-            v=v,
-            f=np.zeros((n, 2)),
-            image=np.zeros(n, np.int64),
-            x_build=np.ascontiguousarray(x0, float).copy(),
-            pair_i=_EMPTY_I.copy(),
-            pair_j=_EMPTY_I.copy(),
-            acc=np.zeros(L.N_ACC),
-        )
-        if fl.rotation:
-            st.w = np.zeros(n)
-            st.w[: self.n_flow] = omega0[: self.n_flow]
-            if fl.friction:
-                st.tq = np.zeros(n)
-        if fl.friction:
-            st.pair_xi = _EMPTY_F.copy()
-            if fl.base:
-                st.base_j = np.full((self.n_flow, self.slots), -1, np.int32)
-                st.base_xi = np.zeros((self.n_flow, self.slots))
-            if fl.wall:
-                st.wall_xi = np.zeros(n)
-            if fl.lid:
-                st.lid_xi = np.zeros(n)
-        if fl.threads:  # the large scenes: renumbered, and split between threads
-            st.order = np.arange(n, dtype=np.int64)
-        return st
-
-    def _args(self):
-        s = self.state
-        pair_xi = s.pair_xi if s.pair_xi is not None else _EMPTY_F
-        base_j = s.base_j if s.base_j is not None else np.full((1, 1), -1, np.int32)
-        base_xi = s.base_xi if s.base_xi is not None else np.zeros((1, 1))
-        return (
-            s.w if s.w is not None else _EMPTY_F,
-            s.tq if s.tq is not None else _EMPTY_F,
-            pair_xi,
-            base_j,
-            base_xi,
-            s.wall_xi if s.wall_xi is not None else _EMPTY_F,
-            s.lid_xi if s.lid_xi is not None else _EMPTY_F,
-        )
+        v[:nf] = init.particles.v[:nf]
+        w = np.zeros(n)
+        w[:nf] = init.particles.omega[:nf]
+        sizes = {"particles": n, "flowing": nf, "pairs": 0, "slots": self._base_slots()}
+        conditions = {"x": init.x0, "v": v, "w": w, "order": np.arange(n)}
+        return Start(sizes, conditions)
 
     def _prime(self) -> None:
         """Build the neighbour list and the forces of the initial state (velocity Verlet's
         first half kick needs them)."""
         s = self.state
         k = self.kernels
-        w, tq, pair_xi, base_j, base_xi, wall_xi, lid_xi = self._args()
         if self.flags.contact:
-            pi, pj, pxi, ok = k.rebuild(
-                self.n_flow, s.x, self.radius, s.x_build, s.pair_i, s.pair_j, pair_xi, self.prm
-            )
+            pairs, ok = k.rebuild(s.kernel_arrays(), self.bodies, s.pairs(), self.params)
             if not ok:
                 raise NumericalError(_status_message(L.FAR_AWAY, -1, self))
-            s.pair_i, s.pair_j = pi, pj
-            if s.pair_xi is not None:
-                s.pair_xi = pxi
-                pair_xi = pxi
-        k.prime_forces(
-            self.n_flow,
-            s.x,
-            s.v,
-            w,
-            s.f,
-            tq,
-            self.inv_m,
-            self.inv_I,
-            self.radius,
-            s.pair_i,
-            s.pair_j,
-            pair_xi,
-            base_j,
-            base_xi,
-            wall_xi,
-            lid_xi,
-            self.prm,
-            s.acc,
-        )
+            s.set_pairs(pairs)
+        elastic, contacts = k.prime_forces(s.kernel_arrays(), self.bodies, s.pairs(), self.params)
+        s.totals = s.totals._replace(elastic=elastic, contacts=contacts)
         # the loop keeps half-step velocities (leapfrog form of velocity Verlet)
         nf = self.n_flow
         s.v[:nf] -= 0.5 * self.dt * self._accelerations()
@@ -448,7 +338,7 @@ class Simulation:
         nf = self.n_flow
         a = self.state.f[:nf] * self.inv_m[:nf, None]
         if self.flags.gravity:
-            a = a + np.array([self.prm[L.P_GX], self.prm[L.P_GY]])
+            a = a + np.array([self.params.gx, self.params.gy])
         return a
 
     def velocities(self) -> np.ndarray:
@@ -498,7 +388,9 @@ class Simulation:
             n_steps -= chunk
 
     def _reorder(self) -> None:
-        """Renumber the flowing particles in x-column, then y, order (see ``reorder``)."""
+        """Renumber the flowing particles in x-column, then y, order (see ``reorder``): every
+        per-particle array of the state (granflow_dem.effects) and the bodies, and the
+        neighbour list."""
         s = self.state
         nf = self.n_flow
         cell = 2.0 * float(self.radius[:nf].max()) + self.config.numerics.skin
@@ -506,27 +398,20 @@ class Simulation:
         if perm is None:
             return
         full = np.concatenate([perm, np.arange(nf, self.n_total)])
-        for name in ("x", "v", "f", "image", "x_build", "w", "tq", "wall_xi", "lid_xi", "order"):
-            arr = getattr(s, name)
-            if arr is not None:
-                setattr(s, name, np.ascontiguousarray(arr[full]))
-        for name in ("base_j", "base_xi"):  # one row per flowing particle
-            arr = getattr(s, name)
-            if arr is not None:
-                setattr(s, name, np.ascontiguousarray(arr[perm]))
-        self._permute_static(full)
-        new_index = np.empty(self.n_total, np.int64)
-        new_index[full] = np.arange(self.n_total)
-        s.pair_i, s.pair_j, pair_xi = reorder.renumber_pairs(
-            s.pair_i, s.pair_j, s.pair_xi, new_index
-        )
-        if s.pair_xi is not None:
-            s.pair_xi = pair_xi
+        s.permute(full, perm)
+        self._permute_bodies(full)
+        if s.pair_i is not None:
+            new_index = np.empty(self.n_total, np.int64)
+            new_index[full] = np.arange(self.n_total)
+            s.pair_i, s.pair_j, pair_xi = reorder.renumber_pairs(
+                s.pair_i, s.pair_j, s.pair_xi, new_index
+            )
+            if s.pair_xi is not None:
+                s.pair_xi = pair_xi
 
-    def _permute_static(self, full: np.ndarray) -> None:
+    def _permute_bodies(self, full: np.ndarray) -> None:
         """Per-particle constants into slot order: slot k holds input particle full[k]."""
-        for name in ("diameter", "radius", "mass", "inv_m", "inertia", "inv_I"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[full]))
+        self.bodies = Bodies(*(np.ascontiguousarray(a[full]) for a in self.bodies))
 
     def _input_order(self, arr: np.ndarray) -> np.ndarray:
         """A per-slot array (n_total rows) in input particle order."""
@@ -543,45 +428,19 @@ class Simulation:
 
             numba.set_num_threads(self.threads)
         s = self.state
-        w, tq, pair_xi, base_j, base_xi, wall_xi, lid_xi = self._args()
-        f2 = np.empty_like(s.f)
-        tq2 = np.empty_like(tq)
-        done, status, pi, pj, pxi = self.kernels.run_steps(
-            n_steps,
-            self.n_flow,
-            s.x,
-            s.v,
-            w,
-            s.f,
-            tq,
-            f2,
-            tq2,
-            self.inv_m,
-            self.inv_I,
-            self.radius,
-            s.image,
-            s.x_build,
-            s.pair_i,
-            s.pair_j,
-            pair_xi,
-            base_j,
-            base_xi,
-            wall_xi,
-            lid_xi,
-            self.prm,
-            s.acc,
+        result = self.kernels.run_steps(
+            n_steps, s.kernel_arrays(), self.bodies, s.pairs(), self.params, s.totals
         )
-        s.pair_i, s.pair_j = pi, pj
-        if s.pair_xi is not None:
-            s.pair_xi = pxi
-        s.step += int(done)
-        if status != L.OK:
-            raise NumericalError(_status_message(status, int(s.acc[L.A_BAD_PARTICLE]), self))
+        s.set_pairs(result.pairs)
+        s.totals = result.totals
+        s.step += int(result.done)
+        if result.status != L.OK:
+            raise NumericalError(_status_message(int(result.status), int(result.bad), self))
 
     # ------------------------------------------------------------------ looking
     @property
     def contact_count(self) -> int:
-        return int(self.state.acc[L.A_CONTACTS])
+        return int(self.state.totals.contacts)
 
     def all_positions(self) -> np.ndarray:
         """Flowing, fixed, then regular base disks (input particle order)."""
@@ -607,7 +466,7 @@ class Simulation:
 
     def box(self) -> Box:
         cfg = self.config
-        lo = np.array([0.0, min(0.0, self.prm[L.P_BY] - 1.0)])
+        lo = np.array([0.0, min(0.0, self.params.base_y - 1.0)])
         hi = np.array([cfg.domain.length, lo[1] + cfg.domain.height])
         if not self.flags.lid:
             hi[1] = np.inf
@@ -658,16 +517,19 @@ class Simulation:
             ke_rot = 0.5 * float(np.sum(self.inertia[:n] * spins[:n] ** 2))
         pe = 0.0
         if self.flags.gravity:
-            gx, gy = self.prm[L.P_GX], self.prm[L.P_GY]
-            x_unwrapped = s.x[:n, 0] + s.image[:n] * self.config.domain.length
+            gx, gy = self.params.gx, self.params.gy
+            x_unwrapped = s.x[:n, 0]
+            if s.image is not None:
+                x_unwrapped = x_unwrapped + s.image[:n] * self.config.domain.length
             pe = -float(np.sum(m * (gx * x_unwrapped + gy * s.x[:n, 1])))
+        totals = s.totals
         return {
             "kinetic_energy_translational": ke,
             "kinetic_energy_rotational": ke_rot,
             "potential_energy": pe,
-            "elastic_energy": float(s.acc[L.A_ELASTIC]),
-            "dissipated_energy": float(s.acc[L.A_DISSIPATED]),
-            "contact_count": float(s.acc[L.A_CONTACTS]),
+            "elastic_energy": float(totals.elastic),
+            "dissipated_energy": float(totals.dissipated),
+            "contact_count": float(totals.contacts),
         }
 
     def describe(self) -> dict[str, Any]:
@@ -685,3 +547,14 @@ class Simulation:
             "pair_types": n.pair_types,
             "kernel": self.kernels.__name__,
         }
+
+
+def _bodies(diameter: np.ndarray, mass: np.ndarray, n_flow: int) -> Bodies:
+    """The per-particle constants (fixed particles: 1/m = 1/I = 0)."""
+    n = diameter.size
+    inv_m = np.zeros(n)
+    inv_m[:n_flow] = 1.0 / mass[:n_flow]
+    inertia = mass * diameter**2 / 8.0  # disk: I = m d^2 / 8
+    inv_I = np.zeros(n)
+    inv_I[:n_flow] = 1.0 / inertia[:n_flow]
+    return Bodies(diameter, diameter / 2, mass, inv_m, inertia, inv_I)

@@ -1,6 +1,6 @@
 """A slow, readable numpy mirror of one DEM step, for the bookkeeping of the compiled loop.
 
-It copies the kernels' discretisation (granflow_dem/_step_template.py) on purpose, so it proves
+It copies the kernels' discretisation (granflow_dem/kernel/) on purpose, so it proves
 nothing about the physics or the accuracy (tests/dem/test_oblique.py and test_collisions.py do
 that against independent truth). What it checks is the bookkeeping the step loop does that a
 plain loop does not: the Verlet list and its rebuilds, the base disks found from x / spacing

@@ -1,6 +1,6 @@
 """Shared helpers for the DEM tests: small scenes with explicit particles.
 
-Compiled kernels are cached per effect set (granflow_dem.compose), so only the first run of
+Compiled kernels are cached per effect set (granflow_dem.specialise), so only the first run of
 the suite pays the JIT compile."""
 
 from __future__ import annotations

@@ -1,11 +1,10 @@
 """Print the collision numbers quoted in docs/dem.md (from the repository root):
 
     .venv/bin/python tests/dem/measure_collisions.py              # head-on, formulas, oblique
-    .venv/bin/python tests/dem/measure_collisions.py --rev main   # the same with main's loop
     .venv/bin/python tests/dem/measure_collisions.py --only knob  # the bench knob's friction
 
-``--rev`` compiles ``plugins/granflow_dem/_step_template.py`` of that git revision instead of
-the working tree's (as benchmarks/dem_ab.py does), to show what a change of the loop did.
+To see what a change of the loop did, run it in a checkout of the other revision too
+(benchmarks/dem_ab.py compares two revisions' trajectories and speed in one process).
 """
 
 from __future__ import annotations
@@ -19,9 +18,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from dem_ab import step_loop, template_at  # noqa: E402
 
 import tests.dem.oblique as ob  # noqa: E402
 import tests.dem.test_collisions as tc  # noqa: E402
@@ -90,20 +86,17 @@ def knob() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--rev", help="git revision whose step loop to measure")
     parser.add_argument("--only", choices=("head-on", "formulas", "oblique", "knob"))
     args = parser.parse_args(argv)
-    template = template_at(args.rev) if args.rev else None
     if args.only in (None, "knob"):
         from granflow.bench import knobs_dem as K
 
         for collision in K.OBLIQUE:  # the knob's reference: always the working tree's loop
             K._oblique_reference(collision)
     parts = (("head-on", head_on), ("formulas", formulas), ("oblique", oblique_table))
-    with step_loop(template):
-        for name, part in (*parts, ("knob", knob)):
-            if args.only in (None, name):
-                part()
+    for name, part in (*parts, ("knob", knob)):
+        if args.only in (None, name):
+            part()
     return 0
 
 

@@ -7,7 +7,6 @@ import copy
 
 import numpy as np
 import pytest
-from granflow_dem import _layout as L
 from granflow_dem import reorder as R
 from granflow_dem import simulation as S
 from granflow_dem.config import SceneConfig
@@ -24,10 +23,10 @@ def test_the_list_is_rebuilt_when_a_particle_has_truly_moved_half_the_skin():
     skin = 0.3
     cfg = scene(["normal_contact", "periodic_x"], numerics={"skin": skin})
     sim = Simulation(cfg, particles=particles([[10.0, 5.0], [60.0, 5.0]], v=[[1.0, 0.0], [0, 0]]))
-    start = sim.state.acc[L.A_REBUILDS]
+    start = sim.state.totals.rebuilds
     steps = round(30.0 / sim.dt)  # 30 sigma of flight
     sim.advance(steps)
-    rebuilds = sim.state.acc[L.A_REBUILDS] - start
+    rebuilds = sim.state.totals.rebuilds - start
     # a rebuild each time it has moved skin / 2 since the last: 30 / 0.15 = 200 (the bound
     # alone would give sqrt(2) times more, 283)
     assert rebuilds == pytest.approx(30.0 / (skin / 2), abs=2)

@@ -5,7 +5,6 @@ discretisation; tests/dem/test_oblique.py holds the physics to an independent in
 from __future__ import annotations
 
 import numpy as np
-from granflow_dem import _layout as L
 from granflow_dem.simulation import Simulation
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -35,19 +34,19 @@ def kernel_springs(sim):
 
 
 def mirror_params(sim):
-    prm = sim.prm
+    prm = law = sim.params
     b = sim.regular_base
     fl = sim.flags
     return {
-        "dt": prm[L.P_DT],
-        "L": prm[L.P_L],
-        "gx": prm[L.P_GX],
-        "gy": prm[L.P_GY],
-        "kn": prm[L.P_KN],
-        "kt": prm[L.P_KT],
-        "mu": prm[L.P_MU],
-        "gcoef": prm[L.P_GN],
-        "gt_ratio": prm[L.P_GT],
+        "dt": prm.dt,
+        "L": prm.length,
+        "gx": prm.gx,
+        "gy": prm.gy,
+        "kn": law.k_n,
+        "kt": law.k_t,
+        "mu": law.mu,
+        "gcoef": law.gamma_coef,
+        "gt_ratio": law.gamma_t_ratio,
         "friction": fl.friction,
         "rotation": fl.rotation,
         "clip": fl.clip,
@@ -55,7 +54,7 @@ def mirror_params(sim):
         "onset": fl.onset,
         "base": fl.base,
         "wall": fl.wall,
-        "wall_y": prm[L.P_WY],
+        "wall_y": prm.wall_y,
         "base_x0": b.x0 if b else 0,
         "base_spacing": b.spacing if b else 1,
         "base_count": b.count if b else 0,

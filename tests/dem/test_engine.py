@@ -108,18 +108,25 @@ def test_effect_order_and_assembly_do_not_change_the_trajectory():
         np.testing.assert_array_equal(other.state.w, runs[0].state.w)
 
 
-def test_another_step_loop_version_gets_a_module_of_its_own():
-    """benchmarks/dem_ab.py compiles another version of the step loop beside the installed
-    one: the same text gives the same cached module, any other text a module of its own."""
-    from pathlib import Path
+def test_an_edited_kernel_gets_a_module_of_its_own(tmp_path):
+    """The specialised kernel's name carries a hash of every file it is made from: the same
+    template gives the same cached module, an edited copy a module of its own."""
+    import shutil
 
-    from granflow_dem import compose
+    from granflow_dem import specialise
     from granflow_dem.simulation import Simulation
 
     sim = Simulation(small(), seed=3)
-    text = (Path(compose.__file__).parent / "_step_template.py").read_text()
-    assert compose.kernels_for(sim.flags, template=text).__name__ == sim.kernels.__name__
-    other = compose.kernels_for(sim.flags, template=text + "\n# another version\n")
+    assert specialise.kernels_for(sim.flags) is sim.kernels
+    copies = []
+    for name in ("same", "edited"):
+        copies.append(tmp_path / name)
+        shutil.copytree(specialise.TEMPLATE, copies[-1], ignore=shutil.ignore_patterns("*.pyc"))
+    same = specialise.kernels_for(sim.flags, template=copies[0])
+    assert same.__name__ == sim.kernels.__name__
+    with open(copies[1] / "contact.py", "a") as f:
+        f.write("\n# another version\n")
+    other = specialise.kernels_for(sim.flags, template=copies[1])
     assert other.__name__ != sim.kernels.__name__ and other is not sim.kernels
 
 
@@ -129,17 +136,16 @@ def test_kick_drift_blocks_do_not_change_the_trajectory(block, polydispersity):
     """Large scenes run the kick-drift loops block by block (simulation.kick_block); any block
     size, a remainder block included, gives the one-block trajectory bit for bit, with one
     mass (a block-sized 1/m) or many (1/m per component)."""
-    from granflow_dem import _layout as L
     from granflow_dem.simulation import Simulation, kick_block
 
     assert kick_block(80) == 160 and kick_block(10**5) % 2 == 0 and kick_block(0) == 2
     cfg = small(particles={"count": 80, "polydispersity": polydispersity})
     one, blocked = Simulation(cfg, seed=3), Simulation(cfg, seed=3)
     assert (np.ptp(one.mass[: one.n_flow]) > 0) == (polydispersity > 0)
-    blocked.prm[L.P_BLOCK] = block
+    blocked.params = blocked.params._replace(kick_block=block)
     for sim in (one, blocked):
         sim.advance(3000)
-    assert one.state.acc[L.A_DISSIPATED] > 0  # the particles have collided
+    assert one.state.totals.dissipated > 0  # the particles have collided
     for name in ("x", "v", "w", "image", "pair_xi", "base_xi"):
         np.testing.assert_array_equal(getattr(blocked.state, name), getattr(one.state, name))
 
@@ -261,7 +267,8 @@ def test_periodic_checkpoint_survives_a_crash_and_resumes_exactly(tmp_path):
             np.testing.assert_array_equal(a[key][()], b[key][()])
         # the neighbour list (when it was last built, so x_build, the pairs, the rebuild count)
         # depends on where the run was cut into calls; it never changes a force
-        for key in set(a["checkpoint/state"]) - {"x_build", "pair_i", "pair_j", "pair_xi", "acc"}:
+        list_keys = {"x_build", "pair_i", "pair_j", "pair_xi", "total_rebuilds"}
+        for key in set(a["checkpoint/state"]) - list_keys:
             np.testing.assert_array_equal(
                 a[f"checkpoint/state/{key}"][()], b[f"checkpoint/state/{key}"][()]
             )

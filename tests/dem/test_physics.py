@@ -51,7 +51,7 @@ def test_elastic_gas_energy_drift_shrinks_as_dt_squared_and_momentum_is_exact():
             worst = max(worst, abs(energy(sim) - e0) / e0)
             p = (sim.mass[:, None] * sim.velocities()).sum(0)
             assert np.all(np.abs(p - p0) < 1e-12 * sim.n_flow), (p, p0)
-        assert sim.state.acc[2] >= 0
+        assert sim.state.totals.dissipated >= 0
         drifts.append(worst)
     assert drifts[0] < 1e-3
     order = -np.polyfit(np.log(n_cs), np.log(drifts), 1)[0]
@@ -248,7 +248,6 @@ def test_a_particle_too_fast_for_the_neighbour_list_stops_with_a_clear_error():
 def test_particle_beyond_the_cell_hash_range_stops_with_a_clear_error():
     sim = random_pile()
     sim.state.x[0] = [5.0, 1e17]
-    sim.state.acc[:] = sim.state.acc  # no-op: keep the state as is
     sim.state.x_build[0] = [5.0, 0.0]  # forces a rebuild on the next step
     with pytest.raises(NumericalError, match="too far"):
         sim.advance(10)
@@ -263,7 +262,7 @@ def test_runaway_speed_stops_with_a_clear_error():
 
 def test_frictional_kernel_with_mu_zero_equals_the_frictionless_kernel():
     a = random_pile(seed=4, friction=True)
-    a.prm[6] = 0.0  # mu
+    a.params = a.params._replace(mu=0.0)
     b = random_pile(seed=4, friction=False)
     for sim in (a, b):
         sim.advance(500)

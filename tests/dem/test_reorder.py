@@ -66,7 +66,7 @@ def test_renumbered_run_matches_an_unrenumbered_one(renumbering, monkeypatch):
     plain = Simulation(cfg, seed=3)
     plain.advance(4000)
     assert plain.state.order is None
-    assert plain.state.acc[2] == renumbered.state.acc[2]  # same contact count
+    assert plain.state.totals.contacts == renumbered.state.totals.contacts
     a, b = plain.frame(), renumbered.frame()
     np.testing.assert_array_equal(a.ids, b.ids)
     np.testing.assert_array_equal(a.diameter, b.diameter)

@@ -49,8 +49,9 @@ def test_thread_count_never_changes_a_number(threaded):
     for sim in (one, two):
         sim.advance(16000)  # landed: a pile with lasting contacts
     assert one.contact_count > 10
-    for name in ("x", "v", "w", "tq", "pair_xi", "base_xi", "acc", "order"):
+    for name in ("x", "v", "w", "tq", "pair_xi", "base_xi", "order"):
         np.testing.assert_array_equal(getattr(two.state, name), getattr(one.state, name))
+    assert two.state.totals == one.state.totals
 
 
 def test_threaded_loop_matches_the_one_thread_loop(threaded, monkeypatch):

@@ -1,0 +1,403 @@
+"""Forces of the regular base, the flat wall and the lid on the flowing particles.
+
+None of them is in the neighbour list: the base disks all sit at one height at a fixed
+spacing, so the disks a particle can touch follow from its x; the wall and the lid are
+planes. The contact of one particle with them is written once, as inline helpers, and the
+pass over the particles (``external_forces``) is one call per step (or per block of a
+threaded step): a call per particle would pay numba's array-argument overhead.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._layout import BASE_SLOTS, OK, Tally
+
+from .contact import contact_law, law_of
+from .flags import (
+    BASE,
+    FRICTION,
+    GRAVITY,
+    LID,
+    ONSET,
+    PERIODIC,
+    ROTATION,
+    SPARSE_FORCES,
+    THREADS,
+    WALL,
+)
+from .marks import mark
+
+
+@njit(inline="always")
+def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
+    """Forces of the regular base, the flat wall and the lid on the flowing particles
+    lo <= i < hi, added to ``forces.f_new`` / ``tq_new`` (each particle whose force is
+    written is marked in ``forces.mark_new`` in a SPARSE_FORCES kernel). ``visit`` is scratch
+    for the particles to visit (n_flow long; THREADS only).
+    Returns (Tally, status, the particle behind a non-OK status)."""
+    # every array out of its tuples here, once, and the per-particle helpers below take
+    # numbers, not arrays: numba counts a reference (an atomic add, and a subtract later)
+    # for each array a helper is handed, which cost this pass twice its time (docs/dem.md,
+    # "The kernel's parts")
+    x, v, w, rad, inv_m, inv_I = (
+        arrays.x,
+        arrays.v,
+        arrays.w,
+        bodies.radius,
+        bodies.inv_m,
+        bodies.inv_I,
+    )
+    base_j, base_xi, wall_xi, lid_xi = arrays.base_j, arrays.base_xi, arrays.wall_xi, arrays.lid_xi
+    f_old, tq_old, f_new, tq_new = forces.f_old, forces.tq_old, forces.f_new, forces.tq_new
+    mark_new = forces.mark_new
+    law = law_of(params)
+    dt = params.dt
+    n_slots = base_j.shape[1]
+    skin_half = 0.5 * params.skin
+    # a particle in contact (or holding a spring) is within the skin: a spring is always
+    # cleared before its particle can leave these bands, as no step moves half a skin
+    near_base = params.base_y + params.base_radius + skin_half
+    near_wall = params.wall_y + skin_half
+    near_lid = params.lid_y - skin_half
+    band = sample.band  # bounds dt |v_n| / 2 of every contact (ONSET only)
+    inv_spacing = 1.0 / params.base_spacing if BASE else 1.0
+    acc = (0.0, 0.0, 0.0, 0.0, 0, 0.0)  # fx, fy, torque (per particle); elastic, contacts, ...
+    status = OK
+    bad = -1
+    if THREADS:
+        near = (near_base, near_wall, near_lid)
+        n_visit = _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit)
+    else:
+        n_visit = hi - lo
+    for k in range(n_visit):
+        i = lo + visit[lo + k] if THREADS else lo + k
+        yi = x[i, 1]
+        ri = rad[i]
+        near = False
+        if BASE:
+            near = near or yi - ri < near_base
+        if WALL:
+            near = near or yi - ri < near_wall
+        if LID:
+            near = near or yi + ri > near_lid
+        if not near:
+            continue
+        # can anything touch it this step (or be within the dashpot's onset band)? Most
+        # particles near the base are not: they pay this test only, not the predictions below
+        reach_base = False
+        if BASE:
+            reach_base = _base_within_reach(x[i, 0], yi, ri, params, band, inv_spacing)
+        reach_any = reach_base
+        if WALL:
+            reach_any = reach_any or params.wall_y + ri - yi > (-band if ONSET else 0.0)
+        if LID:
+            reach_any = reach_any or yi + ri - params.lid_y > (-band if ONSET else 0.0)
+        if not reach_any:
+            if FRICTION:  # out of reach: any contact has ended, and its history goes with it
+                if BASE and base_j[i, 0] >= 0:  # slot 0 holds a spring whenever any slot does
+                    for q in range(n_slots):
+                        base_j[i, q] = -1
+                        base_xi[i, q] = 0.0
+                if WALL:
+                    wall_xi[i] = 0.0
+                if LID:
+                    lid_xi[i] = 0.0
+            continue
+        spin = (0.0, 0.0, 0.0)
+        if ROTATION:
+            spin = (w[i], tq_old[i], inv_I[i]) if FRICTION else (w[i], 0.0, 0.0)
+        kin = _kinematics(
+            (x[i, 0], yi, ri),
+            (v[i, 0], v[i, 1]),
+            (f_old[i, 0], f_old[i, 1]),
+            inv_m[i],
+            spin,
+            params,
+            sample.pred,
+        )
+        acc = (0.0, 0.0, 0.0, acc[3], acc[4], acc[5])
+        if BASE:
+            used = 0  # the slots taken this step, a bit each
+            if reach_base:
+                # the base disks within reach; each one's spring is kept in a slot of
+                # particle i (its own if it has one, else a free one not taken this step)
+                reach = ri + params.base_radius
+                screen = reach + band if ONSET else reach  # ONSET: the dashpot band too
+                jlo, jhi = _base_range(kin[0], screen, params, inv_spacing)
+                for jj in range(jlo, jhi + 1):
+                    jb = _base_disk(jj, params.base_count)
+                    if jb < 0:
+                        continue
+                    dx = kin[0] - (params.base_x0 + jj * params.base_spacing)
+                    hit, normal = _disk_normal(dx, yi - params.base_y, reach, screen, kin, dt)
+                    if not hit:
+                        continue
+                    slot = -1
+                    xi_old = 0.0
+                    if FRICTION:
+                        for q in range(n_slots):
+                            if base_j[i, q] == jb:
+                                slot = q
+                                break
+                        if slot < 0:
+                            for q in range(n_slots):
+                                if base_j[i, q] < 0 and not (used >> q) & 1:
+                                    slot = q
+                                    break
+                        if slot < 0:
+                            status = BASE_SLOTS
+                            bad = i
+                            continue
+                        xi_old = base_xi[i, slot] if base_j[i, slot] == jb else 0.0
+                    acc, xi_new = _disk_contact(normal, kin, xi_old, law, dt, sample, acc)
+                    if FRICTION:
+                        base_j[i, slot] = jb
+                        base_xi[i, slot] = xi_new
+                        used |= 1 << slot
+            if FRICTION:
+                # drop the springs of contacts that ended (the slots not used this step), and
+                # keep a held spring in slot 0, so the out-of-reach tests read one slot
+                held = -1
+                for q in range(n_slots):
+                    if (used >> q) & 1:
+                        held = q if held < 0 else held
+                    elif base_j[i, q] >= 0:
+                        base_j[i, q] = -1
+                        base_xi[i, q] = 0.0
+                if held > 0:
+                    base_j[i, 0] = base_j[i, held]
+                    base_xi[i, 0] = base_xi[i, held]
+                    base_j[i, held] = -1
+                    base_xi[i, held] = 0.0
+        if WALL:
+            xi_old = wall_xi[i] if FRICTION else 0.0
+            acc, xi_new = _flat_contact(
+                xi_old, params.wall_y + ri - yi, 1.0, kin, law, dt, sample, acc
+            )
+            if FRICTION:
+                wall_xi[i] = xi_new
+        if LID:
+            xi_old = lid_xi[i] if FRICTION else 0.0
+            acc, xi_new = _flat_contact(
+                xi_old, yi + ri - params.lid_y, -1.0, kin, law, dt, sample, acc
+            )
+            if FRICTION:
+                lid_xi[i] = xi_new
+        f_new[i, 0] += acc[0]
+        f_new[i, 1] += acc[1]
+        if FRICTION and ROTATION:
+            tq_new[i] += acc[2]
+        if SPARSE_FORCES:
+            mark(mark_new, i)
+    return Tally(acc[3], acc[4], acc[5]), status, bad
+
+
+@njit(inline="always")
+def _base_within_reach(xi, yi, ri, params, band, inv_spacing):
+    """Whether the nearest base disk (or its dashpot's onset band) reaches the particle: all
+    base disks sit at one height, so the nearest in x is the nearest of all, and out of its
+    reach is out of every disk's (most particles in the first layer)."""
+    dyb = yi - params.base_y
+    screen_b = ri + params.base_radius + (band if ONSET else 0.0)
+    if dyb < screen_b:
+        # (a float floor: no round trip through an integer)
+        jn = np.floor((xi - params.base_x0) * inv_spacing + 0.5)
+        dxn = xi - (params.base_x0 + jn * params.base_spacing)
+        return dxn * dxn + dyb * dyb < screen_b * screen_b
+    return False
+
+
+@njit(inline="always")
+def _kinematics(position, velocity, force, im, spin, params, pred):
+    """A particle as its boundary contacts see it, from its (x, y, r), half-step velocity,
+    force, 1/m and (spin, torque, 1/I): (x, y, r, half-step velocity, predicted velocity,
+    half-step spin, predicted spin, m_eff = m: the other partner is fixed)."""
+    ax = force[0] * im
+    ay = force[1] * im
+    if GRAVITY:
+        ax += params.gx
+        ay += params.gy
+    wh = 0.0
+    wp = 0.0
+    if ROTATION:
+        wh = spin[0]
+        wp = wh
+        if FRICTION:
+            wp = wh + pred * spin[1] * spin[2]
+    vhx, vhy = velocity
+    vpx = vhx + pred * ax
+    vpy = vhy + pred * ay
+    return (position[0], position[1], position[2], vhx, vhy, vpx, vpy, wh, wp, 1.0 / im)
+
+
+@njit(inline="always")
+def _base_range(x, screen, params, inv_spacing):
+    """The base disks (counted in spacings from disk 0) whose screen may reach x. A disk
+    rounded out of the range by the reciprocal lies at |dx| = screen, outside it anyway."""
+    x0 = params.base_x0
+    jlo = int(math.floor((x - screen - x0) * inv_spacing))
+    jhi = int(math.floor((x + screen - x0) * inv_spacing))
+    return jlo, jhi
+
+
+@njit(inline="always")
+def _disk_normal(dx, dy, reach, screen, kin, dt):
+    """A particle at (dx, dy) from a base disk's centre, ``reach`` the sum of the radii:
+    (whether they touch or are within the dashpot's onset band, (n, overlap, v_n))."""
+    r2 = dx * dx + dy * dy
+    if r2 >= screen * screen:
+        return False, (0.0, 0.0, 0.0, 0.0)
+    r = math.sqrt(r2)
+    if r > 0.0:
+        nx = dx / r
+        ny = dy / r
+    else:
+        nx = 0.0
+        ny = 1.0
+    delta = reach - r
+    vn = kin[5] * nx + kin[6] * ny
+    if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
+        return False, (0.0, 0.0, 0.0, 0.0)
+    return True, (nx, ny, delta, vn)
+
+
+@njit(inline="always")
+def _disk_contact(normal, kin, xi_old, law, dt, sample, acc):
+    """A particle against a base disk (``normal``: n, overlap and v_n, from _disk_normal)
+    with the spring ``xi_old``: forces, torque and tallies into ``acc``. Returns (acc, the
+    new spring)."""
+    nx, ny, delta, vn = normal
+    xi_, yi, ri, vhx, vhy, vpx, vpy, wh, wp, meff = kin
+    fx, fy, torque, elastic, contacts, dissipated = acc
+    vt_h = 0.0
+    vt_p = 0.0
+    if FRICTION:
+        vt_h = -vhx * ny + vhy * nx
+        vt_p = -vpx * ny + vpy * nx
+        if ROTATION:
+            vt_h -= ri * wh
+            vt_p -= ri * wp
+    fn, ft, xi_new, e_el, diss = contact_law(
+        delta, vn, vt_h, vt_p, xi_old, meff, law, dt, sample.spring_dt
+    )
+    if FRICTION:
+        torque -= ri * ft
+    fx += fn * nx - ft * ny
+    fy += fn * ny + ft * nx
+    elastic += e_el
+    dissipated += diss
+    if delta > 0.0:
+        contacts += 1
+    return (fx, fy, torque, elastic, contacts, dissipated), xi_new
+
+
+@njit(inline="always")
+def _base_disk(jj, nb):
+    """Base disk number of the jj-th spacing from base disk 0: wrapped when periodic, -1 past
+    the ends of a bounded base."""
+    if PERIODIC:
+        # x is wrapped into [0, L): jj is at most a few disks outside [0, nb), so one add or
+        # subtract is jj % nb without an integer division
+        jb = jj
+        if jb < 0:
+            jb += nb
+            if jb < 0:
+                jb = jj % nb
+        elif jb >= nb:
+            jb -= nb
+            if jb >= nb:
+                jb = jj % nb
+        return jb
+    if jj < 0 or jj >= nb:
+        return -1
+    return jj
+
+
+@njit(inline="always")
+def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
+    """A particle against a plane with normal (0, ny) (the wall: +1, the lid: -1) at overlap
+    ``delta`` with the spring ``xi_old``: forces, torque and tallies into ``acc``. Returns
+    (acc, the new spring: 0 where the contact is over)."""
+    xi_, yi, ri, vhx, vhy, vpx, vpy, wh, wp, meff = kin
+    fx, fy, torque, elastic, contacts, dissipated = acc
+    # n = (0, ny), t = z x n = (-ny, 0)
+    vn = vpy * ny
+    if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
+        return acc, 0.0
+    vt_h = 0.0
+    vt_p = 0.0
+    if FRICTION:
+        vt_h = -vhx * ny
+        vt_p = -vpx * ny
+        if ROTATION:
+            vt_h -= ri * wh
+            vt_p -= ri * wp
+    fn, ft, xi_new, e_el, diss = contact_law(
+        delta, vn, vt_h, vt_p, xi_old, meff, law, dt, sample.spring_dt
+    )
+    if FRICTION:
+        torque -= ri * ft
+    fx += -ft * ny
+    fy += fn * ny
+    elastic += e_el
+    dissipated += diss
+    if delta > 0.0:
+        contacts += 1
+    return (fx, fy, torque, elastic, contacts, dissipated), xi_new
+
+
+@njit(**NUMBA_FLAGS)
+def _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit):
+    """The particles in [lo, hi) that the boundary pass must visit, into ``visit[lo:]`` (as
+    offsets from lo); returns how many.
+
+    A large scene streams its particles from L3 or memory, where a branch that goes either
+    way (a particle of the first layer is near the base about half the time) waits on a load
+    each time it is mispredicted: a screen with branches costs 5.3 ns a particle at N = 10^5
+    against 1.2 at 10^4. So the large scenes list, in two branch-free passes, the particles
+    the pass would do anything for: those near the base, wall or lid (a light pass over every
+    particle), and of those the ones within reach of the nearest base disk, of the wall or of
+    the lid, or holding a spring to drop (a held base spring is always in slot 0). Small
+    scenes, whose state is in L1, visit every particle (cheaper there)."""
+    near_base, near_wall, near_lid = near
+    band_or_0 = band if ONSET else 0.0
+    inv_spacing = 1.0 / params.base_spacing if BASE else 1.0
+    n_near = 0
+    for i in range(lo, hi):
+        is_near = False
+        if BASE:
+            is_near = is_near | (x[i, 1] - rad[i] < near_base)
+        if WALL:
+            is_near = is_near | (x[i, 1] - rad[i] < near_wall)
+        if LID:
+            is_near = is_near | (x[i, 1] + rad[i] > near_lid)
+        visit[lo + n_near] = i - lo
+        n_near += is_near
+    n_visit = 0
+    for k in range(n_near):
+        i = lo + visit[lo + k]
+        yi = x[i, 1]
+        ri = rad[i]
+        take = False
+        if BASE:
+            dyb = yi - params.base_y
+            screen_b = ri + params.base_radius + band_or_0
+            jn = np.floor((x[i, 0] - params.base_x0) * inv_spacing + 0.5)
+            dxn = x[i, 0] - (params.base_x0 + jn * params.base_spacing)
+            take = dxn * dxn + dyb * dyb < screen_b * screen_b
+            if FRICTION:
+                take = take | (base_j[i, 0] >= 0)
+        if WALL:
+            take = take | (params.wall_y + ri - yi > -band_or_0)
+            if FRICTION:
+                take = take | (wall_xi[i] != 0.0)
+        if LID:
+            take = take | (yi + ri - params.lid_y > -band_or_0)
+            if FRICTION:
+                take = take | (lid_xi[i] != 0.0)
+        visit[lo + n_visit] = i - lo  # n_visit <= k: never overwrites an entry still to be read
+        n_visit += take
+    return n_visit

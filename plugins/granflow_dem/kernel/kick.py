@@ -1,0 +1,221 @@
+"""The kick and drift of velocity Verlet, and the bounds on speed and displacement.
+
+The kick, drift and checks run as flat loops over the 2 n_flow velocity / position
+components: no branches and few arrays per loop, so LLVM vectorizes them (SIMD), and every
+number is computed exactly as a per-particle loop would compute it. Large scenes run them
+block by block (Simulation.kick_block), so a block stays in L1 between its loops.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
+from granflow_dem._layout import Work
+
+from .flags import FRICTION, GRAVITY, PERIODIC, ROTATION, SPARSE_FORCES, THREADS
+from .marks import retire_marked, spin_marked
+
+_ABS_BITS = np.int64(0x7FFFFFFFFFFFFFFF)  # every bit of a float64 but its sign
+_INF_BITS = np.int64(0x7FF0000000000000)  # +inf; a NaN's magnitude bits are above it
+_SQRT2_UP = math.sqrt(2.0) * (1.0 + 1e-12)  # sqrt(2) with a margin for rounding
+
+
+@njit(**NUMBA_FLAGS)
+def make_workspace(arrays, bodies, params, span):
+    """The workspace of a time loop call; ``span``: the components a kick may take at once."""
+    n_flow = params.n_flow
+    nf2 = 2 * n_flow
+    # inv_m per component; with one mass (monodisperse) one block's worth serves every block,
+    # which saves streaming a 2 N array through the kick each step
+    inv_m = bodies.inv_m
+    uniform_mass = True
+    for i in range(n_flow):
+        uniform_mass = uniform_mass and inv_m[i] == inv_m[0]
+    if uniform_mass:
+        inv_m2 = np.full(span, inv_m[0] if n_flow else 0.0)
+    else:
+        inv_m2 = np.empty(nf2)
+        for i in range(n_flow):
+            inv_m2[2 * i] = inv_m[i]
+            inv_m2[2 * i + 1] = inv_m[i]
+    # per-component constants repeat with period 2: one block's worth serves every block
+    g2 = np.empty(span)
+    lo2 = np.empty(span)
+    hi2 = np.empty(span)
+    for k in range(0, span, 2):
+        g2[k] = params.gx
+        g2[k + 1] = params.gy
+        lo2[k] = 0.0
+        hi2[k] = params.length
+        lo2[k + 1] = -math.inf
+        hi2[k + 1] = math.inf
+    blk = params.kick_block
+    n_blocks = (nf2 + blk - 1) // blk
+    vf = arrays.v.reshape(-1)
+    return Work(
+        vf,
+        vf.view(np.int64),
+        arrays.x.reshape(-1),
+        nf2,
+        inv_m2,
+        uniform_mass,
+        g2,
+        lo2,
+        hi2,
+        blk,
+        n_blocks,
+        np.zeros(n_blocks, np.bool_),
+        np.zeros(n_blocks, np.int64),
+        np.empty(1, np.int64),
+        np.empty(n_flow if THREADS else 0, np.int32),
+    )
+
+
+@njit(**NUMBA_FLAGS)
+def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
+    """The kick and drift of the velocity / position components [k0, k1) with the forces
+    ``f_kick`` (flat), the integer max of |v_k|'s bits (see ``speed_bound``) and, when
+    ``zero``, zeroing the same components of the next forces ``f_zero`` (flat). Flat loops
+    without branches, which LLVM vectorizes. Returns (any x outside [0, L), the max of the
+    magnitude bits).
+
+    It takes whole arrays and slices them itself: a kernel that calls no other keeps no
+    reference counts (numba's pass removes them), so the slices cost nothing here, where in
+    the caller each would cost two atomic operations per block (docs/dem.md, "The kernel's
+    parts")."""
+    vb = work.v[k0:k1]
+    xb = work.x[k0:k1]
+    fb = f_kick[k0:k1]
+    mb = work.inv_m if work.uniform_mass else work.inv_m[k0:k1]  # one block's worth, or all
+    bb = work.v_bits[k0:k1]
+    g2 = work.g
+    lo2 = work.lo
+    hi2 = work.hi
+    m = vb.size
+    if GRAVITY:
+        for k in range(m):
+            vb[k] = vb[k] + dt * (fb[k] * mb[k] + g2[k])
+    else:
+        for k in range(m):
+            vb[k] = vb[k] + dt * (fb[k] * mb[k])
+    outside = False
+    for k in range(m):
+        xn = xb[k] + dt * vb[k]
+        xb[k] = xn
+        if PERIODIC:
+            outside |= (xn >= hi2[k]) | (xn < lo2[k])
+    top = np.int64(0)
+    for k in range(m):
+        bk = bb[k] & _ABS_BITS
+        top = bk if bk > top else top
+    if zero:
+        f_zero[k0:k1] = 0.0
+    return outside, top
+
+
+@njit(**NUMBA_FLAGS)
+def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
+    """The spin kick of particles [i0, i1), and, when ``zero``, zeroing their next torques
+    ``tq_zero`` (whole arrays, sliced here as in ``kick_drift``)."""
+    wb = w[i0:i1]
+    tb = tq[i0:i1]
+    ib = inv_I[i0:i1]
+    for i in range(wb.size):
+        wb[i] += dt * tb[i] * ib[i]
+    if zero:
+        tq_zero[i0:i1] = 0.0
+
+
+@njit(**(PARALLEL_FLAGS if THREADS else NUMBA_FLAGS))
+def kick_pass(work, w, inv_I, forces, n_flow, dt):
+    """A whole step's kick (the half kicks of two steps at once), the drift, the speed bound
+    and zeroing the next forces where they are dense, block by block (with THREADS the blocks
+    in parallel: each writes its own components and result slots); the marked spin kicks
+    and zeroing of a sparse buffer after it. Returns (any x outside [0, L), the max of
+    |v_k|'s bits)."""
+    spin = ROTATION and FRICTION
+    f_kick = forces.f_old.reshape(-1)
+    f_zero = forces.f_new.reshape(-1)
+    tc = forces.tq_old
+    tn = forces.tq_new
+    zero_dense = forces.dense_new
+    spin_dense = forces.dense_old
+    nf2 = work.n_components
+    blk = work.block
+    block_outside = work.block_outside
+    block_top = work.block_top
+    for b in prange(work.n_blocks):
+        k0 = b * blk
+        k1 = min(k0 + blk, nf2)
+        out_b, top_b = kick_drift(work, f_kick, f_zero, k0, k1, zero_dense, dt)
+        block_outside[b] = out_b
+        block_top[b] = top_b
+        if spin:
+            i0 = k0 // 2
+            i1 = k1 // 2
+            if spin_dense:
+                spin_kick(w, tc, inv_I, tn, i0, i1, zero_dense, dt)
+            elif zero_dense:
+                tn[i0:i1] = 0.0
+    outside = False
+    top = np.int64(0)
+    for b in range(work.n_blocks):
+        outside |= block_outside[b]
+        top = top if top > block_top[b] else block_top[b]
+    if SPARSE_FORCES:
+        if spin and not spin_dense:
+            spin_marked(w, tc, inv_I, forces.mark_old, 0, n_flow, dt)
+        if not zero_dense:
+            retire_marked(forces.f_new, tn, forces.mark_new, 0, n_flow)
+    return outside, top
+
+
+@njit(**NUMBA_FLAGS)
+def speed_bound(v_bits, nf2, bits):
+    """sqrt(2) max_k |v_k| over the velocity components (bounds every particle's speed), or
+    inf when a component is NaN or infinite. The max runs on the float bits as integers:
+    for magnitudes the integer order is the float order, and an integer max vectorizes where a
+    float max does not (it would have to assume no NaN)."""
+    top = np.int64(0)
+    for k in range(nf2):
+        b = v_bits[k] & _ABS_BITS
+        top = b if b > top else top
+    return bits_to_speed(top, bits)
+
+
+@njit(**NUMBA_FLAGS)
+def bits_to_speed(top, bits):
+    """sqrt(2) times the float whose magnitude bits are ``top``; inf for a NaN or inf."""
+    if top >= _INF_BITS:
+        return math.inf
+    bits[0] = top
+    return bits.view(np.float64)[0] * _SQRT2_UP
+
+
+@njit(**NUMBA_FLAGS)
+def largest_displacement(n_flow, x, x_build):
+    """The largest distance any flowing particle has moved since the list was built."""
+    moved2 = 0.0
+    for i in range(n_flow):
+        ddx = x[i, 0] - x_build[i, 0]
+        ddy = x[i, 1] - x_build[i, 1]
+        d2 = ddx * ddx + ddy * ddy
+        moved2 = moved2 if moved2 > d2 else d2
+    return math.sqrt(moved2)
+
+
+@njit(**NUMBA_FLAGS)
+def worst_speed(n_flow, v):
+    """The particle behind a failed speed check: the fastest, or the first non-finite one."""
+    worst = 0
+    best = -1.0
+    for i in range(n_flow):
+        v2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        if not v2 == v2:
+            return i
+        if v2 > best:
+            best = v2
+            worst = i
+    return worst

@@ -1,0 +1,158 @@
+"""Disk-disk forces from the Verlet neighbour list (flowing pairs and flowing-fixed pairs)."""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._layout import Tally
+
+from .contact import contact_law, law_of
+from .flags import FRICTION, GRAVITY, ONSET, PERIODIC, ROTATION, SPARSE_FORCES, THREADS
+from .marks import mark
+
+#: the end of a ``partners`` range that takes every pair
+NO_END = np.int64(2**62)
+
+
+@njit(**NUMBA_FLAGS)
+def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
+    """Forces of the list entries rows[0] <= p < rows[1], added to ``forces.f_new`` /
+    ``tq_new`` (each particle whose force is written is marked in ``forces.mark_new`` in a
+    SPARSE_FORCES kernel). Returns the Tally.
+
+    With THREADS only the pairs whose j lies in [partners[0], partners[1]) are taken (the
+    threaded step splits the list between threads by the particles each may write);
+    otherwise every pair of the rows. ``arrays.v``/``w`` are drift velocities; the dashpots
+    use v + sample.pred * a_old.
+    """
+    # (every array out of its tuple here, once: a tuple's array met inside the loop costs
+    # numba a reference count on each pass, see docs/dem.md "The kernel's parts")
+    x, v, w, rad, inv_m, inv_I = (
+        arrays.x,
+        arrays.v,
+        arrays.w,
+        bodies.radius,
+        bodies.inv_m,
+        bodies.inv_I,
+    )
+    pair_i, pair_j, pair_xi = pairs.i, pairs.j, pairs.xi
+    f_old, tq_old, f_new, tq_new, marks = (
+        forces.f_old,
+        forces.tq_old,
+        forces.f_new,
+        forces.tq_new,
+        forces.mark_new,
+    )
+    pred = sample.pred
+    law = law_of(params)
+    dt = params.dt
+    n_flow = params.n_flow
+    length = params.length
+    half = 0.5 * length
+    band = sample.band  # no pair's onset band reaches further (ONSET only)
+    j_lo, j_hi = partners
+    elastic = 0.0
+    dissipated = 0.0
+    contacts = 0
+    for p in range(rows[0], rows[1]):
+        i = np.uint32(pair_i[p])  # unsigned: no negative-index wraparound on every access
+        j = np.uint32(pair_j[p])
+        if THREADS:
+            if j < j_lo or j >= j_hi:
+                continue
+        dx = x[i, 0] - x[j, 0]
+        if PERIODIC:
+            if dx > half:
+                dx -= length
+            elif dx < -half:
+                dx += length
+        dy = x[i, 1] - x[j, 1]
+        reach = rad[i] + rad[j]
+        r2 = dx * dx + dy * dy
+        screen = reach + band if ONSET else reach  # ONSET: the dashpot band, see contact_law
+        if r2 >= screen * screen:
+            if FRICTION:
+                if pair_xi[p] != 0.0:
+                    pair_xi[p] = 0.0  # contact ended: its history goes with it
+            continue
+        r = math.sqrt(r2)
+        if r > 0.0:
+            nx = dx / r
+            ny = dy / r
+        else:
+            nx = 0.0
+            ny = 1.0
+        delta = reach - r
+        flow_j = j < n_flow
+        imi = inv_m[i]
+        imj = inv_m[j]
+        vpx, vpy = _predicted(v[i, 0], v[i, 1], f_old[i, 0], f_old[i, 1], imi, params, pred)
+        vhx = v[i, 0]
+        vhy = v[i, 1]
+        if flow_j:  # (a fixed j is at rest)
+            vpx_j, vpy_j = _predicted(v[j, 0], v[j, 1], f_old[j, 0], f_old[j, 1], imj, params, pred)
+            vpx -= vpx_j
+            vpy -= vpy_j
+            vhx -= v[j, 0]
+            vhy -= v[j, 1]
+        vn = vpx * nx + vpy * ny
+        if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
+            if FRICTION:
+                if pair_xi[p] != 0.0:
+                    pair_xi[p] = 0.0
+            continue
+        vt_h = 0.0
+        vt_p = 0.0
+        xi_old = 0.0
+        if FRICTION:
+            vt_h = -vhx * ny + vhy * nx
+            vt_p = -vpx * ny + vpy * nx
+            if ROTATION:
+                wsum_h = rad[i] * w[i]
+                wsum_p = rad[i] * (w[i] + pred * tq_old[i] * inv_I[i])
+                if flow_j:  # (a fixed j does not spin)
+                    wsum_h += rad[j] * w[j]
+                    wsum_p += rad[j] * (w[j] + pred * tq_old[j] * inv_I[j])
+                vt_h -= wsum_h
+                vt_p -= wsum_p
+            xi_old = pair_xi[p]
+        meff = 1.0 / (imi + imj)  # only for pairs past the onset test
+        fn, ft, xi_new, e_el, diss = contact_law(
+            delta, vn, vt_h, vt_p, xi_old, meff, law, dt, sample.spring_dt
+        )
+        # the force on i and, reversed, on a flowing j; torques; the new spring
+        fx = fn * nx - ft * ny
+        fy = fn * ny + ft * nx
+        f_new[i, 0] += fx
+        f_new[i, 1] += fy
+        if SPARSE_FORCES:
+            mark(marks, i)
+        if flow_j:
+            f_new[j, 0] -= fx
+            f_new[j, 1] -= fy
+            if SPARSE_FORCES:
+                mark(marks, j)
+        if FRICTION:
+            pair_xi[p] = xi_new
+            if ROTATION:
+                tq_new[i] -= rad[i] * ft
+                if flow_j:
+                    tq_new[j] -= rad[j] * ft
+        elastic += e_el
+        dissipated += diss
+        if delta > 0.0:
+            contacts += 1
+    return Tally(elastic, contacts, dissipated)
+
+
+@njit(inline="always")
+def _predicted(vx, vy, fx, fy, im, params, pred):
+    """A particle's velocity ``pred`` ahead: v + pred (f / m + g) (the dashpots' velocity)."""
+    ax = fx * im
+    ay = fy * im
+    if GRAVITY:
+        ax += params.gx
+        ay += params.gy
+    return vx + pred * ax, vy + pred * ay

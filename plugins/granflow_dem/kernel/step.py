@@ -1,0 +1,397 @@
+"""The time loop: ``run_steps`` (a kick pass, then a serial or a threaded step), and the two
+kernels around it, ``prime_forces`` (the forces of the initial state) and ``rebuild``."""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
+from granflow_dem._kernels import build_pairs, transfer_history
+from granflow_dem._layout import (
+    FAR_AWAY,
+    NOT_FINITE,
+    OK,
+    TOO_FAST,
+    Forces,
+    Pairs,
+    Sample,
+    StepResult,
+    Tally,
+    Totals,
+)
+
+from .boundaries import external_forces
+from .flags import (
+    BASE,
+    CONTACT,
+    FRICTION,
+    FUSED_BLOCK,
+    LID,
+    ONSET,
+    PERIODIC,
+    ROTATION,
+    SPARSE_FORCES,
+    THREADS,
+    WALL,
+)
+from .kick import (
+    bits_to_speed,
+    kick_drift,
+    kick_pass,
+    largest_displacement,
+    make_workspace,
+    speed_bound,
+    spin_kick,
+    worst_speed,
+)
+from .marks import retire_marked, spin_marked
+from .pairs import NO_END, pair_forces
+
+
+@njit(**NUMBA_FLAGS)
+def run_steps(n_steps, arrays, bodies, pairs, params, totals):
+    """Advance ``n_steps`` steps, all inside this call. Returns a StepResult.
+
+    Velocity Verlet in its leapfrog form: the state holds x(t), the half-step velocity
+    v(t - dt/2) and the forces f(t); the two half kicks between steps are one kick, so a step
+    is a kick and a drift (flat, vectorized loops over the components), a speed bound that
+    replaces every per-particle check, and the force passes. The full-step velocity is
+    v(t - dt/2) + dt/2 a(t) (Simulation.velocities()). ``arrays.f``/``tq`` hold the current
+    forces on entry and on return. The neighbour list is rebuilt in here, after the drift,
+    whenever a particle may have moved more than half the skin since the last build.
+    """
+    dt = params.dt
+    half_skin2 = (0.5 * params.skin) ** 2
+    vmax2 = params.max_speed**2
+    n_flow = params.n_flow
+    # THREADS: a step's force pass also kicks its blocks of particles, FUSED_BLOCK at a time
+    span = max(params.kick_block, 2 * FUSED_BLOCK) if THREADS else params.kick_block
+    work = make_workspace(arrays, bodies, params, span)
+    # Contact forces are sparse (kernel/marks.py). So the force passes of a SPARSE_FORCES
+    # kernel mark each particle whose force (and torque) they write, in a bit set per force
+    # buffer (buffer 0 is arrays.f / tq, 1 the scratch f2 / tq2; ``cur`` holds the current
+    # forces), and the loop zeroes a buffer, and kicks the spins, only where a mark is set.
+    # At N = 10^5 that saves streaming, every step, the two arrays zeroed and the spin kick's
+    # four (spins, torques, 1/I). A buffer whose contents came from outside this call
+    # (``dense``), or any buffer of a kernel without SPARSE_FORCES, is zeroed and spin-kicked
+    # whole. (Small scenes keep the dense passes, SIMD loops over L1 there: marks made MN01 at
+    # N = 10^3 5 % slower.)
+    marks = np.zeros((2, (n_flow + 63) // 64), np.uint64)
+    dense = np.ones(2, np.bool_)
+    fc = arrays.f
+    fn_ = np.empty_like(arrays.f)
+    tc = arrays.tq
+    tn = np.empty_like(arrays.tq)
+    cur = 0
+    # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
+    # only widens screens; exact speeds are computed when a limit comes near)
+    speed_old = speed_bound(work.v_bits, work.n_components, work.bits)
+    # how far any particle may have moved since the list was built: the true distance now,
+    # then grown by each step's bound on the longest step, so the loop needs no per-particle
+    # distance test (a rebuild never changes a force: pairs beyond reach add nothing, and the
+    # list is sorted)
+    moved = largest_displacement(n_flow, arrays.x, arrays.x_build) if CONTACT else 0.0
+    speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
+    band = 0.5 * params.skin
+    dissipated = totals.dissipated
+    elastic = totals.elastic
+    contacts = totals.contacts
+    rebuilds = totals.rebuilds
+    status = OK
+    bad = -1
+    done = 0
+    # THREADS: the force pass of a step also does the next step's kick and drift, block by
+    # block, while the block is in L2; only the first step of a call runs them as a pass of
+    # their own
+    kicked = False
+    outside = False  # any x outside [0, L): only then look for particles to wrap
+    top = np.int64(0)  # the max of |v_k|'s bits after the kick
+    for step in range(n_steps):
+        new = 1 - cur
+        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new])
+        if not kicked:
+            outside, top = kick_pass(work, arrays.w, bodies.inv_I, forces, n_flow, dt)
+            dense[new] = not SPARSE_FORCES
+        kicked = False
+        if PERIODIC and outside:
+            _wrap(arrays, params)
+        # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
+        speed_new = bits_to_speed(top, work.bits)
+        if speed_new >= speed_check:
+            status = _check_speeds(arrays.v, n_flow, vmax2, half_skin2, dt)
+            if status != OK:
+                bad = worst_speed(n_flow, arrays.v)
+                break
+        moved += dt * speed_new
+        if ONSET:
+            # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
+            # (capped at half the skin, the margin of the list and of the base / wall screens).
+            # The predicted velocity v + dt/2 a = 1.5 v_new - 0.5 v_old is bounded by the
+            # fastest speeds after and before the kick, so no per-particle prediction is needed
+            # here; a looser bound only screens a few more pairs, it never changes a force.
+            bound = 1.5 * speed_new + 0.5 * speed_old
+            band = min(dt * bound, 0.5 * params.skin)
+        speed_old = speed_new
+        if CONTACT and moved * moved > half_skin2:
+            # the bound says some particle may have moved half the skin; the true largest
+            # displacement since the build decides (it costs a hundredth of a rebuild)
+            moved = largest_displacement(n_flow, arrays.x, arrays.x_build)
+            if moved * moved > half_skin2:
+                pairs, ok = rebuild(arrays, bodies, pairs, params)
+                if not ok:
+                    status = FAR_AWAY
+                    break
+                rebuilds += 1
+                moved = 0.0
+        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new])
+        sample = Sample(0.5 * dt, dt, band)
+        if THREADS:
+            fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
+            tally, status, bad, outside, top = threaded_step(
+                arrays, bodies, pairs, params, forces, sample, work, fuse
+            )
+            if fuse and status == OK:
+                kicked = True
+                dense[cur] = not SPARSE_FORCES
+        else:
+            tally, status, bad = serial_step(
+                arrays, bodies, pairs, params, forces, sample, work.visit
+            )
+        fc, fn_ = fn_, fc
+        tc, tn = tn, tc
+        cur = new
+        dissipated += tally.dissipated
+        elastic = tally.elastic
+        contacts = tally.contacts
+        done += 1
+        if status != OK:
+            break
+    if done % 2 == 1:  # the current forces live in the scratch arrays: hand them back in f
+        arrays.f[:, :] = fc
+        if FRICTION and ROTATION:
+            arrays.tq[:] = tc
+    return StepResult(done, status, bad, pairs, Totals(dissipated, elastic, contacts, rebuilds))
+
+
+@njit(**NUMBA_FLAGS)
+def _wrap(arrays, params):
+    """Periodic x: particles that left [0, L) come back in, counting the images crossed."""
+    x, x_build, image = arrays.x, arrays.x_build, arrays.image
+    length = params.length
+    for i in range(params.n_flow):
+        xn = x[i, 0]
+        if xn >= length:
+            x[i, 0] = xn - length
+            if CONTACT:
+                x_build[i, 0] -= length
+            image[i] += 1
+        elif xn < 0.0:
+            x[i, 0] = xn + length
+            if CONTACT:
+                x_build[i, 0] += length
+            image[i] -= 1
+
+
+@njit(**NUMBA_FLAGS)
+def _check_speeds(v, n_flow, vmax2, half_skin2, dt):
+    """Near a limit (or not finite): the exact fastest speed decides. Returns the status."""
+    max_speed2 = 0.0
+    sum_speed2 = 0.0  # NaN-sticky, where a running max is not
+    for i in range(n_flow):
+        v2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        max_speed2 = max_speed2 if max_speed2 > v2 else v2
+        sum_speed2 += v2
+    if not (max_speed2 < vmax2 and sum_speed2 == sum_speed2):  # too fast, or NaN
+        return NOT_FINITE
+    if CONTACT and dt * dt * max_speed2 > half_skin2:  # the longest step, squared
+        return TOO_FAST
+    return OK
+
+
+@njit(**NUMBA_FLAGS)
+def serial_step(arrays, bodies, pairs, params, forces, sample, visit):
+    """The force passes of a step on one thread: boundaries, then every pair of the list
+    (``visit``: the boundary pass's scratch, THREADS only). Returns (Tally, status, the
+    particle behind a non-OK status).
+
+    The boundary pass is inlined here (``inline="always"``) and the pair pass inlined by LLVM,
+    so this kernel calls no other: numba then drops the reference counts of the ~30 arrays it
+    is handed, which would cost two atomic operations each per step (3 % at N = 10^3)."""
+    elastic = 0.0
+    contacts = 0
+    dissipated = 0.0
+    status = OK
+    bad = -1
+    if BASE or WALL or LID:
+        t, st, b = external_forces(arrays, bodies, params, forces, sample, 0, params.n_flow, visit)
+        elastic += t.elastic
+        contacts += t.contacts
+        dissipated += t.dissipated
+        if st != OK:
+            status = st
+            bad = b
+    if CONTACT:
+        t = pair_forces(
+            arrays, bodies, pairs, params, forces, sample, (0, pairs.i.size), (0, NO_END)
+        )
+        elastic += t.elastic
+        contacts += t.contacts
+        dissipated += t.dissipated
+    return Tally(elastic, contacts, dissipated), status, bad
+
+
+@njit(**PARALLEL_FLAGS)
+def threaded_step(arrays, bodies, pairs, params, forces, sample, work, fuse):
+    """The force passes of a step split between threads, with the next step's kick (when
+    ``fuse``). Returns (Tally, status, bad particle, any x outside [0, L), max |v_k| bits).
+
+    Two parts, each on one thread: particles [0, half) and [half, n_flow) (half a multiple
+    of 64: the parts never share a word of the force marks). The pairs between the parts come
+    first, in this thread. Then each part goes through its particles in blocks of FUSED_BLOCK
+    (``_part``). Each part's forces are written by one thread only, whatever the number of
+    threads, so the numbers never depend on it: a particle's forces are summed in an order
+    that is a function of the numbering and the list only, never of the thread count, nor of
+    where a run is cut into calls.
+    """
+    half = params.n_flow // 2 // 64 * 64
+    n_lo = np.searchsorted(pairs.i, half)  # pairs with i < half
+    cross = pair_forces(arrays, bodies, pairs, params, forces, sample, (0, n_lo), (half, NO_END))
+    part_e = np.zeros(2)
+    part_c = np.zeros(2, np.int64)
+    part_d = np.zeros(2)
+    part_status = np.zeros(2, np.int64)
+    part_bad = np.zeros(2, np.int64)
+    part_outside = np.zeros(2, np.bool_)
+    part_top = np.zeros(2, np.int64)
+    for t in prange(2):
+        tally, st, b, out_t, top_t = _part(
+            t, half, n_lo, arrays, bodies, pairs, params, forces, sample, work, fuse
+        )
+        part_e[t] = tally.elastic
+        part_c[t] = tally.contacts
+        part_d[t] = tally.dissipated
+        part_status[t] = st
+        part_bad[t] = b
+        part_outside[t] = out_t
+        part_top[t] = top_t
+    status = OK
+    bad = -1
+    for t in range(2):
+        if part_status[t] != OK:
+            status = part_status[t]
+            bad = part_bad[t]
+    tally = Tally(
+        part_e[0] + part_e[1] + cross.elastic,
+        part_c[0] + part_c[1] + cross.contacts,
+        part_d[0] + part_d[1] + cross.dissipated,
+    )
+    top = part_top[0] if part_top[0] > part_top[1] else part_top[1]
+    return tally, status, bad, part_outside[0] | part_outside[1], top
+
+
+@njit(**NUMBA_FLAGS)
+def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, sample, work, fuse):
+    """Part t of a threaded step, particles [0, half) or [half, n_flow), block by block: the
+    block's base / wall / lid forces, the pairs of its rows (i in the block, j > i in the
+    part), and, as every force on a particle of the block is then summed (a pair (i', i) has
+    i' < i, so it came in this block or an earlier one), the next step's kick and drift of the
+    block (when ``fuse``), while what the force passes read of it is still in L2. After the
+    part's last block its spins are kicked and its old forces zeroed (nothing reads them
+    again this step). Returns (Tally, status, bad particle, any x outside [0, L), max bits)."""
+    i0 = 0 if t == 0 else half
+    i1 = half if t == 0 else params.n_flow
+    p = 0 if t == 0 else n_lo  # the part's rows are pairs.i[p:p_end]
+    p_end = n_lo if t == 0 else pairs.i.size
+    j_hi = half if t == 0 else NO_END
+    f_kick = forces.f_new.reshape(-1)
+    f_none = forces.f_old.reshape(-1)
+    elastic = 0.0
+    contacts = 0
+    dissipated = 0.0
+    status = OK
+    bad = -1
+    outside = False
+    top = np.int64(0)
+    for b0 in range(i0, i1, FUSED_BLOCK):
+        b1 = min(b0 + FUSED_BLOCK, i1)
+        if BASE or WALL or LID:
+            t1, st1, bad1 = external_forces(
+                arrays, bodies, params, forces, sample, b0, b1, work.visit
+            )
+            elastic += t1.elastic
+            contacts += t1.contacts
+            dissipated += t1.dissipated
+            if st1 != OK and status == OK:
+                status = st1
+                bad = bad1
+        q = p + np.searchsorted(pairs.i[p:p_end], b1)  # the block's rows end at q
+        t2 = pair_forces(arrays, bodies, pairs, params, forces, sample, (p, q), (0, j_hi))
+        p = q
+        elastic += t2.elastic
+        contacts += t2.contacts
+        dissipated += t2.dissipated
+        # (after a failed base pass nothing more is kicked: the run stops with an error after
+        # this step, and its state is not kept)
+        if fuse and status == OK:
+            out_b, top_b = kick_drift(work, f_kick, f_none, 2 * b0, 2 * b1, False, params.dt)
+            outside |= out_b
+            top = top if top > top_b else top_b
+    if fuse and status == OK:
+        _finish_part(arrays, bodies, params, forces, i0, i1)
+    return Tally(elastic, contacts, dissipated), status, bad, outside, top
+
+
+@njit(**NUMBA_FLAGS)
+def _finish_part(arrays, bodies, params, forces, i0, i1):
+    """The part's spin kick (its torques are now whole), and its old forces zeroed: the next
+    step writes them."""
+    spin = ROTATION and FRICTION
+    tn = forces.tq_new
+    if spin:
+        if SPARSE_FORCES:
+            spin_marked(arrays.w, tn, bodies.inv_I, forces.mark_new, i0, i1, params.dt)
+        else:
+            spin_kick(arrays.w, tn, bodies.inv_I, tn, i0, i1, False, params.dt)
+    if forces.dense_old:
+        forces.f_old[i0:i1] = 0.0
+        if spin:
+            forces.tq_old[i0:i1] = 0.0
+    else:
+        retire_marked(forces.f_old, forces.tq_old, forces.mark_old, i0, i1)
+
+
+@njit(**NUMBA_FLAGS)
+def rebuild(arrays, bodies, pairs, params):
+    """A new Verlet list at the current positions, springs carried over. Returns (Pairs, ok:
+    False when a position is too far out for the cell hash)."""
+    x = arrays.x
+    new_i, new_j, ok = build_pairs(
+        x, bodies.radius, params.n_flow, params.skin, params.length, PERIODIC
+    )
+    if FRICTION:
+        new_xi = transfer_history(pairs.i, pairs.j, pairs.xi, new_i, new_j)
+    else:
+        new_xi = pairs.xi
+    for i in range(params.n_flow):
+        arrays.x_build[i, 0] = x[i, 0]
+        arrays.x_build[i, 1] = x[i, 1]
+    return Pairs(new_i, new_j, new_xi), ok
+
+
+@njit(**NUMBA_FLAGS)
+def prime_forces(arrays, bodies, pairs, params):
+    """Forces and torques of the current state (before the first step), springs unchanged.
+    Returns (elastic energy, contacts)."""
+    f = arrays.f
+    tq = arrays.tq
+    f[:, :] = 0.0
+    if FRICTION and ROTATION:
+        tq[:] = 0.0
+    n_flow = params.n_flow
+    marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
+    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, True, True)
+    sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
+    visit = np.empty(n_flow, np.int32)
+    tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)
+    return tally.elastic, tally.contacts

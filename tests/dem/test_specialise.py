@@ -1,0 +1,58 @@
+"""The kernel generator (granflow_dem.specialise) and the effects table it writes from."""
+
+from __future__ import annotations
+
+from granflow_dem import effects, specialise
+from granflow_dem.config import SceneConfig
+from granflow_dem.effects import kernel_flags
+
+
+def mn01_flags():
+    config = SceneConfig.model_validate({})  # the defaults: the MN01 scene
+    return kernel_flags(config, config.particles.count)
+
+
+def test_the_template_flag_block_is_the_mn01_scenes():
+    """kernel/flags.py, the template's copy kept for reading, holds the flags of the default
+    scene, one line per row of the effects table, in its order."""
+    text = (specialise.TEMPLATE / "flags.py").read_text()
+    block = mn01_flags().block()
+    assert text.endswith(block)
+    names = [line.split(" = ")[0] for line in block.splitlines()]
+    assert names == [row.flag for row in effects.TABLE]
+
+
+def test_a_copy_is_the_template_with_its_flags_written():
+    flags = mn01_flags()
+    other = type(flags)(**{**flags.__dict__, "friction": False})
+    sources = specialise.specialised_sources(other)
+    template = {p.name: p.read_text() for p in specialise.TEMPLATE.glob("*.py")}
+    assert sources.keys() == template.keys()
+    assert "FRICTION = False\n" in sources["flags.py"]
+    assert all(sources[n] == template[n] for n in sources if n != "flags.py")
+
+
+def test_the_hash_covers_every_module_the_template_imports():
+    """numba's cache checks only the time stamp of a function's own file, so the copy's name
+    hashes every module of the package that the template reaches through its imports."""
+    sources = specialise.specialised_sources(mn01_flags())
+    reached = {p.name for p in specialise.imported_modules(sources)}
+    # the neighbour search, the named tuples and the numba flags; the effects table through
+    # _layout, the renumbering's constants through the effects table
+    assert {"_kernels.py", "_layout.py", "_flags.py", "effects.py", "reorder.py"} <= reached
+
+
+def test_a_scene_without_an_effect_compiles_without_its_row():
+    """Each effect row's flag follows the scene's effects list: dropping the effect (and what
+    depends on it) turns its flag off, and the engine declares every row's effect."""
+    from granflow_dem.engine import DEMEngine
+
+    assert effects.CAPABILITIES <= DEMEngine.capabilities
+    full = SceneConfig.model_validate({})
+    for row in effects.TABLE:
+        if row.effect is None or row.effect == "normal_contact":
+            continue
+        kept = [e for e in full.effects if e != row.effect]
+        config = SceneConfig.model_validate({"effects": kept})
+        flags = kernel_flags(config, config.particles.count)
+        assert getattr(flags, row.flag.lower()) is False, row.flag
