@@ -1,13 +1,13 @@
-"""Paired A/B of DEM step loops: the working tree's against other git revisions', in one process.
+"""Paired A/B of DEM engines: the working tree's against other git revisions', in one process.
 
     .venv/bin/python benchmarks/dem_ab.py --rev HEAD                 # MN01, N = 1000, per-pair
     .venv/bin/python benchmarks/dem_ab.py --rev 3eb8cf2 --convention lammps --warm 100000
     .venv/bin/python benchmarks/dem_ab.py --rev HEAD --n 100000 --warm 20000 --steps 256 --rounds 16
 
-Each version's ``plugins/granflow_dem/_step_template.py`` (``git show REV:...``) is compiled
-into its own kernel module (``granflow_dem.compose.kernels_for(..., template=...)``) and run
-on the same scene from the same seed; everything else (Simulation, neighbour search, layout)
-is the working tree's, so an old template must still fit today's call signatures.
+Each revision's whole engine, ``plugins/granflow_dem`` (its config, ``Simulation``, kernels),
+is imported beside the working tree's under a name of its own (benchmarks/dem_revision.py;
+the core, ``granflow``, is the working tree's for both) and run on the same scene from the
+same seed.
 
 The versions take turns in rounds of ``--steps`` steps, in ABBA order (so a machine that slows
 down during a round pair slows both sides alike). Reported per version: the best and median
@@ -21,55 +21,20 @@ working tree's positions bit for bit: a change that should move no number must s
 from __future__ import annotations
 
 import argparse
-import contextlib
-import functools
-import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parent.parent
-TEMPLATE = "plugins/granflow_dem/_step_template.py"
+from dem_revision import simulation_class  # this folder
 
 
-def template_at(rev: str) -> str:
-    try:
-        return subprocess.run(
-            ["git", "show", f"{rev}:{TEMPLATE}"],
-            cwd=ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
-    except subprocess.CalledProcessError as err:
-        raise SystemExit(
-            f"dem_ab: cannot read {TEMPLATE} at {rev!r}: {err.stderr.strip()}"
-        ) from None
-
-
-def scene(n: int, convention: str):
+def scene(n: int, convention: str) -> dict:
+    """The scene as plain data (each version validates it with its own config class)."""
     from dem_scaling import mn01  # this folder: the same scene as the scaling benchmark
 
     # as benchmarks/dem_vs_lammps.py sets granflow for LAMMPS's gran/hooke/history
     lammps = {"damping_convention": "lammps", "onset_quadrature": False}
-    return mn01(n, contact=lammps if convention == "lammps" else None)
-
-
-@contextlib.contextmanager
-def step_loop(template: str | None):
-    """Simulations built inside use ``template`` (None: the working tree's)."""
-    import granflow_dem.simulation as sim_module
-    from granflow_dem import compose
-
-    saved = sim_module.kernels_for
-    if template is not None:
-        sim_module.kernels_for = functools.partial(compose.kernels_for, template=template)
-    try:
-        yield
-    finally:
-        sim_module.kernels_for = saved
+    return mn01(n, contact=lammps if convention == "lammps" else None).model_dump()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -87,19 +52,15 @@ def main(argv: list[str] | None = None) -> int:
     if min(args.n, args.steps, args.rounds) < 1 or args.warm < 0:
         parser.error("--n, --steps and --rounds must be >= 1, --warm >= 0")
 
-    from granflow_dem.simulation import Simulation
-
-    versions = [("working tree", None)] + [(rev, template_at(rev)) for rev in args.rev]
-    cfg = scene(args.n, args.convention)
+    versions = [("working tree", None)] + [(rev, rev) for rev in args.rev]
+    data = scene(args.n, args.convention)
     sims = []
-    for name, template in versions:
-        with step_loop(template):
-            t0 = time.perf_counter()
-            sim = Simulation(cfg, seed=args.seed, source="benchmarks/dem_ab.py")
-            sim.advance(args.warm)
-            print(
-                f"{name}: set up and {args.warm} warm-up steps in {time.perf_counter() - t0:.1f} s"
-            )
+    for name, rev in versions:
+        simulation, config = simulation_class(rev)
+        t0 = time.perf_counter()
+        sim = simulation(config.model_validate(data), seed=args.seed, source="dem_ab.py")
+        sim.advance(args.warm)
+        print(f"{name}: set up and {args.warm} warm-up steps in {time.perf_counter() - t0:.1f} s")
         sims.append(sim)
     times = np.zeros((args.rounds, len(sims)))
     for r in range(args.rounds):

@@ -1,6 +1,6 @@
 """What each effect costs: the MN01 scene run with effects added one at a time.
 
-Every row is its own specialised kernel (granflow_dem.compose), so a row without an effect
+Every row is its own specialised kernel (granflow_dem.specialise), so a row without an effect
 runs no code for it. Same scene, seed and step count in every row.
 
     .venv/bin/python benchmarks/dem_effects.py [--n 1000] [--steps 20000]

@@ -90,7 +90,7 @@ def long_run(quick: bool, progress=None) -> Path:
     config = scene_config(bs.count)
     run = RunSettings(t_end=bs.t_end, frame_interval=bs.frame_interval, seed=1)
     loop = Path(granflow_dem.__file__).parent
-    sources = "".join((loop / n).read_text() for n in ("_step_template.py", "_kernels.py"))
+    sources = "".join(p.read_text() for p in sorted(loop.rglob("*.py")))  # the whole engine
     key = json.dumps(
         {
             "granflow": __version__,
