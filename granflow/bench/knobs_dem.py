@@ -5,8 +5,8 @@ k_t = 2k_n/7, mu = 0.5, bumpy base, periodic x) in a narrower box: N flowing dis
 of length L = N sigma, so the number of disks per unit slope length, and with it the depth of
 the flow, is MN01's. Statistical errors of such a box are sqrt(1002/L) times MN01's.
 
-The engine has no threading (its kernels are serial numba loops; ``nogil`` only), so there
-is no thread-count knob; see docs/accuracy.md.
+There is no thread-count knob: the threaded loop of the large scenes never changes a number
+(tests/dem/test_threads.py), so threads cost no accuracy; see docs/accuracy.md.
 """
 
 from __future__ import annotations
@@ -441,6 +441,6 @@ register(
         full_settings=(0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 1.2),
         measure=measure_skin,
         monotone=None,
-        notes=("the DEM engine has no threads (serial numba kernels), so there is no thread knob",),
+        notes=("no thread knob: threads never change a number (tests/dem/test_threads.py)",),
     )
 )
