@@ -73,7 +73,7 @@ def make_workspace(arrays, bodies, params, span):
     )
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**NUMBA_FLAGS, inline="always")
 def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     """The kick and drift of the velocity / position components [k0, k1) with the forces
     ``f_kick`` (flat), the integer max of |v_k|'s bits (see ``speed_bound``) and, when
@@ -115,7 +115,7 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     return outside, top
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**NUMBA_FLAGS, inline="always")
 def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
     """The spin kick of particles [i0, i1), and, when ``zero``, zeroing their next torques
     ``tq_zero`` (whole arrays, sliced here as in ``kick_drift``)."""
@@ -128,7 +128,10 @@ def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
         tq_zero[i0:i1] = 0.0
 
 
-@njit(**(PARALLEL_FLAGS if THREADS else NUMBA_FLAGS))
+# serial: inlined into the step loop, so that no call hands it the workspace's and the
+# forces' arrays each step (numba counts a reference per array per call: ~1 us a step at
+# N = 1e3, docs/dem.md "The kernel's parts"); threaded: a parallel function of its own
+@njit(**PARALLEL_FLAGS) if THREADS else njit(**NUMBA_FLAGS, inline="always")
 def kick_pass(work, w, inv_I, forces, n_flow, dt):
     """A whole step's kick (the half kicks of two steps at once), the drift, the speed bound
     and zeroing the next forces where they are dense, block by block (with THREADS the blocks
