@@ -517,9 +517,12 @@ class LayerAccumulator:
             flags = {k: int(scalar(k)) for k in ("has_omega", "has_contact")}
             acc._has_omega = None if flags["has_omega"] < 0 else bool(flags["has_omega"])
             acc._has_contact = None if flags["has_contact"] < 0 else bool(flags["has_contact"])
-            acc._series = np.array(state["series"], float).reshape(-1, acc._n_layers, NQ)
-            acc._capacity = acc._series
             acc._bin_frames = np.array(state["bin_frames"], float).reshape(-1)
+            # the bin count from bin_frames, not reshape(-1, ...): before the window opens
+            # there are no layers yet, and a -1 beside a 0 has no meaning to numpy
+            n_bins = acc._bin_frames.size
+            acc._series = np.array(state["series"], float).reshape(n_bins, acc._n_layers, NQ)
+            acc._capacity = acc._series
             acc._bin_area = np.array(state["bin_area"], float).reshape(-1)
             acc._bin_time = np.array(state["bin_time"], float).reshape(-1)
             acc._pending = np.array(state["pending"], float).reshape(acc._n_layers, NQ)
@@ -540,6 +543,8 @@ class LayerAccumulator:
             acc._deferred = [(float(t), float(a)) for t, a in deferred]
         except KeyError as exc:
             raise ProfilingError(f"profile accumulator state lacks {exc}") from None
+        except ValueError as exc:  # arrays of the wrong size for the layers and bins
+            raise ProfilingError(f"profile accumulator state is inconsistent ({exc})") from None
         n_bins = acc._series.shape[0]
         if not (acc._bin_frames.size == acc._bin_area.size == acc._bin_time.size == n_bins):
             raise ProfilingError("profile accumulator state is inconsistent (bin arrays differ)")

@@ -91,16 +91,20 @@ def _number_mean_u(frames, ps):
     return np.array([vx[k == i].mean() for i in range(9)])
 
 
-def test_checkpoint_restore_is_bit_identical(tmp_path):
+@pytest.mark.parametrize("cut", [33, 5], ids=["in-the-window", "before-the-window"])
+def test_checkpoint_restore_is_bit_identical(tmp_path, cut):
+    """A state saved part way, or before the window opened (no layers yet: a checkpoint of a
+    run interrupted early), continues to exactly the uninterrupted profile."""
     import h5py
 
     frames = list(make_frames(Truth(n_flow=120), 70, seed=5))
-    s = ProfileSettings(max_bins=16)  # forces several pairwise merges of the time series
+    # max_bins forces several pairwise merges of the time series
+    s = ProfileSettings(max_bins=16, t_start=frames[10].time)
     whole = LayerAccumulator(s, SCENE)
     for fr in frames:
         whole.add(fr)
     first = LayerAccumulator(s, SCENE)
-    for fr in frames[:33]:
+    for fr in frames[:cut]:
         first.add(fr)
     # through an HDF5 checkpoint, as the DEM engine stores it
     with h5py.File(tmp_path / "ck.h5", "w") as f:
@@ -109,7 +113,7 @@ def test_checkpoint_restore_is_bit_identical(tmp_path):
     with h5py.File(tmp_path / "ck.h5", "r") as f:
         state = {k: f[k][()] for k in f}
     resumed = LayerAccumulator.from_state(state, s, SCENE)
-    for fr in frames[33:]:
+    for fr in frames[cut:]:
         resumed.add(fr)
     a, b = whole.result(), resumed.result()
     np.testing.assert_array_equal(a.y, b.y)
