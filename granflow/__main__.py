@@ -1,3 +1,3 @@
-from granflow.cli import main
+from granflow.entry import main
 
 main()

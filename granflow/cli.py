@@ -18,7 +18,10 @@ from granflow.commands import (
     simulate,
     sweep,
 )
-from granflow.errors import GranflowError
+from granflow.errors import EXIT_SIGINT, GranflowError
+
+#: the commands that hold SIGINT / SIGTERM as a flag for their whole work (granflow.signals)
+RUN_COMMANDS = frozenset({"simulate", "reproduce", "sweep"})
 
 
 class GranflowGroup(click.Group):
@@ -35,6 +38,11 @@ class GranflowGroup(click.Group):
             # escape: messages quote config keys like [profile], which are not rich markup
             console.print(f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False)
             ctx.exit(exc.exit_code)
+        except KeyboardInterrupt:  # Ctrl-C in a command that is not a run (profile, fit, ...)
+            from granflow.commands._common import console
+
+            console.print("interrupted by SIGINT", highlight=False)
+            ctx.exit(EXIT_SIGINT)
 
 
 def _show_warnings_through_rich(show_location: bool) -> None:
@@ -65,6 +73,11 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """
     ctx.ensure_object(dict)
     ctx.obj["verbosity"] = -1 if quiet else verbose
+    startup = ctx.obj.pop("startup_signals", None)  # held since the process began (entry.py)
+    if startup is not None and ctx.invoked_subcommand not in RUN_COMMANDS:
+        from granflow.signals import release_signals
+
+        release_signals(*startup)  # Python's own handling, and a signal that came meanwhile
     _show_warnings_through_rich(show_location=verbose > 0)
     # libraries' INFO lines (Dask's scheduler logs 34 for a two-run sweep) only with -v
     level = {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)

@@ -5,13 +5,16 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from rich.console import Console
 
 from granflow.config import to_toml
 from granflow.progress import ProgressCallback, ProgressEvent
+
+if TYPE_CHECKING:
+    from granflow.signals import StopFlag
 
 # messages and progress go to stderr; soft_wrap: a message stays one line however long (a log
 # or a pipe gets no line breaks inserted at 80 columns)
@@ -55,6 +58,26 @@ def dry_run_exit(resolved: dict[str, Any], plan: list[str]) -> None:
     for line in plan:
         click.echo(f"#   {line}")
     raise SystemExit(0)
+
+
+@contextlib.contextmanager
+def held_signals() -> Iterator[StopFlag]:
+    """For the run commands (simulate, reproduce, sweep): SIGINT and SIGTERM only set the
+    yielded flag for the whole command (granflow.signals), so a signal at any moment, a
+    second Ctrl-C included, never raises in the middle of writing a file. The parts that
+    run (the driver, a sweep) answer it themselves; :func:`exit_if_signalled` answers one
+    that came when nothing could (as the work ended)."""
+    from granflow.signals import StopFlag, deferred_signals
+
+    with deferred_signals(StopFlag()) as stop:
+        yield stop
+
+
+def exit_if_signalled(stop: StopFlag, what: str) -> None:
+    """One line and status 130 / 143 if a signal came; ``what`` says what is done."""
+    if stop:
+        console.print(f"interrupted by {stop.name}: {what}", highlight=False, markup=False)
+        raise SystemExit(stop.exit_status)
 
 
 @contextlib.contextmanager

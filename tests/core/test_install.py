@@ -34,7 +34,7 @@ def test_wheel_contains_core_and_every_builtin_plugin(installed):
     (dist_info,) = target.glob("granflow-*.dist-info")
     eps = (dist_info / "entry_points.txt").read_text()
     assert "[granflow.engines]" in eps and "[granflow.models]" in eps
-    assert "granflow = granflow.cli:main" in eps
+    assert "granflow = granflow.entry:main" in eps
 
 
 def test_installed_wheel_finds_builtins_through_entry_points(installed, run_isolated):
