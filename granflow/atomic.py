@@ -95,6 +95,20 @@ def _create_temporary(final: Path) -> Path:
     raise FileExistsError(errno.EEXIST, "no free temporary name", str(final))
 
 
+def make_temporary_dir(parent: Path, prefix: str) -> Path:
+    """A new empty folder in ``parent``, created with mode 0777 so that the umask decides
+    its permissions, as for any new folder (tempfile.mkdtemp's 0700 would not follow it)."""
+    parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(100):
+        folder = parent / f"{prefix}{secrets.token_hex(4)}"
+        try:
+            os.mkdir(folder, 0o777)
+        except FileExistsError:
+            continue
+        return folder
+    raise FileExistsError(errno.EEXIST, "no free temporary name", str(parent / prefix))
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.

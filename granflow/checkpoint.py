@@ -44,6 +44,7 @@ class Checkpoint:
     dt: float
     state: dict[str, Any] = field(default_factory=dict)
     profile_state: dict[str, Any] | None = None
+    status: str = ""  # the file's: complete, interrupted or checkpoint (a periodic copy)
 
 
 def read_checkpoint(path: str | Path) -> Checkpoint:
@@ -51,10 +52,15 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     import h5py
 
     path = Path(path)
+    if path.is_dir():
+        raise InputFileError(path, "cannot open the run to resume: it is a directory")
+    if not path.exists():
+        raise InputFileError(path, "cannot open the run to resume: file not found")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
-        raise InputFileError(path, f"cannot open the run to resume ({exc})") from None
+        reason = " ".join(str(exc).split())  # h5py's messages span lines
+        raise InputFileError(path, f"cannot open the run to resume ({reason})") from None
     with f:
         if "checkpoint" not in f:
             raise InputFileError(path, "no /checkpoint: this file cannot be resumed")
@@ -76,6 +82,7 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
             dt=float(g.attrs["dt"]),
             state=_read_group(g["state"]),
             profile_state=_read_group(g["profile"]) if "profile" in g else None,
+            status=str(f.attrs.get("status", "")),
         )
 
 
@@ -88,8 +95,10 @@ def resumable(path: str | Path, engine: Engine, config: StrictModel, t_end: floa
         ck = read_checkpoint(path)
     except (InputFileError, KeyError, ValueError):
         return False
+    from granflow.run import end_step
+
     same = ck.engine == engine.name and ck.engine_config == config.model_dump(mode="json")
-    return same and ck.time + 0.5 * ck.dt < t_end
+    return same and ck.step < end_step(t_end, ck.dt)
 
 
 def _read_group(g) -> dict[str, Any]:

@@ -24,14 +24,15 @@ import math
 import os
 import shutil
 import signal
-import tempfile
 import time
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from granflow.atomic import make_temporary_dir
 from granflow.checkpoint import (
     CHECKPOINT_VERSION,
     Checkpoint,
@@ -41,7 +42,13 @@ from granflow.checkpoint import (
 )
 from granflow.errors import ConfigError, GranflowError
 from granflow.progress import ProgressCallback, report
-from granflow.run import OnTheFlyProfile, RunSettings, Schedule, check_profile_window
+from granflow.run import (
+    OnTheFlyProfile,
+    RunSettings,
+    Schedule,
+    check_profile_window,
+    end_step,
+)
 from granflow.signals import EXIT_STATUS, StopFlag, deferred_signals
 
 if TYPE_CHECKING:
@@ -69,15 +76,23 @@ FIRST_CHUNK, MIN_CHUNK, MAX_CHUNK = 1000, 100, 10_000_000
 
 class RunInterrupted(GranflowError):
     """A run stopped by SIGINT or SIGTERM at the end of a chunk. The output holds the run up to
-    there (status ``interrupted``, with a checkpoint where the engine can resume);
-    ``summary`` is the run's summary, ``exit_code`` 130 or 143."""
+    there (status ``interrupted``, with a checkpoint where the engine can resume; ``complete``
+    when the signal came during the last chunk, so the run had reached t_end); ``summary`` is
+    the run's summary, ``exit_code`` 130 or 143."""
 
     def __init__(
-        self, summary: dict[str, Any], signum: int, message: str, *, resumable: bool = False
+        self,
+        summary: dict[str, Any],
+        signum: int,
+        message: str,
+        *,
+        resumable: bool = False,
+        complete: bool = False,
     ):
         self.summary = summary
         self.signum = signum
         self.resumable = resumable  # the output holds a checkpoint to continue with --resume
+        self.complete = complete  # the output is the finished run
         self.exit_code = EXIT_STATUS.get(signum, 128 + int(signum))
         super().__init__(message)
 
@@ -100,9 +115,17 @@ def plan(
     except NotImplementedError:
         lines.append(f"run to t = {run.t_end:g}")
         return lines
-    lines += Schedule.of(run, profile, dt).plan_lines(run)
+    schedule = Schedule.of(run, profile, dt)
+    lines += schedule.plan_lines(run)
     if engine.whole_run(config):
         lines.append("the engine runs this scene in one piece: no checkpoints, no --resume")
+    elif "resume" not in engine.capabilities:
+        lines.append(f"the {engine.name} engine cannot resume: no checkpoints")
+    elif schedule.wall_checkpoints(run):
+        lines.append(
+            f"a resumable checkpoint at the output path every {run.checkpoint_wall_interval:g} s "
+            "of wall time (run.checkpoint_wall_interval)"
+        )
     return lines
 
 
@@ -166,6 +189,7 @@ class RunDriver:
         self.seed = 0
         self.advance_s = 0.0
         self.n_flow = 0
+        self.last_checkpoint = 0.0  # wall clock (perf_counter) of the last periodic checkpoint
 
     # ------------------------------------------------------------------ checks
     def _refuse_unresumable(self, resume: Path | None) -> None:
@@ -209,14 +233,20 @@ class RunDriver:
                 source=self.source,
                 key="engine",
             )
-        if self.settings.t_end <= ck.time + 0.5 * ck.dt:
+        # t_end at the checkpoint: a complete file has nothing left to do (execute says so),
+        # another one only its end to write
+        if ck.step > end_step(self.settings.t_end, ck.dt):
             raise ConfigError(
-                f"t_end = {self.settings.t_end:g} is not after the checkpoint's t = "
-                f"{ck.time:g}; raise run.t_end to continue",
+                f"t_end = {self.settings.t_end:g} is before the checkpoint's t = {ck.time:g}; "
+                "raise run.t_end to continue",
                 source=self.source,
                 key="run.t_end",
             )
         return ck
+
+    def _reaches(self, ck: Checkpoint) -> bool:
+        """Whether the checkpoint is at the last step of this run."""
+        return ck.step == end_step(self.settings.t_end, ck.dt)
 
     # ------------------------------------------------------------------ the run
     def execute(self, output: str | Path, *, resume: str | Path | None = None) -> dict[str, Any]:
@@ -228,10 +258,15 @@ class RunDriver:
         resume = Path(resume) if resume is not None else None
         self._refuse_unresumable(resume)
         checkpoint = self._check_resume(resume) if resume is not None else None
+        if checkpoint is not None and checkpoint.status == "complete" and self._reaches(checkpoint):
+            return self._already_complete(checkpoint)  # nothing to do; no file is touched
         seed = checkpoint.seed if checkpoint is not None else resolve_seed(self.settings.seed)
         self.seed = seed
         t0 = time.perf_counter()
         with deferred_signals(self.stop), self._workdir(output) as workdir:
+            if self.stop:  # a signal before the run began (the command line holds them)
+                summary = self._summary(output, seed, t0, start_step=0)
+                raise RunInterrupted(summary, self.stop.signum, self._not_started(resume))
             self.stepper = self._start(seed, workdir, checkpoint)
             try:
                 if self.stepper is None:  # a whole run stopped by a signal: nothing to write
@@ -244,9 +279,29 @@ class RunDriver:
                     self.stepper.close()
         summary = self._summary(output, seed, t0, start_step)
         if self.stop:
-            message = self._interrupted_message(output)
-            raise RunInterrupted(summary, self.stop.signum, message, resumable=self.resumes)
+            complete = self.stepper.step >= self.schedule.end_step
+            message = self._interrupted_message(output, complete)
+            raise RunInterrupted(
+                summary,
+                self.stop.signum,
+                message,
+                resumable=self.resumes and not complete,
+                complete=complete,
+            )
         return summary
+
+    def _already_complete(self, ck: Checkpoint) -> dict[str, Any]:
+        return {
+            "already_complete": True,
+            "steps": 0,
+            "time": ck.time,
+            "wall_s": 0.0,
+            "steps_per_s": math.nan,
+            "interrupted": False,
+            "seed": ck.seed,
+            "dt": ck.dt,
+            "output": str(ck.path),
+        }
 
     def _start(self, seed: int, workdir: Path | None, checkpoint: Checkpoint | None):
         engine, config = self.engine, self.config
@@ -284,7 +339,7 @@ class RunDriver:
             return
         output.parent.mkdir(parents=True, exist_ok=True)
         name = self.engine.name
-        folder = Path(tempfile.mkdtemp(prefix=f".{output.name}.{name}-", dir=output.parent))
+        folder = make_temporary_dir(output.parent, f".{output.name}.{name}-")
         try:
             yield folder
             final = output.with_name(f"{output.name}.{name}")
@@ -412,14 +467,24 @@ class RunDriver:
                 self.accumulator.add(frame)
 
     def _checkpoint_due(self, step: int) -> bool:
+        """A periodic checkpoint: every ``run.checkpoint_interval`` of simulated time when it
+        is set, else every ``run.checkpoint_wall_interval`` seconds of wall time (engines
+        that resume), never at the end (the final file follows)."""
         s = self.schedule
-        return s.due(s.checkpoint_every, step) and step < s.end_step
+        if step >= s.end_step:
+            return False
+        if s.checkpoint_every:
+            return s.due(s.checkpoint_every, step)
+        if not (self.resumes and s.wall_checkpoints(self.settings)):
+            return False
+        return time.perf_counter() - self.last_checkpoint >= self.settings.checkpoint_wall_interval
 
     def _loop(self, f, tmp: Path, output: Path) -> None:
         """Advance chunk by chunk to the end, or until a signal sets the stop flag."""
         stepper, schedule = self.stepper, self.schedule
         chunk = FIRST_CHUNK
         start_step, t_start = stepper.step, time.perf_counter()
+        self.last_checkpoint = t_start
         try:
             while stepper.step < schedule.end_step and not self.stop:
                 step = stepper.step
@@ -435,6 +500,7 @@ class RunDriver:
                 if self._checkpoint_due(stepper.step):
                     self.writer.flush()
                     self._publish_checkpoint(f, tmp, output)
+                    self.last_checkpoint = time.perf_counter()
                 self._report(start_step, t_start)
         except KeyboardInterrupt:  # raised in Python between chunks (a progress callback, say)
             self.stop.signum = signal.SIGINT
@@ -485,12 +551,17 @@ class RunDriver:
         self.writer.flush()
         if self.resumes:
             self._write_checkpoint(f)
-        f.attrs["status"] = "interrupted" if self.stop else "complete"
+        # a signal during the last chunk still leaves the finished run
+        done = self.stepper.step >= self.schedule.end_step
+        f.attrs["status"] = "complete" if done else "interrupted"
         if self.accumulator is not None and self.accumulator.n_frames:
             from granflow.schema import write_profiles
 
             source = {"kind": "engine", "name": self.engine.name, "inputs": [str(output)]}
-            write_profiles(f.require_group("profiles"), self.accumulator.result(source))
+            with warnings.catch_warnings():
+                if not done:  # the profiles of a run so far: judged when the run completes
+                    warnings.simplefilter("ignore")
+                write_profiles(f.require_group("profiles"), self.accumulator.result(source))
 
     # ------------------------------------------------------------------ reporting
     def _summary(self, output: Path, seed: int, t0: float, start_step: int) -> dict[str, Any]:
@@ -512,12 +583,22 @@ class RunDriver:
                 summary.setdefault(key, value)
         return summary
 
-    def _interrupted_message(self, output: Path) -> str:
+    def _interrupted_message(self, output: Path, complete: bool = False) -> str:
         name = signal.Signals(self.stop.signum).name
+        if complete:
+            return (
+                f"interrupted by {name} as the run reached t = {self.stepper.time:.6g}: "
+                f"{output} holds the complete run"
+            )
         where = f"interrupted by {name} at t = {self.stepper.time:.6g}: {output} holds the run"
         if self.resumes:
             return f"{where} up to there and a checkpoint; continue it with --resume {output}"
         return f"{where} up to there; the {self.engine.name} engine cannot resume it"
+
+    def _not_started(self, resume: Path | None) -> str:
+        name = signal.Signals(self.stop.signum).name
+        kept = f"; {resume} is unchanged" if resume is not None else ""
+        return f"interrupted by {name} before the run started: nothing was written{kept}"
 
     def _stopped_early(self) -> str:
         name = signal.Signals(self.stop.signum).name

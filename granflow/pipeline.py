@@ -93,22 +93,34 @@ def simulate_stage(
     the versions are unchanged; otherwise run, continuing ``output`` when it is an unfinished
     earlier run of the same scene (a larger ``run.t_end``, or a run that was interrupted).
     Returns (reused, summary)."""
-    from granflow.driver import resumable
+    from granflow.driver import RunInterrupted, resumable
+
+    finished_interrupted: list[RunInterrupted] = []
 
     def work() -> dict[str, Any]:
         engine = scene.engine_cls()
         resume = not force and resumable(output, engine, scene.engine_cfg, scene.run.t_end)
-        summary = simulate(
-            scene,
-            output,
-            resume=output if resume else None,
-            progress=progress,
-            command_line=command_line,
-        )
+        try:
+            summary = simulate(
+                scene,
+                output,
+                resume=output if resume else None,
+                progress=progress,
+                command_line=command_line,
+            )
+        except RunInterrupted as exc:
+            if not exc.complete:
+                raise
+            # the signal came as the run ended: its output is complete, so the stage is done
+            finished_interrupted.append(exc)
+            summary = exc.summary
         summary["resumed"] = bool(resume)
         return summary
 
-    return cache.run(name, scene_key(scene), [output], work, force=force)
+    result = cache.run(name, scene_key(scene), [output], work, force=force)
+    if finished_interrupted:
+        raise finished_interrupted[0]
+    return result
 
 
 def run_profiles(run_file: Path, scene: ResolvedScene, **provenance_args) -> ProfileSet:

@@ -18,6 +18,11 @@ from granflow.errors import ConfigError
 from granflow.profiling import ProfileSettings
 
 
+def end_step(t_end: float, dt: float) -> int:
+    """The step at which a run to ``t_end`` ends: the first at or after t_end."""
+    return int(math.ceil(t_end / dt - 1e-9))
+
+
 def steps_every(interval: float, dt: float) -> int:
     """Whole steps between two outputs ``interval`` apart (at least one)."""
     return max(1, int(round(interval / dt)))
@@ -51,7 +56,14 @@ class RunSettings(StrictModel):
         description="simulated time between checkpoints while running, tau: each one puts a "
         "complete, resumable copy of the run so far at the output path (status "
         "'checkpoint'), so a killed run continues with --resume; 0: a checkpoint only at the "
-        "end and on Ctrl-C / SIGTERM",
+        "end and on Ctrl-C / SIGTERM (and every checkpoint_wall_interval of wall time)",
+    )
+    checkpoint_wall_interval: float = Field(
+        600.0,
+        ge=0,
+        description="wall-clock seconds between periodic checkpoints when checkpoint_interval "
+        "is 0 (engines that can resume): a run killed outright (SIGKILL, a lost node) loses "
+        "at most this much work; 0: none",
     )
 
     @property
@@ -129,7 +141,7 @@ class Schedule:
     def of(cls, run: RunSettings, profile: OnTheFlyProfile | None, dt: float) -> Schedule:
         return cls(
             dt=dt,
-            end_step=int(math.ceil(run.t_end / dt - 1e-9)),
+            end_step=end_step(run.t_end, dt),
             frame_every=steps_every(run.frame_interval, dt) if run.frame_interval > 0 else 0,
             observable_every=steps_every(run.observable_period, dt),
             sample_every=steps_every(profile.sample_interval, dt) if profile is not None else 0,
@@ -163,3 +175,8 @@ class Schedule:
                 f"{run.checkpoint_interval:g} tau ({self.checkpoint_every} steps)"
             )
         return lines
+
+    def wall_checkpoints(self, run: RunSettings) -> bool:
+        """Whether a run that can resume checkpoints by wall-clock time (no simulated-time
+        interval is set, and the wall interval is not 0)."""
+        return not self.checkpoint_every and run.checkpoint_wall_interval > 0

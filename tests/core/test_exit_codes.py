@@ -49,7 +49,9 @@ CASES = [
      "no engine plugin named 'nope'"),
     ("simulate-output-in-proc", ["simulate", SCENE, "-o", "/proc/x.h5"], 2, "/proc/x.h5"),
     ("simulate-output-is-a-dir", ["simulate", SCENE, "-o", "{d}/a_dir"], 2,
-     "a_dir' is a directory"),  # click's own check (the option says dir_okay=False)
+     "a_dir: is a directory; give a file name"),
+    ("simulate-resume-is-a-dir", ["simulate", SCENE, "-o", "{d}/r.h5", "--resume", "{d}/a_dir"],
+     2, "a_dir: cannot open the run to resume"),
     ("simulate-parent-is-a-file", ["simulate", SCENE, "-o", "{d}/a_file/r.h5"], 2,
      "a_file is a file, not a directory"),
     ("profile-missing-input", ["profile", "{d}/nothing.dump", "-o", "{d}/p.h5"], 2,
@@ -98,7 +100,7 @@ def test_bad_input_exit_status_one_line_and_no_output(tmp_path, argv, status, fr
     r = CliRunner().invoke(main, ["-q", *args])
     assert r.exit_code == status, r.output
     lines = [line for line in r.stderr.splitlines() if line.strip()]
-    if fragment.startswith("Missing option") or "is a directory" in fragment:
+    if fragment.startswith("Missing option"):
         assert fragment in r.stderr  # a usage error: click's usage hint, then its message
     else:
         assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr

@@ -1,25 +1,51 @@
 """Real signals to a real `granflow simulate` process running the numba DEM engine.
 
-The run driver takes SIGINT and SIGTERM as a flag checked between two compiled chunks (never
-an exception raised inside a numba kernel, which surfaces as a SystemError and loses the
-state): the process exits 130 or 143 and leaves an interrupted run file with a checkpoint,
-whose resume ends bit for bit where the uninterrupted run ends.
+The command line takes SIGINT and SIGTERM as a flag from the moment it starts, and the run
+driver checks it between two compiled chunks (never an exception raised inside a numba
+kernel, which surfaces as a SystemError and loses the state). Whatever the moment, before the
+run, before, inside or after the profile window, while a periodic checkpoint is being copied
+into place, with Ctrl-C pressed again and again while the interrupted file is written, or as
+the run ends: the process prints one line, exits 130 or 143, and leaves a valid file (or,
+before the run began, none), and running the command the line prints continues it to exactly
+the uninterrupted run: every dataset of the file, frames, observables, profiles and the
+checkpoint's state, bit for bit. A SIGKILL after a wall-clock checkpoint loses only what came
+after it.
+
+The fast tier sends four signals at chosen moments; the slow tier 24 at moments drawn from a
+seeded generator (tests/core/real_signals.py says how a moment is observed from outside).
 """
 
 from __future__ import annotations
 
+import random
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 import h5py
-import numpy as np
 import pytest
 
-from granflow.driver import RunInterrupted
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from real_signals import (  # noqa: E402
+    Process,
+    assert_same_run,
+    digest,
+    file_status,
+    granflow,
+    hint_command,
+    wait_for_checkpoint_time,
+    wait_for_path,
+    wait_for_status,
+)
 
-SCENE = """[engine]
+from granflow.driver import RunInterrupted  # noqa: E402
+
+T_END, WINDOW = 12.0, (4.0, 8.0)
+CHECKPOINT = 0.5  # simulated time between the periodic checkpoints a moment is observed by
+SCENE = f"""[engine]
 kind = "dem"
 [engine.domain]
 length = 40.0
@@ -28,30 +54,33 @@ count = 80
 [engine.contact]
 k_n = 2e4
 [run]
-t_end = 20.0
-frame_interval = 1.0
+t_end = {T_END}
+frame_interval = 0.1
 observable_interval = 0.5
 seed = 11
-checkpoint_interval = 0.5
 [profile]
 sample_interval = 0.25
+t_start = {WINDOW[0]}
+t_end = {WINDOW[1]}
 """
+#: the run's settings that are not the scene's: the resume hint must repeat them
+OVERRIDES = ("--set", f"run.checkpoint_interval={CHECKPOINT}", "--set", "run.seed=11")
+STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
-def granflow(*args: str) -> list[str]:
-    return [sys.executable, "-m", "granflow", "-q", *args]
+@dataclass(frozen=True)
+class Moment:
+    """When the signal goes: ``start`` ``at`` seconds after granflow took the signals;
+    ``time``: once a checkpoint at simulated time >= ``at`` is published; ``publish``: while
+    the copy of a periodic checkpoint is written; ``repeat``: like ``time``, then again every
+    2 ms until the process ends; ``end``: once the finished file is in place."""
 
+    kind: str
+    signum: int
+    at: float = 0.0
 
-def compare(whole, resumed) -> None:
-    with h5py.File(whole, "r") as a, h5py.File(resumed, "r") as b:
-        assert a.attrs["status"] == b.attrs["status"] == "complete"
-        keys = [f"particles/all/{name}/value" for name in ("position", "velocity", "omega")]
-        keys += [f"observables/{name}/value" for name in a["observables"]]
-        keys += [f"profiles/layers/{name}/mean" for name in ("n", "u", "T", "omega")]
-        keys += [f"checkpoint/state/{name}" for name in ("x", "v", "w", "pair_xi", "base_xi")]
-        for key in keys:
-            np.testing.assert_array_equal(a[key][()], b[key][()], err_msg=key)
-        assert "resume_1" in b["provenance"]
+    def __str__(self) -> str:
+        return f"{self.kind}-{signal.Signals(self.signum).name}-{self.at:.3g}"
 
 
 @pytest.fixture(scope="module")
@@ -60,30 +89,189 @@ def uninterrupted(tmp_path_factory):
     folder = tmp_path_factory.mktemp("signals")
     scene, whole = folder / "scene.toml", folder / "whole.h5"
     scene.write_text(SCENE)
-    subprocess.run(granflow("simulate", str(scene), "-o", str(whole)), check=True, timeout=600)
+    run = granflow("simulate", scene, "-o", whole, *OVERRIDES)
+    subprocess.run(run, check=True, timeout=600, capture_output=True)
     return scene, whole
 
 
-@pytest.mark.parametrize(("signum", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signalled_run_resumes_to_the_uninterrupted_one(uninterrupted, tmp_path, signum, status):
-    scene, whole = uninterrupted
-    cut = tmp_path / "cut.h5"
-    proc = subprocess.Popen(
-        granflow("simulate", str(scene), "-o", str(cut)), stderr=subprocess.PIPE, text=True
+def send_at(moment: Moment, process: Process, out: Path) -> None:
+    process.wait_for_handlers()
+    if moment.kind == "start":
+        time.sleep(moment.at)
+    elif moment.kind in ("time", "repeat"):
+        wait_for_checkpoint_time(out, moment.at, process)
+    elif moment.kind == "publish":
+        wait_for_checkpoint_time(out, moment.at, process)  # then the next copy, caught live
+        wait_for_path(out.with_name(f".{out.name}.checkpoint.tmp"), process)
+    elif moment.kind == "end":
+        wait_for_status(out, "complete", process)
+    if moment.kind == "repeat":
+        process.send_repeatedly(moment.signum)
+    else:
+        process.send(moment.signum)
+
+
+def where(out: Path, line: str) -> str:
+    """Where in the run the signal landed, from what it left."""
+    if not out.exists():
+        assert "before the run started: nothing was written" in line, line
+        return "before the run"
+    status, t = file_status(out)
+    if status == "complete":
+        return "as the run ended"
+    assert status == "interrupted" and t is not None and 0 <= t < T_END
+    return (
+        "before the window"
+        if t < WINDOW[0]
+        else "inside the window"
+        if t < WINDOW[1]
+        else ("after the window")
     )
-    deadline = time.monotonic() + 300
-    while not cut.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)  # the first periodic checkpoint: the loop is stepping
-    proc.send_signal(signum)
-    _, err = proc.communicate(timeout=300)
-    assert proc.returncode == status, err
-    assert "Traceback" not in err and "SystemError" not in err
-    with h5py.File(cut, "r") as f:
-        assert f.attrs["status"] == "interrupted"
-        assert 0 < f["checkpoint"].attrs["time"] < 20.0
-    resume = granflow("simulate", str(scene), "-o", str(cut), "--resume", str(cut))
-    subprocess.run(resume, check=True, timeout=600)
-    compare(whole, cut)
+
+
+def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> str:
+    """Signal a run at ``moment``, check what it leaves, continue it with the printed command
+    and compare it with the uninterrupted run; returns where the signal landed."""
+    scene, whole = uninterrupted
+    out = folder / "cut.h5"
+    process = Process(granflow("simulate", scene, "-o", out, *OVERRIDES))
+    send_at(moment, process, out)
+    outcome = process.finish()
+    if outcome.signals_sent == 0:  # the run had ended first (an "end" moment missed)
+        assert outcome.returncode == 0, outcome.stderr
+        return "missed"
+    assert outcome.returncode == STATUS[moment.signum], outcome.stderr
+    lines = outcome.lines
+    if moment.kind == "end" and len(lines) == 2:  # the signal came after the usual line
+        assert lines[0].startswith(f"wrote {out}: "), outcome.stderr
+        lines = lines[1:]
+    assert len(lines) == 1, outcome.stderr  # one line: no traceback, no warnings
+    (line,) = lines
+    assert line.startswith(f"interrupted by {signal.Signals(moment.signum).name}"), line
+    assert not [p.name for p in folder.iterdir() if p.name.startswith(".")]  # no debris
+    landed = where(out, line)
+    if landed == "before the run":  # nothing to continue: the same command runs it whole
+        subprocess.run(process.proc.args, check=True, timeout=600, capture_output=True)
+        assert_same_run(whole, out, resumes=0)
+    elif landed == "as the run ended":
+        assert "holds the complete run" in line or "is complete" in line, line
+        assert_same_run(whole, out, resumes=0)
+    else:
+        resumed = subprocess.run(hint_command(line), timeout=600, capture_output=True, text=True)
+        assert resumed.returncode == 0, resumed.stderr
+        assert_same_run(whole, out)
+    return landed
+
+
+FAST = [
+    Moment("start", signal.SIGINT, 0.0),
+    Moment("time", signal.SIGINT, 2.0),
+    Moment("publish", signal.SIGTERM, 5.0),
+    Moment("repeat", signal.SIGINT, 9.0),
+]
+
+
+@pytest.mark.parametrize("moment", FAST, ids=str)
+def test_a_signal_at_any_moment_leaves_a_file_that_resumes_to_the_whole_run(
+    uninterrupted, tmp_path, moment
+):
+    landed = interrupt_and_resume(uninterrupted, tmp_path, moment)
+    # it stops within a chunk or two after the checkpoint it was sent after
+    expected = "before the run" if moment.kind == "start" else where_in_time(moment.at + 0.5)
+    assert landed == expected, (moment, landed)
+
+
+def where_in_time(t: float) -> str:
+    return (
+        "before the window"
+        if t < WINDOW[0]
+        else "inside the window"
+        if t < WINDOW[1]
+        else ("after the window")
+    )
+
+
+def slow_moments(n: int = 24, seed: int = 18) -> list[Moment]:
+    rng = random.Random(seed)
+    kinds = ["start", "time", "time", "time", "time", "publish", "repeat", "end"]
+    moments = []
+    for i in range(n):
+        kind = kinds[i % len(kinds)] if i < len(kinds) else rng.choice(kinds)
+        signum = rng.choice([signal.SIGINT, signal.SIGTERM])
+        at = rng.uniform(0.0, 1.5) if kind == "start" else rng.uniform(0.0, T_END - 1.0)
+        moments.append(Moment(kind, signum, round(at, 3)))
+    return moments
+
+
+@pytest.mark.slow
+def test_twenty_four_signals_at_random_moments(uninterrupted, tmp_path):
+    """24 real signals at seeded random moments; each case resumed and compared. Prints where
+    the signals landed; every part of the run is hit."""
+    landed = {}
+    for i, moment in enumerate(slow_moments()):
+        folder = tmp_path / f"case{i}"
+        folder.mkdir()
+        landed[str(moment)] = interrupt_and_resume(uninterrupted, folder, moment)
+    print("\n".join(f"{m}: {w}" for m, w in landed.items()))
+    hit = set(landed.values())
+    for part in ("before the run", "before the window", "inside the window", "after the window"):
+        assert part in hit, landed
+
+
+def test_a_sigkill_loses_only_what_came_after_the_last_wall_clock_checkpoint(
+    uninterrupted, tmp_path
+):
+    """With no simulated-time interval set, a run checkpoints every
+    run.checkpoint_wall_interval seconds (here 0.2 s): SIGKILL it (no handler can run), and
+    the last copy at the output path continues to the uninterrupted run, bit for bit."""
+    scene, whole = uninterrupted
+    out = tmp_path / "killed.h5"
+    run = ["--set", "run.checkpoint_wall_interval=0.2", "--set", "run.seed=11"]
+    process = Process(granflow("simulate", scene, "-o", out, *run))
+    process.wait_for_handlers()
+    t_seen = wait_for_checkpoint_time(out, 3.0, process)
+    assert t_seen is not None, "no wall-clock checkpoint was published"
+    process.send(signal.SIGKILL)
+    assert process.finish().returncode == -signal.SIGKILL
+    status, t = file_status(out)
+    assert status == "checkpoint" and 3.0 <= t < T_END
+    with h5py.File(out, "r") as f:  # frames up to the checkpoint, no further
+        assert f["particles/all/position/time"][-1] <= t + 1e-12
+    debris = [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    for p in debris:  # the killed process's temporary file (documented); the user deletes it
+        p.unlink()
+    resume = granflow("simulate", scene, "-o", out, "--resume", out, *run)
+    subprocess.run(resume, check=True, timeout=600, capture_output=True)
+    assert_same_run(whole, out)
+
+
+def test_resuming_a_finished_run_says_so_and_touches_nothing(uninterrupted, tmp_path):
+    scene, whole = uninterrupted
+    before, mtime = digest(whole), whole.stat().st_mtime_ns
+    r = subprocess.run(
+        granflow("simulate", scene, "-o", whole, "--resume", whole, *OVERRIDES),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.strip() == (
+        f"{whole} is complete to t = {file_status(whole)[1]:.6g} (run.t_end): nothing to do, "
+        "nothing written; raise run.t_end to continue it"
+    )
+    assert digest(whole) == before and whole.stat().st_mtime_ns == mtime
+
+
+def test_the_resume_hint_repeats_the_overrides_and_the_engine(tmp_path):
+    from granflow.commands.simulate import resume_hint
+
+    hint = resume_hint(
+        Path("my scene.toml"), Path("out.h5"), ("run.t_end=30", "engine.contact.mu=0.3"), "dem"
+    )
+    assert hint == (
+        "granflow simulate 'my scene.toml' -o out.h5 --resume out.h5 --set run.t_end=30 "
+        "--set engine.contact.mu=0.3 --engine dem"
+    )
 
 
 def test_the_profile_window_is_checked_for_python_callers_too(tmp_path):
