@@ -14,7 +14,15 @@ from pathlib import Path
 import click
 
 from granflow.atomic import check_output_dir
-from granflow.commands._common import config_options, console, progress_bar, stdout, verbosity
+from granflow.commands._common import (
+    config_options,
+    console,
+    exit_if_signalled,
+    held_signals,
+    progress_bar,
+    stdout,
+    verbosity,
+)
 
 
 def _fmt(value: float, err: float) -> str:
@@ -108,9 +116,11 @@ def command(
     overrides: tuple[str, ...],
     dry_run: bool,
 ) -> None:
-    """Run a parameter sweep: every combination of the axes in SWEEP_FILE, one Dask task each."""
+    """Run a parameter sweep: every combination of the axes in SWEEP_FILE, one Dask task each.
+
+    Ctrl-C or SIGTERM stops it: runs not started are cancelled, running ones stop at the end
+    of a chunk with a checkpoint; the same command again resumes."""
     from granflow.commands._common import dry_run_exit
-    from granflow.errors import GranflowError
     from granflow.sweep.plan import build_plan
 
     if scheduler is not None and workers is not None:
@@ -127,29 +137,34 @@ def command(
     if dry_run:
         dry_run_exit(plan.resolved, _plan_lines(plan))
 
-    from granflow.sweep.execute import run_sweep
+    from granflow.sweep.execute import SweepInterrupted, run_sweep
 
     if verbosity() <= 0:  # Dask's INFO lines and shutdown tracebacks: only with -v
         from granflow.sweep.cluster import silence_cluster_logs
 
         silence_cluster_logs()
 
-    try:
-        with progress_bar("sweep") as progress:
-            outcome = run_sweep(
-                plan,
-                scheduler=scheduler,
-                workers=workers,
-                progress=progress,
-                verbose=verbosity() > 0,
-            )
-    except KeyboardInterrupt:
-        console.print(
-            f"interrupted: the finished runs are in {out_dir / 'cache'}; run the same command "
-            "again to resume"
-        )
-        raise SystemExit(130) from None
+    with held_signals() as stop:
+        try:
+            with progress_bar("sweep") as progress:
+                outcome = run_sweep(
+                    plan,
+                    scheduler=scheduler,
+                    workers=workers,
+                    progress=progress,
+                    verbose=verbosity() > 0,
+                    stop=stop,
+                )
+        except SweepInterrupted as exc:
+            console.print(str(exc), highlight=False, markup=False)
+            raise SystemExit(exc.exit_code) from None
+        _report(plan, outcome, out_dir)
+        exit_if_signalled(stop, f"every run had finished; the results are in {out_dir}")
 
+
+def _report(plan, outcome, out_dir: Path) -> None:
+    """Gather the runs into the sweep's outputs, print the table and what failed."""
+    from granflow.errors import GranflowError
     from granflow.sweep.gather import write_outputs
 
     written = write_outputs(plan, outcome)

@@ -98,6 +98,8 @@ def _open_client(scheduler, workers, n_runs, verbose) -> Iterator[object]:
         with client:
             yield client
         return
+    from granflow.sweep.worker_signals import WorkerSignals
+
     n = workers if workers is not None else default_workers(n_runs)
     cluster = distributed.LocalCluster(
         n_workers=n,
@@ -108,6 +110,8 @@ def _open_client(scheduler, workers, n_runs, verbose) -> Iterator[object]:
         silence_logs=False if verbose else logging.CRITICAL,
     )
     with cluster, distributed.Client(cluster) as client:
+        # before any run is submitted: a worker's Ctrl-C stops its run cleanly
+        client.register_plugin(WorkerSignals())
         yield client
 
 

@@ -61,23 +61,38 @@ def _fit(task: RunTask, record: dict[str, Any]) -> dict[str, str]:
     return errors
 
 
-def execute_run(task: RunTask) -> dict[str, Any]:
-    """Run one task; returns ``{index, key, status, stage, error, warnings, ...}``."""
+def execute_run(task: RunTask, group: str | None = None) -> dict[str, Any]:
+    """Run one task; returns ``{index, key, status, stage, error, warnings, ...}``. ``group``:
+    the sweep's run group (granflow.signals.run_group), which an interrupted sweep stops."""
+    from granflow.signals import group_stopped, run_group
+
+    if group_stopped(group) is not None:  # the sweep was interrupted before this task began
+        return _record(task, status="interrupted", stage="not started")
+    with run_group(group):
+        return _execute(task)
+
+
+def _record(task: RunTask, *, status: str = "failed", stage: str = "setup") -> dict[str, Any]:
     import socket
 
-    from granflow import __version__
-
-    record: dict[str, Any] = {
+    return {
         "index": task.index,
         "key": task.run_key,
-        "status": "failed",
-        "stage": "setup",
+        "status": status,
+        "stage": stage,
         "error": "",
         "traceback": "",
         "warnings": [],
         "simulated": False,
         "worker": socket.gethostname(),
     }
+
+
+def _execute(task: RunTask) -> dict[str, Any]:
+    from granflow import __version__
+    from granflow.driver import RunInterrupted
+
+    record = _record(task)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -109,6 +124,9 @@ def execute_run(task: RunTask) -> dict[str, Any]:
             record["status"] = "ok" if not errors else "failed"
             record["stage"] = "done" if not errors else "fit " + ", ".join(errors)
             record["error"] = "; ".join(f"{m}: {e}" for m, e in errors.items())
+        except RunInterrupted as exc:  # its file holds a checkpoint: the next sweep resumes it
+            record["status"] = "interrupted"
+            record["error"] = str(exc)
         except Exception as exc:
             record["error"] = error_text(exc)
             if not isinstance(exc, GranflowError):

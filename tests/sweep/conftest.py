@@ -93,6 +93,6 @@ def cli():
     return group
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def tiny_scene() -> str:
     return TINY_SCENE
