@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import click
 
 from granflow.atomic import check_output_dir
-from granflow.commands._common import config_options, console, dry_run_exit, progress_bar, stdout
+from granflow.commands._common import (
+    config_options,
+    console,
+    dry_run_exit,
+    exit_if_signalled,
+    held_signals,
+    progress_bar,
+    stdout,
+)
 
 
 @click.command("reproduce")
@@ -48,10 +57,43 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
             f"report -> {output / 'report.md'}, report.html, summary.json",
         ]
         dry_run_exit(resolved, plan)
-    with progress_bar("reproduce") as progress:
-        outcome = run_pipeline(
-            output, preset=preset, overrides=overrides, force=force, progress=progress
+    from granflow.driver import RunInterrupted
+
+    with held_signals() as stop:
+        try:
+            with progress_bar("reproduce") as progress:
+                outcome = run_pipeline(
+                    output,
+                    preset=preset,
+                    overrides=overrides,
+                    force=force,
+                    progress=progress,
+                    stop=stop,
+                )
+        except RunInterrupted as exc:
+            console.print(interrupted_line(exc, output), highlight=False, markup=False)
+            raise SystemExit(exc.exit_code) from None
+        report_outcome(outcome, quick)
+        exit_if_signalled(stop, f"every stage had finished; the results are in {output}")
+
+
+def interrupted_line(exc, output: Path) -> str:
+    """The one line of an interrupted reproduce: where it stopped, and how to go on."""
+    name = signal.Signals(exc.signum).name
+    if exc.complete:
+        return (
+            f"interrupted by {name} as the simulation ended: {output / 'run.h5'} is complete; "
+            "run the same command again for the other stages"
         )
+    if not exc.resumable:  # between two stages, or before the simulation began
+        return str(exc)
+    return (
+        f"interrupted by {name} at t = {exc.summary['time']:.6g} of the simulation: "
+        f"{output / 'run.h5'} holds it with a checkpoint; run the same command again to continue"
+    )
+
+
+def report_outcome(outcome, quick: bool) -> None:
     for name, s in outcome.stages.items():
         state = "reused" if s["reused"] else f"{s['seconds']:.1f} s"
         console.print(f"stage {name}: {state}", highlight=False)

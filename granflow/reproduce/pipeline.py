@@ -18,10 +18,13 @@ import time
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from granflow.paper import PAPER
 from granflow.progress import ProgressCallback, report
+
+if TYPE_CHECKING:
+    from granflow.signals import StopFlag
 
 __all__ = ["PAPER", "Outcome", "preset_path", "resolve_preset", "run_pipeline"]
 
@@ -42,6 +45,20 @@ class Outcome:
     files: list[Path] = field(default_factory=list)
 
 
+def stop_before(stage: str, stop: StopFlag | None, outcome: Outcome) -> None:
+    """Raise RunInterrupted before ``stage`` if a signal came (the stages before are done)."""
+    if not stop:
+        return
+    from granflow.driver import RunInterrupted
+
+    done = ", ".join(outcome.stages) or "none"
+    message = (
+        f"interrupted by {stop.name} before the {stage} stage (stages done: {done}); run "
+        "the same command again to continue"
+    )
+    raise RunInterrupted({"stage": stage}, stop.signum, message)
+
+
 def resolve_preset(preset: str, overrides: tuple[str, ...] = ()):
     """Both validation stages for the preset's scene (same path as ``granflow simulate``)."""
     from granflow.scene import resolve_scene
@@ -56,7 +73,12 @@ def run_pipeline(
     overrides: tuple[str, ...] = (),
     force: bool = False,
     progress: ProgressCallback | None = None,
+    stop: StopFlag | None = None,
 ) -> Outcome:
+    """Run the stages (module docstring) into ``out_dir``. ``stop``: a flag set by SIGINT /
+    SIGTERM (granflow.signals); the simulation stops at the end of its chunk with a
+    checkpoint, the other stages are never cut: the pipeline stops before the next one,
+    raising :class:`granflow.driver.RunInterrupted`. Run again, it continues."""
     from granflow import __version__
     from granflow.cache import StageCache
     from granflow.pipeline import run_profiles, simulate_stage
@@ -73,6 +95,7 @@ def run_pipeline(
     figures = out / "figures"
 
     def begin(name: str) -> float:
+        stop_before(name, stop, outcome)
         report(progress, "reproduce", len(outcome.stages), 4, unit="stages", info={"stage": name})
         return time.perf_counter()
 
@@ -134,6 +157,7 @@ def run_pipeline(
     # 4. report --------------------------------------------------------------------------
     from granflow.reproduce.report import write_report
 
+    stop_before("report", stop, outcome)
     report(progress, "reproduce", 3, 4, unit="stages", info={"stage": "report"})
     outcome.summary = write_report(
         out,
