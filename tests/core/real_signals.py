@@ -56,7 +56,7 @@ class Process:
     """A granflow command line in a new session (so a signal to its group reaches only it,
     and its workers, as a terminal's Ctrl-C would)."""
 
-    def __init__(self, argv: list[str], cwd: Path | None = None):
+    def __init__(self, argv: list[str], cwd: Path | None = None, umask: int | None = None):
         self.proc = subprocess.Popen(
             argv,
             cwd=cwd,
@@ -64,6 +64,7 @@ class Process:
             stderr=subprocess.PIPE,
             text=True,
             start_new_session=True,
+            preexec_fn=None if umask is None else (lambda: os.umask(umask)),
         )
         self.sent = 0
 
@@ -193,6 +194,6 @@ def assert_same_run(whole: Path, resumed: Path, *, resumes: int = 1) -> list[str
     assert sorted(da) == sorted(db)
     for key, value in da.items():
         np.testing.assert_array_equal(value, db[key], err_msg=key)
-    for needed in ("particles/all/position/value", "observables/", "profiles/", "checkpoint/"):
+    for needed in ("observables/", "profiles/", "checkpoint/state/"):  # (frames: if any)
         assert any(k.startswith(needed) for k in da), needed
     return sorted(da)

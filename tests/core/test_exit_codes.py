@@ -5,6 +5,11 @@ output file (nor a temporary one) left behind.
 Output paths are checked before any work: the simulate, reproduce and bench cases below use
 the full MN01 scene and presets (minutes of work), so they end at once only if the check comes
 first.
+
+Besides bad input (2): a profile no model of it can fit (3, FitError) and a DEM run that
+blows up (4, NumericalError) are real cases here; 1 (another GranflowError) is a sweep whose
+runs fail (tests/sweep/test_sweep_dask.py), 130 and 143 real signals to real processes
+(tests/core/test_signals.py and the sweep, reproduce and lammps signal tests).
 """
 
 from __future__ import annotations
@@ -36,8 +41,28 @@ def _inputs(d: Path) -> dict[str, Path]:
     truncated.write_text(text[: len(text) - 300])
     header_only = d / "header_only.csv"
     header_only.write_text("# sin_theta = 0.45\ny,n,n_err\n")
+    # a density that rises with height: no atmosphere n0 exp(-y/h) fits it
+    rows = "".join(f"{k + 0.5},{0.1 * (k + 1):.1f},0.01\n" for k in range(5))
+    (d / "rising.csv").write_text("# sin_theta = 0.45\ny,n,n_err\n" + rows)
+    (d / "tiny.toml").write_text(TINY_SCENE)
     return {"bad_toml": bad_toml, "truncated": truncated, "header_only": header_only}
 
+
+#: 80 disks, a run of seconds; with e_n = 1e-40 the dashpot's rate b (2 b dt = 3.7 at the
+#: default dt = t_c / 50: t_c is long, the damping fast) makes the explicit integration grow
+#: without bound: a real blow-up that the kernel catches (NumericalError, exit 4)
+TINY_SCENE = """[engine]
+kind = "dem"
+[engine.domain]
+length = 40.0
+[engine.particles]
+count = 80
+[engine.contact]
+k_n = 2e4
+[run]
+t_end = 5.0
+seed = 11
+"""
 
 # (case id, argv with {d} for the case's folder, exit status, fragment of the error line)
 CASES = [
@@ -88,6 +113,10 @@ CASES = [
     ("bench-unknown-knob", ["bench", "no.such.knob"], 2, "unknown knob(s) no.such.knob"),
     ("sweep-output-in-proc", ["sweep", SWEEP, "-o", "/proc/s"], 2, "/proc/s"),
     ("sweep-malformed", ["sweep", "{d}/bad.toml", "-o", "{d}/s"], 2, "malformed TOML"),
+    ("fit-cannot-be-fitted", ["fit", "{d}/rising.csv", "--model", "density"], 3,
+     "n(y) does not decrease with height"),
+    ("simulate-blows-up", ["simulate", "{d}/tiny.toml", "-o", "{d}/r.h5", "--set",
+     "engine.contact.e_n=1e-40"], 4, "in one step"),
 ]  # fmt: skip
 
 

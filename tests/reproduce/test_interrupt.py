@@ -1,0 +1,97 @@
+"""Real signals to a real `granflow reproduce` (a tiny version of the quick preset): one line,
+status 130 / 143, and the same command again continues, the simulation from its checkpoint
+(bit for bit the run of the preset never stopped) and the other stages from the cache."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
+from real_signals import (  # noqa: E402
+    Process,
+    assert_same_run,
+    file_status,
+    granflow,
+    wait_for_checkpoint_time,
+)
+
+from granflow.reproduce.pipeline import preset_path  # noqa: E402
+
+TINY = (
+    "engine.particles.count=60",
+    "engine.domain.length=60",
+    "engine.base.spacing=1.0",
+    "run.t_end=40",
+    "profile.t_start=20",
+    "profile.t_end=40",
+    "run.checkpoint_wall_interval=0.3",  # published copies show how far the simulation is
+)
+SETS = [word for override in TINY for word in ("--set", override)]
+
+
+def reproduce(out: Path) -> list[str]:
+    return granflow("reproduce", "--quick", "-o", out, *SETS)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """The preset's simulation never stopped, run by `granflow simulate`."""
+    out = tmp_path_factory.mktemp("reference") / "run.h5"
+    subprocess.run(
+        granflow("simulate", preset_path("quick"), "-o", out, *SETS),
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    return out
+
+
+def test_ctrl_c_in_the_simulation_and_the_same_command_continues_it(reference, tmp_path):
+    out = tmp_path / "results"
+    process = Process(reproduce(out))
+    process.wait_for_handlers()
+    assert wait_for_checkpoint_time(out / "run.h5", 0.0, process) is not None
+    process.send(signal.SIGINT)
+    outcome = process.finish()
+    assert outcome.returncode == 130, outcome.stderr
+    assert len(outcome.lines) == 1, outcome.stderr
+    assert "run the same command again to continue" in outcome.lines[0]
+    status, t = file_status(out / "run.h5")
+    assert status == "interrupted" and 0 < t < 40
+    assert not (out / "report.md").exists()
+
+    again = subprocess.run(reproduce(out), capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert_same_run(reference, out / "run.h5")  # continued, bit for bit
+    assert (out / "report.md").is_file() and (out / "summary.json").is_file()
+
+
+@pytest.mark.slow
+def test_sigterm_during_the_fits_stops_before_the_next_stage(reference, tmp_path):
+    """A stage is never cut (the fits run numba kernels): the pipeline stops before the next
+    one, and the same command reuses every finished stage."""
+    out = tmp_path / "results"
+    process = Process(reproduce(out))
+    process.wait_for_handlers()
+    fitting = out / "fitted.h5"  # the compare stage's first output: the fits are running
+    while process.alive and not fitting.exists():
+        time.sleep(0.01)
+    process.send(signal.SIGTERM)
+    outcome = process.finish()
+    assert outcome.returncode == 143, outcome.stderr
+    assert outcome.lines == [
+        "interrupted by SIGTERM before the report stage (stages done: simulate, profiles, "
+        "compare); run the same command again to continue"
+    ], outcome.stderr
+    assert (out / "comparison.json").is_file() and not (out / "report.md").exists()
+    again = subprocess.run(reproduce(out), capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    for stage in ("simulate", "profiles", "compare"):
+        assert f"stage {stage}: reused" in again.stderr
+    assert_same_run(reference, out / "run.h5", resumes=0)
