@@ -26,6 +26,15 @@ import numpy as np
 TIMEOUT = 600.0
 
 
+def small_scene(run: str) -> str:
+    """80 disks of the dem engine on a slope 40 long, soft springs (k_n = 2e4): a run of a few
+    seconds; ``run``: the body of its [run] section (and any tables after it)."""
+    return (
+        '[engine]\nkind = "dem"\n[engine.domain]\nlength = 40.0\n[engine.particles]\n'
+        f"count = 80\n[engine.contact]\nk_n = 2e4\n[run]\n{run}"
+    )
+
+
 def granflow(*args: str) -> list[str]:
     return [sys.executable, "-m", "granflow", "-q", *map(str, args)]
 

@@ -21,7 +21,10 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from granflow.cli import main
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from real_signals import small_scene  # noqa: E402
+
+from granflow.cli import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "examples" / "mn01.toml"
@@ -51,18 +54,7 @@ def _inputs(d: Path) -> dict[str, Path]:
 #: 80 disks, a run of seconds; with e_n = 1e-40 the dashpot's rate b (2 b dt = 3.7 at the
 #: default dt = t_c / 50: t_c is long, the damping fast) makes the explicit integration grow
 #: without bound: a real blow-up that the kernel catches (NumericalError, exit 4)
-TINY_SCENE = """[engine]
-kind = "dem"
-[engine.domain]
-length = 40.0
-[engine.particles]
-count = 80
-[engine.contact]
-k_n = 2e4
-[run]
-t_end = 5.0
-seed = 11
-"""
+TINY_SCENE = small_scene("t_end = 5.0\nseed = 11\n")
 
 # (case id, argv with {d} for the case's folder, exit status, fragment of the error line)
 CASES = [

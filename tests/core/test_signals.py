@@ -36,6 +36,7 @@ from real_signals import (  # noqa: E402
     file_status,
     granflow,
     hint_command,
+    small_scene,
     wait_for_checkpoint_time,
     wait_for_path,
     wait_for_status,
@@ -45,24 +46,10 @@ from granflow.driver import RunInterrupted  # noqa: E402
 
 T_END, WINDOW = 12.0, (4.0, 8.0)
 CHECKPOINT = 0.5  # simulated time between the periodic checkpoints a moment is observed by
-SCENE = f"""[engine]
-kind = "dem"
-[engine.domain]
-length = 40.0
-[engine.particles]
-count = 80
-[engine.contact]
-k_n = 2e4
-[run]
-t_end = {T_END}
-frame_interval = 0.1
-observable_interval = 0.5
-seed = 11
-[profile]
-sample_interval = 0.25
-t_start = {WINDOW[0]}
-t_end = {WINDOW[1]}
-"""
+SCENE = small_scene(
+    f"t_end = {T_END}\nframe_interval = 0.1\nobservable_interval = 0.5\nseed = 11\n"
+    f"[profile]\nsample_interval = 0.25\nt_start = {WINDOW[0]}\nt_end = {WINDOW[1]}\n"
+)
 #: the run's settings that are not the scene's: the resume hint must repeat them
 OVERRIDES = ("--set", f"run.checkpoint_interval={CHECKPOINT}", "--set", "run.seed=11")
 STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -120,13 +107,13 @@ def where(out: Path, line: str) -> str:
     if status == "complete":
         return "as the run ended"
     assert status == "interrupted" and t is not None and 0 <= t < T_END
-    return (
-        "before the window"
-        if t < WINDOW[0]
-        else "inside the window"
-        if t < WINDOW[1]
-        else ("after the window")
-    )
+    return where_in_time(t)
+
+
+def where_in_time(t: float) -> str:
+    if t < WINDOW[0]:
+        return "before the window"
+    return "inside the window" if t < WINDOW[1] else "after the window"
 
 
 def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> str:
@@ -179,16 +166,6 @@ def test_a_signal_at_any_moment_leaves_a_file_that_resumes_to_the_whole_run(
     # it stops within a chunk or two after the checkpoint it was sent after
     expected = "before the run" if moment.kind == "start" else where_in_time(moment.at + 0.5)
     assert landed == expected, (moment, landed)
-
-
-def where_in_time(t: float) -> str:
-    return (
-        "before the window"
-        if t < WINDOW[0]
-        else "inside the window"
-        if t < WINDOW[1]
-        else ("after the window")
-    )
 
 
 def slow_moments(n: int = 24, seed: int = 18) -> list[Moment]:
