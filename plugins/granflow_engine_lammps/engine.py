@@ -348,6 +348,8 @@ def _run_mpi(scene, folder: Path, schedule: Schedule, progress, should_stop) -> 
             step = _last_step(folder / OBSERVABLES_FILE)
             if step is not None:
                 report(progress, "simulate", step * scene.dt, t_end, unit="tau")
+    if proc.returncode != 0 and should_stop():  # a terminal's Ctrl-C reached mpiexec too
+        return False
     if proc.returncode != 0:
         message = _log_error(folder / LOG_FILE)
         if message == "(no log)":

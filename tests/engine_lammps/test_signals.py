@@ -178,3 +178,33 @@ def test_a_lammps_restart_is_not_the_run_continued(tmp_path):
     difference = np.abs(restarted.position - continued.position).max()
     print(f"restart vs continued run after {half} + {half} steps: max |dx| = {difference:.3g}")
     assert difference > 0
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_a_run_on_two_mpi_ranks_writes_nothing_and_says_so(uninterrupted, tmp_path):
+    """Several ranks run in one piece in a child mpiexec (no file until the end): Ctrl-C to the
+    terminal's group, which reaches mpiexec and the ranks too, still ends with one line and
+    status 130, and leaves no output and no engine folder."""
+    from granflow_engine_lammps.library import LammpsUnavailableError, mpi_commands
+
+    try:
+        mpi_commands(2)
+    except LammpsUnavailableError as exc:
+        pytest.skip(str(exc))
+    scene, _ = uninterrupted
+    out = tmp_path / "mpi.h5"
+    argv = granflow(
+        "simulate", scene, "-o", out, "--engine", "lammps", "--set", "engine.mpi_ranks=2"
+    )
+    process = Process(argv)
+    process.wait_for_handlers()
+    wait_for_lammps(out, process)
+    time.sleep(0.5)
+    process.send(signal.SIGINT, group=True)
+    outcome = process.finish()
+    assert outcome.returncode == 130, outcome.stderr
+    assert outcome.lines == [
+        "interrupted by SIGINT: the lammps engine runs this scene in one piece and keeps no "
+        "checkpoint, so nothing was written"
+    ], outcome.stderr
+    assert list(tmp_path.iterdir()) == []
