@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE.parent / "core"), str(HERE)]
 from real_signals import (  # noqa: E402
     Process,
     assert_same_run,
@@ -20,19 +21,14 @@ from real_signals import (  # noqa: E402
     granflow,
     wait_for_checkpoint_time,
 )
+from test_pipeline import TINY  # noqa: E402  (the tiny preset of the pipeline's own tests)
 
 from granflow.reproduce.pipeline import preset_path  # noqa: E402
 
-TINY = (
-    "engine.particles.count=60",
-    "engine.domain.length=60",
-    "engine.base.spacing=1.0",
-    "run.t_end=40",
-    "profile.t_start=20",
-    "profile.t_end=40",
-    "run.checkpoint_wall_interval=0.3",  # published copies show how far the simulation is
-)
-SETS = [word for override in TINY for word in ("--set", override)]
+# published copies every 0.3 s show how far the simulation is
+OVERRIDES = (*TINY, "run.checkpoint_wall_interval=0.3")
+SETS = [word for override in OVERRIDES for word in ("--set", override)]
+T_END = float(next(o for o in TINY if o.startswith("run.t_end=")).split("=")[1])
 
 
 def reproduce(out: Path) -> list[str]:
@@ -63,7 +59,7 @@ def test_ctrl_c_in_the_simulation_and_the_same_command_continues_it(reference, t
     assert len(outcome.lines) == 1, outcome.stderr
     assert "run the same command again to continue" in outcome.lines[0]
     status, t = file_status(out / "run.h5")
-    assert status == "interrupted" and 0 < t < 40
+    assert status == "interrupted" and 0 < t < T_END
     assert not (out / "report.md").exists()
 
     again = subprocess.run(reproduce(out), capture_output=True, text=True, timeout=600)
