@@ -45,6 +45,17 @@ def test_new_files_follow_the_umask(tmp_path, umask, mask, mode):
     assert stat.S_IMODE(target.stat().st_mode) == mode
 
 
+@pytest.mark.parametrize(("mask", "mode"), [(0o022, 0o755), (0o027, 0o750), (0o077, 0o700)])
+def test_an_engine_folder_follows_the_umask(tmp_path, umask, mask, mode):
+    """The folder an engine writes its own files in (kept as <output>.<engine>)."""
+    from granflow.atomic import make_temporary_dir
+
+    umask(mask)
+    folder = make_temporary_dir(tmp_path / "new", ".run.h5.lammps-")
+    assert folder.parent == tmp_path / "new" and folder.name.startswith(".run.h5.lammps-")
+    assert stat.S_IMODE(folder.stat().st_mode) == mode
+
+
 def test_a_replaced_file_keeps_its_mode(tmp_path, umask):
     umask(0o022)
     target = tmp_path / "out.txt"
