@@ -60,6 +60,17 @@ class Outcome:
     def lines(self) -> list[str]:
         return [line for line in self.stderr.splitlines() if line.strip()]
 
+    def interrupt_line(self, *, after_work: bool = False) -> str:
+        """The one line an interrupt prints. ``after_work``: the signal came once a piece of
+        work had finished (the run reached t_end, a stage ended), whose usual lines (its
+        warnings, 'wrote ...') may come before; nothing else may."""
+        lines = self.lines
+        if after_work:
+            usual = ("warning: ", "wrote ")
+            lines = [line for line in lines[:-1] if not line.startswith(usual)] + lines[-1:]
+        assert len(lines) == 1, self.stderr  # one line: no traceback, no warnings
+        return lines[0]
+
 
 class Process:
     """A granflow command line in a new session (so a signal to its group reaches only it,

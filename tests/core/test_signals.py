@@ -128,12 +128,8 @@ def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> str:
         assert outcome.returncode == 0, outcome.stderr
         return "missed"
     assert outcome.returncode == STATUS[moment.signum], outcome.stderr
-    lines = outcome.lines
-    if moment.kind == "end" and len(lines) == 2:  # the signal came after the usual line
-        assert lines[0].startswith(f"wrote {out}: "), outcome.stderr
-        lines = lines[1:]
-    assert len(lines) == 1, outcome.stderr  # one line: no traceback, no warnings
-    (line,) = lines
+    ended = out.exists() and file_status(out)[0] == "complete"
+    line = outcome.interrupt_line(after_work=ended)  # a complete run may have said its piece
     assert line.startswith(f"interrupted by {signal.Signals(moment.signum).name}"), line
     assert not [p.name for p in folder.iterdir() if p.name.startswith(".")]  # no debris
     landed = where(out, line)

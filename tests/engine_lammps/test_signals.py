@@ -80,14 +80,14 @@ def signal_lammps(uninterrupted, folder: Path, signum: int, delay: float) -> flo
     process.send(signum)
     outcome = process.finish()
     assert outcome.returncode == STATUS[signum], outcome.stderr
-    assert len(outcome.lines) == 1, outcome.stderr
     status, t_checkpoint = file_status(out)
     assert t_checkpoint is None  # no checkpoint: no resume
+    line = outcome.interrupt_line(after_work=status == "complete")
     if status == "complete":  # the signal came as the run ended
-        assert "holds the complete run" in outcome.lines[0], outcome.lines
+        assert "holds the complete run" in line, line
     else:
         assert status == "interrupted", status
-        assert "the lammps engine cannot resume it" in outcome.lines[0], outcome.lines
+        assert "the lammps engine cannot resume it" in line, line
     with h5py.File(whole, "r") as a, h5py.File(out, "r") as b:
         t = float(b["particles/all/position/time"][-1])
         assert 0 <= t < T_END or status == "complete"

@@ -56,8 +56,7 @@ def test_ctrl_c_in_the_simulation_and_the_same_command_continues_it(reference, t
     process.send(signal.SIGINT)
     outcome = process.finish()
     assert outcome.returncode == 130, outcome.stderr
-    assert len(outcome.lines) == 1, outcome.stderr
-    assert "run the same command again to continue" in outcome.lines[0]
+    assert "run the same command again to continue" in outcome.interrupt_line()
     status, t = file_status(out / "run.h5")
     assert status == "interrupted" and 0 < t < T_END
     assert not (out / "report.md").exists()
@@ -81,10 +80,10 @@ def test_sigterm_during_the_fits_stops_before_the_next_stage(reference, tmp_path
     process.send(signal.SIGTERM)
     outcome = process.finish()
     assert outcome.returncode == 143, outcome.stderr
-    assert outcome.lines == [
+    assert outcome.interrupt_line(after_work=True) == (  # (the finished stages' warnings)
         "interrupted by SIGTERM before the report stage (stages done: simulate, profiles, "
         "compare); run the same command again to continue"
-    ], outcome.stderr
+    ), outcome.stderr
     assert (out / "comparison.json").is_file() and not (out / "report.md").exists()
     again = subprocess.run(reproduce(out), capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr

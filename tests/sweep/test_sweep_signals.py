@@ -123,8 +123,7 @@ def resume_and_compare(clean, out: Path) -> dict:
 
 def check_interrupted(outcome, before: dict, status: int) -> None:
     assert outcome.returncode == status, outcome.stderr
-    assert len(outcome.lines) == 1, outcome.stderr
-    assert "run the same command again to resume" in outcome.lines[0]
+    assert "run the same command again to resume" in outcome.interrupt_line()
     stopped = [name for name, (s, _, _) in before.items() if s == "interrupted"]
     finished = [name for name, (s, _, _) in before.items() if s == "complete"]
     assert stopped, before  # the running runs wrote their interrupted files
