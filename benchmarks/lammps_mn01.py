@@ -9,7 +9,7 @@ timing breakdown and the layer profiles:
     .venv/bin/python benchmarks/lammps_mn01.py --convention granular --t-end 100 --window 50 100
     .venv/bin/python benchmarks/lammps_mn01.py --write-only run/   # in.mn01 + mn01.data only
 
-The scene (MODEL.md §1, with its silent choices): 2D disks σ = 1, m = 1, I = mσ²/8
+The scene (docs/mn01-calibration.md, with its silent choices): 2D disks σ = 1, m = 1, I = mσ²/8
 (``fix nve/sphere disc``, ``fix enforce2d``); sin θ = 0.45 with gravity along the slope frame
 (``fix gravity 1.0 vector sinθ -cosθ 0``); periodic in x with L = 1002; a base of 1002 touching
 disks under ``fix freeze`` (so base contacts have m_eff = m; base-base pairs are excluded from
@@ -17,7 +17,7 @@ the neighbour list); a free surface (``boundary p fm p``:
 the top of the box shrink-wraps around whatever flies high); N = 1000 flowing disks;
 k_n = 2×10⁵, k_t = 2k_n/7, μ = 0.5, dt = t_c/50 with t_c the flow–flow contact time.
 
-Two contact conventions (MODEL.md §2), chosen with ``--convention``:
+Two contact conventions (docs/dem.md "Physics"), chosen with ``--convention``:
 
 ``gran/hooke/history`` (default)
     ``pair_style gran/hooke/history k_n k_t γ_n γ_t μ dampflag``. One γ_n (1/time; the dashpot
@@ -101,7 +101,7 @@ def restitution(gamma_force: float, k_n: float, m_eff: float) -> float:
 
 
 def contact_time(e_n: float, k_n: float, m_eff: float) -> float:
-    """Contact time π/ω of a pair with restitution ``e_n`` (MODEL.md §2)."""
+    """Contact time π/ω of a pair with restitution ``e_n`` (docs/dem.md "Physics")."""
     ln_e = math.log(e_n)
     return math.pi * math.sqrt(m_eff / k_n) * math.sqrt(1.0 + (ln_e / math.pi) ** 2)
 
@@ -111,7 +111,7 @@ def contact_time(e_n: float, k_n: float, m_eff: float) -> float:
 
 @dataclass
 class Scene:
-    """The MN01 chute and its silent choices (MODEL.md §1), in granflow's units (m, σ, τ)."""
+    """The MN01 chute and its silent choices (docs/mn01-calibration.md), in units m, σ, τ."""
 
     n_flow: int = 1000
     length: float = 1002.0
@@ -623,7 +623,7 @@ def _layer_sums(y, vx, vy, omega, edges) -> np.ndarray:
 def _fields_from_sums(per_frame: np.ndarray, length: float, width: float, mass: float):
     """Fields pooled over the frames of ``per_frame`` (frames, 5, layers).
 
-    T = m<|v − v̄|²>/2 about the layer's mean over those frames (2D, MODEL.md §1): the total
+    T = m<|v − v̄|²>/2 about the layer's mean over those frames (2D, docs/profiles.md): the total
     scatter is Σ_f [scatter_f + c_f |v̄_f − v̄|²] (the exact pooled-variance identity).
     """
     count_f, sx_f, sy_f, scatter_f, sw_f = np.moveaxis(per_frame, 1, 0)

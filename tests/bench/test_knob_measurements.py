@@ -71,7 +71,7 @@ def test_head_on_restitution_is_the_configured_one(n_c):
     from granflow.bench.knobs_dem import head_on_restitution
 
     e = [head_on_restitution(n_c, phase) for phase in (0.125, 0.625)]
-    # second order in 1/n_c: 0.07% at 50 steps, 0.3% at 25 (MODEL.md section 2)
+    # second order in 1/n_c: 0.07% at 50 steps, 0.3% at 25 (docs/dem.md "Measured accuracy")
     assert np.all(np.abs(np.array(e) / 0.7 - 1) < 0.7 * (50 / n_c) ** 2 * 1e-3 * 1.5)
 
 

@@ -67,7 +67,8 @@ def test_gran_hooke_history_gets_one_gamma_n_and_its_restitutions():
     k_n, k_t, gamma_n, gamma_t, mu, dampflag = map(float, words[2:8])
     assert (k_n, k_t, mu, gamma_t, dampflag) == pytest.approx((2e4, 2e4 * 2 / 7, 0.5, 0, 0))
     # LAMMPS's dashpot force is m_eff gamma_n d(delta)/dt: flow-flow m_eff = 1/2 gets e_n,
-    # a flowing disk on a frozen base disk (m_eff = 1) gets less (MODEL.md section 2)
+    # a flowing disk on a frozen base disk (m_eff = 1) gets less (docs/dem.md "Physics",
+    # the lammps convention)
     assert gamma_n == pytest.approx(lammps_gamma_n(0.7, 2e4, 0.5), rel=1e-15)
     assert restitution(k_n, gamma_n * 0.5, 0.5) == pytest.approx(0.7, rel=1e-12)
     assert restitution(k_n, gamma_n * 1.0, 1.0) == pytest.approx(0.6, abs=0.005)
