@@ -7,9 +7,12 @@ Units are granflow's dimensionless units throughout: mass m (one flowing particl
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from granflow.stress import Contacts, LayerContactSums
 
 #: Known profile fields: name -> (units, long_name). A field outside this table must bring its own.
 FIELD_SPECS: dict[str, tuple[str, str]] = {
@@ -30,6 +33,27 @@ FIELD_SPECS: dict[str, tuple[str, str]] = {
     "contact_stress_xy": ("m/tau^2", "contact stress xy"),
     "contact_stress_yx": ("m/tau^2", "contact stress yx"),
     "contact_stress_yy": ("m/tau^2", "contact stress yy"),
+    # the stress and couple stress of docs/profiles.md, tensile positive, S_ij the j-component
+    # of the force per area on the plane normal to i (2D: force per length, m sigma/tau^2/sigma)
+    "weight_above": ("m/tau^2", "weight per area above y, W = g int_y^inf rho dy (layer mean)"),
+    **{
+        f"stress_{ij}{part}": ("m/tau^2", f"stress S_{ij}{label}")
+        for ij in ("xx", "xy", "yx", "yy")
+        for part, label in (
+            ("", ""),
+            ("_kinetic", ", kinetic part"),
+            ("_contact", ", contact part"),
+        )
+        if (ij, part) != ("yx", "_kinetic")  # the kinetic stress is symmetric: S_xy's
+    },
+    "stress_symmetric_xy": ("m/tau^2", "symmetric shear stress (S_xy + S_yx)/2"),
+    "stress_antisymmetric": ("m/tau^2", "antisymmetric stress S_xy - S_yx"),
+    "couple_stress_yz": ("m*sigma/tau^2", "couple stress C_yz"),
+    "couple_stress_yz_kinetic": ("m*sigma/tau^2", "couple stress C_yz, kinetic part"),
+    "couple_stress_yz_contact": ("m*sigma/tau^2", "couple stress C_yz, contact part"),
+    "balance_yx": ("m/tau^2", "momentum balance residual S_yx - sin(theta) W"),
+    "balance_yy": ("m/tau^2", "momentum balance residual S_yy + cos(theta) W"),
+    "balance_spin": ("m*sigma/tau^2", "spin balance residual C_yz - int_y^inf (S_xy - S_yx) dy"),
 }
 
 #: The CSV exchange format's columns, in order (the *_err columns are optional on input).
@@ -55,6 +79,9 @@ class Frame:
 
     ``omega`` is None when the source has no spins; ``contact_stress`` (N, 2, 2), the
     per-particle contact virial sum_c r_c (x) f_c / 2, is None when contact forces are unknown.
+    ``contacts`` lists every contact of the state (force, branch, torques: a reader that has
+    per-pair data); ``layer_contacts`` are contact sums an engine split between the profile's
+    layers itself, over the interval since its previous sample (``granflow.stress``).
     """
 
     step: int
@@ -68,6 +95,8 @@ class Frame:
     omega: np.ndarray | None = None  # (N,)
     ids: np.ndarray | None = None  # (N,) int, stable across frames where the source has them
     contact_stress: np.ndarray | None = None  # (N, 2, 2)
+    contacts: Contacts | None = None
+    layer_contacts: LayerContactSums | None = None
 
     @property
     def n_particles(self) -> int:

@@ -36,12 +36,23 @@ from granflow.config import StrictModel
 from granflow.data import Field, Frame, ProfileCovariance, ProfileSet, SceneMeta
 from granflow.errors import GranflowError
 from granflow.progress import ProgressCallback, report
+from granflow.stress import (
+    C_CYZ,
+    C_RAMP,
+    C_XX,
+    C_XY,
+    C_YX,
+    C_YY,
+    N_CONTACT,
+    LayerGrid,
+    contact_layer_sums,
+)
 
 #: Gaussian coarse-graining kernels are cut at this many standard deviations (MercuryCG's choice)
 CG_CUTOFF = 3.0
 
-#: bump when the layout of :meth:`LayerAccumulator.state` changes
-STATE_VERSION = 1
+#: bump when the layout of :meth:`LayerAccumulator.state` changes (2: the stress columns)
+STATE_VERSION = 2
 
 
 class ProfilingError(GranflowError):
@@ -123,8 +134,11 @@ Q_PX, Q_PY = 3, 4  # Σwm v_x, Σwm v_y
 Q_WXX, Q_WYY, Q_WXY = 5, 6, 7  # Σwm (v - u_bin)(v - u_bin): scatter about the bin's mean
 Q_OM = 8  # Σwm ω
 Q_I, Q_IO, Q_WR = 9, 10, 11  # Σw I, Σw I ω, Σw I (ω - ω̄_bin)²
-Q_CXX, Q_CXY, Q_CYX, Q_CYY = 12, 13, 14, 15  # Σw contact virial
-NQ = 16
+Q_CXX, Q_CXY, Q_CYX, Q_CYY = 12, 13, 14, 15  # Σw per-particle virial (Frame.contact_stress)
+Q_IVY, Q_WRV = 16, 17  # Σw I v_y, Σw I (ω - ω̄_bin)(v_y - v̄_I,bin): the kinetic spin flux
+Q_WT = 18  # w Σ_all m φ_k(y): the mass above, ramp-weighted inside the layer (_weight_above)
+Q_S = 19  # Q_S + c, c in granflow.stress.CONTACT_COLUMNS: contact sums split along the branches
+NQ = Q_S + N_CONTACT
 
 
 def combine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -133,7 +147,7 @@ def combine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     c = a + b
     for weight, first, scatter_terms in (
         (Q_M, (Q_PX, Q_PY), ((Q_WXX, 0, 0), (Q_WYY, 1, 1), (Q_WXY, 0, 1))),
-        (Q_I, (Q_IO,), ((Q_WR, 0, 0),)),
+        (Q_I, (Q_IO, Q_IVY), ((Q_WR, 0, 0), (Q_WRV, 0, 1))),
     ):
         wa, wb = a[..., weight], b[..., weight]
         both = (wa > 0) & (wb > 0)
@@ -160,6 +174,7 @@ class LayerAccumulator:
         self._n_layers = 0
         self._has_omega: bool | None = None
         self._has_contact: bool | None = None
+        self._has_contacts: bool | None = None  # frames carry Contacts or LayerContactSums
         self._series = np.zeros((0, 0, NQ))  # (bins, layers, NQ) completed bins
         self._capacity = self._series  # the buffer _series is a view of
         self._bin_frames = np.zeros(0)  # frames per completed bin
@@ -194,8 +209,8 @@ class LayerAccumulator:
             return False
         return not (s.t_end is not None and t >= s.t_end)
 
-    def _setup(self, frame: Frame) -> None:
-        """Fix the origin and the layer grid from the first frame in the window."""
+    def _fix_origin(self, frame: Frame) -> None:
+        """The profile origin and the lower edge of the first layer, from ``frame``."""
         s = self.settings
         d_flow = float(self.scene.diameter)
         fixed = np.asarray(frame.fixed, bool)
@@ -214,11 +229,41 @@ class LayerAccumulator:
         w = s.layer_width
         y_min = s.y_min if s.y_min is not None else -w * math.ceil(d_flow / w - 1e-9)
         self._y_lo = self._origin_lab + y_min
-        top = s.y_max if s.y_max is not None else None
+
+    def layer_grid(self, frame: Frame) -> LayerGrid:
+        """The lab-frame layer grid the profiles will have, fixed now from ``frame`` if no
+        frame fixed it yet (the base does not move): what an engine that accumulates contact
+        sums itself (:class:`granflow.stress.LayerContactSums`) must use. ``n_layers`` is the
+        fixed number of layers, or ``max_layers`` for a grid that grows with the flow."""
+        if self._origin_lab is None:
+            if self.settings.cg_width is not None:
+                raise ProfilingError(
+                    "contact stresses are profiled in bins, not with Gaussian coarse graining: "
+                    "unset profile.cg_width"
+                )
+            self._fix_origin(frame)
+        s = self.settings
+        n = self._fixed_count()
+        return LayerGrid(float(self._y_lo), s.layer_width, n if n is not None else s.max_layers)
+
+    def _fixed_count(self) -> int | None:
+        s = self.settings
         if s.n_layers is not None:
-            self._n_layers, self._fixed_layers = s.n_layers, True
-        elif top is not None:
-            self._n_layers, self._fixed_layers = max(1, math.ceil((top - y_min) / w - 1e-9)), True
+            return s.n_layers
+        if s.y_max is not None:
+            y_min = self._y_lo - self._origin_lab
+            return max(1, math.ceil((s.y_max - y_min) / s.layer_width - 1e-9))
+        return None
+
+    def _setup(self, frame: Frame) -> None:
+        """Fix the origin (unless :meth:`layer_grid` did) and the layer grid from the first
+        frame in the window."""
+        s = self.settings
+        if self._origin_lab is None:
+            self._fix_origin(frame)
+        fixed_count = self._fixed_count()
+        if fixed_count is not None:
+            self._n_layers, self._fixed_layers = fixed_count, True
         if self._n_layers > s.max_layers:
             raise ProfilingError(f"{self._n_layers} layers exceed max_layers = {s.max_layers}")
         self._series = np.zeros((0, self._n_layers, NQ))
@@ -226,6 +271,12 @@ class LayerAccumulator:
         self._pending = np.zeros((self._n_layers, NQ))
         self._has_omega = frame.omega is not None
         self._has_contact = frame.contact_stress is not None
+        self._has_contacts = frame.contacts is not None or frame.layer_contacts is not None
+        if self._has_contacts and s.cg_width is not None:
+            raise ProfilingError(
+                "contact stresses are profiled in bins, not with Gaussian coarse graining: "
+                "unset profile.cg_width"
+            )
 
     def _grow(self, n_layers: int) -> None:
         if n_layers > self.settings.max_layers:
@@ -290,6 +341,7 @@ class LayerAccumulator:
         mass = np.asarray(frame.mass, float)[flow]
         self._samples += float(pos.shape[0])
         idx, k, wt = self._weights(pos[:, 1] - self._y_lo)
+        contact = self._contact_sums(frame) if self._has_contacts else None  # may grow the grid
         L = self._n_layers
         out = np.zeros((L, NQ))
 
@@ -321,12 +373,70 @@ class LayerAccumulator:
             hasi = out[:, Q_I] > 0
             wbar = np.divide(out[:, Q_IO], out[:, Q_I], out=np.zeros(L), where=hasi)[k]
             out[:, Q_WR] = bins(inertia * (om - wbar) ** 2)
+            out[:, Q_IVY] = bins(inertia * vy)
+            vbar = np.divide(out[:, Q_IVY], out[:, Q_I], out=np.zeros(L), where=hasi)[k]
+            out[:, Q_WRV] = bins(inertia * (om - wbar) * (vy - vbar))
+        if self.settings.cg_width is None:
+            out[:, Q_WT] = self._weight_above(pos[:, 1] - self._y_lo, mass)
+        if contact is not None:
+            out[:, Q_S:] = contact
         if self._has_contact:
             cs = np.asarray(frame.contact_stress, float)[flow][idx]
             out[:, Q_CXX] = bins(wt * cs[:, 0, 0])
             out[:, Q_CXY] = bins(wt * cs[:, 0, 1])
             out[:, Q_CYX] = bins(wt * cs[:, 1, 0])
             out[:, Q_CYY] = bins(wt * cs[:, 1, 1])
+        return out
+
+    def _weight_above(self, y_rel: np.ndarray, mass: np.ndarray) -> np.ndarray:
+        """w Σ m φ_k(y) per layer, φ_k = clip((y − y_k)/w, 0, 1): the exact layer average of
+        the mass above, (1/w)∫_layer Σ m 1[y_p > y] dy, times w (the accumulator divides every
+        sum by L_x w). Every flowing particle counts, also those above a fixed grid's top."""
+        w, L = self.settings.layer_width, self._n_layers
+        t = y_rel / w
+        k = np.floor(t).astype(np.int64)
+        inside = (k >= 0) & (k < L)
+        per_layer = np.bincount(k[inside], weights=mass[inside], minlength=L)
+        ramp = np.bincount(k[inside], weights=mass[inside] * (t[inside] - k[inside]), minlength=L)
+        above_top = float(mass[k >= L].sum())
+        # mass of the layers strictly above layer k: a reversed cumulative sum, shifted by one
+        higher = np.concatenate([np.cumsum(per_layer[::-1])[::-1][1:], [0.0]])
+        return w * (higher + ramp + above_top)
+
+    def _contact_sums(self, frame: Frame) -> np.ndarray:
+        """(L, N_CONTACT) contact sums of the frame on this accumulator's grid: its own
+        :class:`~granflow.stress.Contacts` split here, or an engine's
+        :class:`~granflow.stress.LayerContactSums` (time-averaged over their interval)."""
+        L = self._n_layers
+        grid = LayerGrid(float(self._y_lo), self.settings.layer_width, max(L, 1))
+        if frame.layer_contacts is not None:
+            given = frame.layer_contacts
+            if not given.grid.same_as(grid):
+                raise ProfilingError(
+                    f"frame at step {frame.step}: the engine's contact sums are on the grid "
+                    f"y_lo = {given.grid.y_lo!r}, w = {given.grid.width!r}, the profile's on "
+                    f"y_lo = {grid.y_lo!r}, w = {grid.width!r} (an engine bug)"
+                )
+            sums = given.mean()
+        else:
+            c = frame.contacts
+            y = np.asarray(frame.position, float)[:, 1]
+            ends = np.concatenate([y[c.i], y[c.i] + np.asarray(c.branch, float)[:, 1]])
+            top = int(grid.index(ends).max()) + 1 if ends.size else 0
+            if top > L and not self._fixed_layers:
+                self._grow(top)
+                L = self._n_layers
+                grid = LayerGrid(grid.y_lo, grid.width, L)
+            sums = contact_layer_sums(c, y, grid)
+        n = sums.shape[0]
+        if n > L:
+            beyond = sums[L:]
+            if not self._fixed_layers and np.any(beyond != 0):
+                self._grow(int(np.flatnonzero(np.any(beyond != 0, axis=1))[-1]) + L + 1)
+                L = self._n_layers
+            sums = sums[:L]
+        out = np.zeros((L, N_CONTACT))
+        out[: sums.shape[0]] = sums
         return out
 
     def _check_frame(self, frame: Frame) -> None:
@@ -364,6 +474,24 @@ class LayerAccumulator:
             raise ProfilingError(
                 f"frame at step {frame.step}: contact stresses appear or disappear between frames"
             )
+        has_contacts = frame.contacts is not None or frame.layer_contacts is not None
+        if has_contacts != self._has_contacts:
+            raise ProfilingError(
+                f"frame at step {frame.step}: contact forces appear or disappear between frames"
+            )
+        if frame.contacts is not None and frame.contacts.n_contacts:
+            c = frame.contacts
+            n = frame.n_particles
+            if int(np.max(c.i)) >= n or int(np.min(c.i)) < 0 or int(np.max(c.j)) >= n:
+                raise ProfilingError(
+                    f"frame at step {frame.step}: a contact names a particle outside the frame "
+                    f"({n} particles)"
+                )
+            for name in ("branch", "force", "torque_i", "torque_j"):
+                if not np.isfinite(getattr(c, name)).all():
+                    raise ProfilingError(
+                        f"frame at step {frame.step}: a contact has a non-finite {name}"
+                    )
         self._check_box(frame)
 
     @staticmethod
@@ -383,7 +511,7 @@ class LayerAccumulator:
         if not self._in_window(t):
             self._n_skipped += 1
             return False
-        if self._origin_lab is None:
+        if self._has_omega is None:
             if frame.n_particles == 0:
                 # a file written before the first insertion (MercuryDPM's Chute, LAMMPS with
                 # fix pour): the layer grid needs particles, so these frames wait for the
@@ -463,6 +591,7 @@ class LayerAccumulator:
             "n_layers": self._n_layers,
             "has_omega": -1 if self._has_omega is None else int(self._has_omega),
             "has_contact": -1 if self._has_contact is None else int(self._has_contact),
+            "has_contacts": -1 if self._has_contacts is None else int(self._has_contacts),
             "series": self._series.copy(),
             "bin_frames": self._bin_frames.copy(),
             "bin_area": self._bin_area.copy(),
@@ -514,9 +643,10 @@ class LayerAccumulator:
             acc._y_lo = None if math.isnan(y_lo) else y_lo
             acc._fixed_layers = bool(int(scalar("fixed_layers")))
             acc._n_layers = int(scalar("n_layers"))
-            flags = {k: int(scalar(k)) for k in ("has_omega", "has_contact")}
+            flags = {k: int(scalar(k)) for k in ("has_omega", "has_contact", "has_contacts")}
             acc._has_omega = None if flags["has_omega"] < 0 else bool(flags["has_omega"])
             acc._has_contact = None if flags["has_contact"] < 0 else bool(flags["has_contact"])
+            acc._has_contacts = None if flags["has_contacts"] < 0 else bool(flags["has_contacts"])
             acc._series = np.array(state["series"], float).reshape(-1, acc._n_layers, NQ)
             acc._capacity = acc._series
             acc._bin_frames = np.array(state["bin_frames"], float).reshape(-1)
@@ -579,7 +709,10 @@ class LayerAccumulator:
                 + "; widen profile.t_start/t_end"
             )
         series, frames, area = self._all_bins()
-        fields, diag = _profile_fields(series, area, s, self._has_omega, self._has_contact)
+        fields, diag = _profile_fields(
+            series, area, s, self._has_omega, self._has_contact,
+            has_contacts=bool(self._has_contacts), scene=self.scene,
+        )  # fmt: skip
         w = s.layer_width
         y = self._y_lo - self._origin_lab + (np.arange(self._n_layers) + 0.5) * w
         messages: list[str] = []
@@ -652,8 +785,12 @@ def _profile_fields(
     has_omega: bool,
     has_contact: bool,
     covariance: bool = True,
+    *,
+    has_contacts: bool = False,
+    scene: SceneMeta | None = None,
 ) -> tuple[dict[str, Field], dict[str, Any]]:
-    """Ratio estimators of every field from the bin series (B, L, NQ) and bin areas (B,)."""
+    """Ratio estimators of every field from the bin series (B, L, NQ) and bin areas (B,);
+    with ``scene`` (bins only) also the stress fields (:func:`_stress_stats`)."""
     q = series
     frame_area = area[:, None]
     mass = q[..., Q_M]
@@ -697,6 +834,9 @@ def _profile_fields(
         wb = np.divide(q[..., Q_IO], inertia, out=np.zeros_like(inertia), where=inertia > 0)
         srot = q[..., Q_WR] + inertia * (wb - wbar_all) ** 2
         stats["T_rot"] = est(srot, number)
+    if scene is not None and s.cg_width is None:
+        kinetic = {"xx": sxx, "xy": sxy, "yy": syy}
+        _stress_stats(q, frame_area, est, stats, kinetic, scene, s, has_omega, has_contacts)
     if has_contact:
         for name, qi in (("xx", Q_CXX), ("xy", Q_CXY), ("yx", Q_CYX), ("yy", Q_CYY)):
             stats[f"contact_stress_{name}"] = est(q[..., qi], frame_area)
@@ -704,8 +844,12 @@ def _profile_fields(
     fields = {name: Field.known(name, st.mean, st.stderr, st.count) for name, st in stats.items()}
     samples = number.sum(axis=0)
     for name, f in fields.items():  # empty layers: NaN mean and stderr, count 0
-        f.count[samples <= 0] = 0.0
-        if name not in ("n", "area_fraction"):
+        if name.startswith(STRESS_PREFIXES):
+            # a contact line crosses layers that hold no centre: empty only without any data
+            f.count[(samples <= 0) & (f.mean == 0.0)] = 0.0
+        else:
+            f.count[samples <= 0] = 0.0
+        if name not in PER_AREA_FIELDS and not name.startswith(STRESS_PREFIXES):
             f.count[samples < s.min_samples] = 0.0
         empty = f.count == 0
         f.mean[empty] = np.nan
@@ -731,6 +875,66 @@ def _profile_fields(
         "mean_weighting": "mass",
     }
     return fields, diag
+
+
+#: sums per unit area whose error rests on the time series, not on the particles in the layer:
+#: exempt from ``min_samples`` (a contact line crosses a layer that holds few centres)
+PER_AREA_FIELDS = ("n", "area_fraction", "weight_above")
+STRESS_PREFIXES = ("stress_", "couple_stress_", "balance_")
+
+
+def _stress_stats(q, frame_area, est, stats, kinetic, scene: SceneMeta, s, has_omega, contacts):
+    """The stress fields of docs/profiles.md ("Stress and couple stress"), tensile positive,
+    S_ij the j-force per area on the plane normal to i: kinetic parts −Σ m δv_i δv_j / A
+    (``kinetic`` holds the scatters Σ m δv_i δv_j about the time-averaged layer means) and
+    −Σ I δω δv_y / A; with contacts also the contact parts, the totals, the symmetric and
+    antisymmetric shear stress and the residuals of the exact balances (errors of each from
+    its own per-bin numerator, so the correlation of stress and weight is in them)."""
+    g, sin_t, cos_t, w = scene.g, scene.sin_theta, scene.cos_theta, s.layer_width
+    weight = g * q[..., Q_WT]  # × w: per area like every other numerator
+    stats["weight_above"] = est(weight, frame_area)
+    kin = {"xx": -kinetic["xx"], "xy": -kinetic["xy"], "yx": -kinetic["xy"], "yy": -kinetic["yy"]}
+    for ij in ("xx", "xy", "yy"):
+        stats[f"stress_{ij}_kinetic"] = est(kin[ij], frame_area)
+    couple_kin = None
+    if has_omega:
+        inertia = q[..., Q_I]
+        tot = inertia.sum(0)
+
+        def mean_all(col):
+            return np.divide(q[..., col].sum(0), tot, out=np.zeros(q.shape[1]), where=tot > 0)
+
+        def bin_mean(col):
+            return np.divide(q[..., col], inertia, out=np.zeros_like(inertia), where=inertia > 0)
+
+        offset = (bin_mean(Q_IO) - mean_all(Q_IO)) * (bin_mean(Q_IVY) - mean_all(Q_IVY))
+        couple_kin = -(q[..., Q_WRV] + inertia * offset)
+        stats["couple_stress_yz_kinetic"] = est(couple_kin, frame_area)
+    if not contacts:
+        return
+    con = {ij: q[..., Q_S + c] for ij, c in (("xx", C_XX), ("xy", C_XY), ("yx", C_YX),
+                                              ("yy", C_YY))}  # fmt: skip
+    total = {ij: kin[ij] + con[ij] for ij in con}
+    for ij in con:
+        stats[f"stress_{ij}_contact"] = est(con[ij], frame_area)
+        name = f"stress_{ij}"
+        stats[name] = est(total[ij], frame_area)
+    antisym = con["xy"] - con["yx"]  # the kinetic stress is symmetric
+    stats["stress_symmetric_xy"] = est(0.5 * (total["xy"] + total["yx"]), frame_area,
+                                       "stress_symmetric_xy")  # fmt: skip
+    stats["stress_antisymmetric"] = est(antisym, frame_area, "stress_antisymmetric")
+    couple_con = q[..., Q_S + C_CYZ]
+    stats["couple_stress_yz_contact"] = est(couple_con, frame_area)
+    couple = couple_con + (couple_kin if couple_kin is not None else 0.0)
+    if couple_kin is not None:
+        stats["couple_stress_yz"] = est(couple, frame_area, "couple_stress_yz")
+    stats["balance_yx"] = est(total["yx"] - sin_t * weight, frame_area)
+    stats["balance_yy"] = est(total["yy"] + cos_t * weight, frame_area)
+    if couple_kin is not None:
+        # C̄_k = w (Σ_{j>k} A_j + R_k): A the antisymmetric stress, R its ramp moment in layer k
+        above = np.cumsum(antisym[:, ::-1], axis=1)[:, ::-1] - antisym
+        source = w * (above + q[..., Q_S + C_RAMP])
+        stats["balance_spin"] = est(couple - source, frame_area)
 
 
 def gradient_matrix(valid: np.ndarray, width: float) -> np.ndarray:
@@ -826,8 +1030,10 @@ def _spin_deviation_map(u: Field, omega: Field, width: float) -> tuple[np.ndarra
     return A, rows
 
 
-#: fields whose joint between-layer covariance the profiler stores (spin_deviation follows)
-COVARIANCE_FIELDS = ("n", "u", "omega", "T")
+#: fields whose joint between-layer covariance the profiler stores (spin_deviation follows);
+#: the stresses where contact parts are known (the constitutive coefficients need them)
+COVARIANCE_FIELDS = ("n", "u", "omega", "T", "stress_symmetric_xy", "stress_antisymmetric",
+                     "couple_stress_yz")  # fmt: skip
 #: store no covariance beyond this many rows (fields × layers): memory grows as its square
 MAX_COVARIANCE_SIZE = 2048
 #: fewer common blocks than this: no covariance (its correlations would be mostly noise)

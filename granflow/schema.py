@@ -49,7 +49,8 @@ from granflow.data import (
 from granflow.errors import InputFileError, InputWarning, SchemaVersionError
 
 SCHEMA_NAME = "granflow.profiles"
-SCHEMA_VERSION = "1.2"  # 1.1: the sweep container (docs/sweep.md); 1.2: /covariance
+#: 1.1: the sweep container (docs/sweep.md); 1.2: /covariance; 1.3: the stress fields
+SCHEMA_VERSION = "1.3"
 SUPPORTED_MAJOR = 1
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
