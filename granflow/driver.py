@@ -133,6 +133,17 @@ def simulate(
     return driver.execute(output, resume=resume)
 
 
+def _require(engine: Engine, capability: str, key: str, source: str) -> None:
+    if capability not in engine.capabilities:
+        raise ConfigError(
+            f"the {engine.name} engine cannot measure what {key} asks for (it lacks the "
+            f"{capability!r} capability); unset {key} or run the scene with an engine that has "
+            "it (granflow plugins lists capabilities)",
+            source=source,
+            key=key,
+        )
+
+
 # ---------------------------------------------------------------------------- the driver
 class RunDriver:
     """Runs one scene with one engine and writes its run file (see the module docstring)."""
@@ -156,6 +167,8 @@ class RunDriver:
         self.provenance = provenance
         self.source = source
         check_profile_window(self.settings, profile, source=source)
+        if profile is not None and profile.contact_stress:
+            _require(engine, "contact_stress", "profile.contact_stress", source)
         self.resumes = "resume" in engine.capabilities and not engine.whole_run(config)
         # set while running
         self.stepper: Stepper | None = None
@@ -307,7 +320,7 @@ class RunDriver:
             with h5py.File(tmp, "r+" if checkpoint is not None else "w") as f:
                 frame = self.stepper.frame()
                 self.n_flow = int(np.count_nonzero(~np.asarray(frame.fixed, bool)))
-                self._open_accumulator(checkpoint)
+                self._open_accumulator(checkpoint, frame)
                 if checkpoint is not None:
                     self._reopen_writer(f)
                 else:
@@ -367,7 +380,7 @@ class RunDriver:
         if "profiles" in f:  # written again from the accumulator at the end
             del f["profiles"]
 
-    def _open_accumulator(self, checkpoint: Checkpoint | None) -> None:
+    def _open_accumulator(self, checkpoint: Checkpoint | None, frame: Frame) -> None:
         if self.profile is None:
             return
         from granflow.profiling import LayerAccumulator
@@ -378,6 +391,8 @@ class RunDriver:
             self.accumulator = LayerAccumulator.from_state(saved, self.profile.settings, meta)
         else:
             self.accumulator = LayerAccumulator(self.profile.settings, meta)
+        if self.profile.contact_stress:  # the engine splits contacts on the profile's grid
+            self.stepper.measure_contacts(self.accumulator.layer_grid(frame))
 
     def _write_provenance(self, f, seed: int) -> None:
         from granflow.schema import write_provenance
@@ -409,6 +424,8 @@ class RunDriver:
             if wants_frame:
                 self.writer.append_frame(frame)
             if wants_sample:
+                if self.profile.contact_stress:
+                    frame.layer_contacts = self.stepper.contact_sums()
                 self.accumulator.add(frame)
 
     def _checkpoint_due(self, step: int) -> bool:

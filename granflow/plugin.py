@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from granflow.data import FitResult, Frame, ProfileSet, SceneMeta
     from granflow.progress import ProgressCallback
     from granflow.run import Schedule
+    from granflow.stress import LayerContactSums, LayerGrid
 
 #: the base of every plugin's ``Config``: granflow's strict model (unknown keys are errors)
 PluginConfig = StrictModel
@@ -100,6 +101,19 @@ class Stepper:
         """A few numbers for the progress display (``{"contacts": 311}``)."""
         return {}
 
+    def measure_contacts(self, grid: LayerGrid) -> None:
+        """Start integrating the per-layer contact sums of :mod:`granflow.stress` on ``grid``
+        over every step (engines with the ``contact_stress`` capability; the driver calls it
+        once, before the first :meth:`advance`, and after :meth:`restore` the sums restored
+        from a checkpoint go on)."""
+        raise NotImplementedError
+
+    def contact_sums(self) -> LayerContactSums:
+        """The contact sums integrated since the previous call (a snapshot of the present state,
+        ``duration = 0``, when no step was taken since), and start the next interval. Their
+        state belongs in :meth:`state`, so a resumed run continues them."""
+        raise NotImplementedError
+
     def close(self) -> None:
         """Release what :meth:`Engine.start` acquired (a library instance, a child process)."""
 
@@ -108,7 +122,7 @@ class Engine(Plugin):
     """A simulation engine: starts a scene as a :class:`Stepper`. Capabilities name the effects
     it can simulate and what its steppers can do: ``resume`` (:meth:`Stepper.state` and
     :meth:`Stepper.restore`), ``on_the_fly_profiles``, ``whole_run`` (some scenes run in one
-    piece: :meth:`whole_run`)."""
+    piece: :meth:`whole_run`), ``contact_stress`` (:meth:`Stepper.measure_contacts`)."""
 
     #: the stepper writes files of its own (input decks, logs): the driver gives it a folder,
     #: kept as ``<output>.<engine name>`` beside the output when the stepper leaves files in it

@@ -69,6 +69,12 @@ class OnTheFlyProfile(StrictModel):
     :class:`granflow.profiling.ProfileSettings` (layer_width, t_start, t_end, ...)."""
 
     sample_interval: float = Field(0.5, gt=0, description="time between profiled states, tau")
+    contact_stress: bool = Field(
+        False,
+        description="also profile the contact parts of the stress and couple stress: the engine "
+        "splits every contact's force along its branch line between the layers at every step "
+        "(engines with the 'contact_stress' capability; docs/profiles.md)",
+    )
     settings: ProfileSettings = Field(
         default_factory=ProfileSettings, description="how the sampled states become profiles"
     )
@@ -76,16 +82,28 @@ class OnTheFlyProfile(StrictModel):
     @classmethod
     def from_section(cls, section: dict[str, Any], *, source: str) -> OnTheFlyProfile:
         body = dict(section)
-        interval = body.pop("sample_interval", 0.5)
+        head_keys = ("sample_interval", "contact_stress")
+        head = {k: body.pop(k) for k in head_keys if k in body}
         settings = validate(ProfileSettings, body, source=source, prefix="profile")
-        head = validate(cls, {"sample_interval": interval}, source=source, prefix="profile")
-        return cls(sample_interval=head.sample_interval, settings=settings)
+        head = validate(cls, head, source=source, prefix="profile")
+        if head.contact_stress and settings.cg_width is not None:
+            raise ConfigError(
+                "contact stresses are profiled in bins, not with Gaussian coarse graining; "
+                "unset profile.cg_width or profile.contact_stress",
+                source=source,
+                key="profile.contact_stress",
+            )
+        return cls(
+            sample_interval=head.sample_interval,
+            contact_stress=head.contact_stress,
+            settings=settings,
+        )
 
     def to_section(self) -> dict[str, Any]:
-        return {
-            "sample_interval": self.sample_interval,
-            **self.settings.model_dump(mode="json", exclude_none=True),
-        }
+        out: dict[str, Any] = {"sample_interval": self.sample_interval}
+        if self.contact_stress:
+            out["contact_stress"] = True
+        return {**out, **self.settings.model_dump(mode="json", exclude_none=True)}
 
 
 def check_profile_window(

@@ -62,6 +62,17 @@ class LammpsDumpConfig(PluginConfig):
     length_unit: float = PydanticField(1.0, gt=0, description="σ in the dump's length units")
     time_unit: float = PydanticField(1.0, gt=0, description="τ in the dump's time units")
     mass_unit: float = PydanticField(1.0, gt=0, description="m in the dump's mass units")
+    pairs: list[Path] = PydanticField(
+        default_factory=list,
+        description="LAMMPS 'dump local' files of every contact (compute property/local patom1 "
+        "patom2, compute pair/local fx fy p1 p2) at the atom dump's timesteps: the contact "
+        "parts of the stress (docs/profiles.md)",
+    )
+    pair_columns: dict[str, str] = PydanticField(
+        default_factory=dict,
+        description="pair-dump column names by role (id1, id2, fx, fy, ftx, fty: atom ids, "
+        "normal and tangential force on atom id1), where they differ from the role names",
+    )
     flat_tolerance: float = PydanticField(
         FLAT_TOLERANCE,
         ge=0,
@@ -75,6 +86,14 @@ class LammpsDumpConfig(PluginConfig):
             raise ValueError(f"axes must be two different axes (got {list(self.axes)})")
         if self.mass is not None and self.density is not None:
             raise ValueError("give mass or density, not both")
+        from granflow_reader_lammps.pairs import roles_for
+
+        unknown = sorted(set(self.pair_columns) - set(roles_for(self.axes)))
+        if unknown:
+            raise ValueError(
+                f"pair_columns has unknown role(s) {', '.join(unknown)}; roles for axes "
+                f"{list(self.axes)}: {', '.join(roles_for(self.axes))}"
+            )
         return self
 
 
@@ -275,7 +294,11 @@ class LammpsDumpReader(Reader):
 
     name = "lammps-dump"
     Config = LammpsDumpConfig
-    capabilities = frozenset({"spin", "variable_atom_count", "gzip"})
+    #: kinetic stress from any dump with velocities (its couple part with omegaz);
+    #: contact stress where reader.pairs gives a 'dump local' of every contact
+    capabilities = frozenset(
+        {"spin", "variable_atom_count", "gzip", "kinetic_stress", "contact_stress"}
+    )
     description = "LAMMPS / LIGGGHTS text dumps (dump custom), plain or gzip, streamed"
 
     @classmethod
@@ -305,6 +328,7 @@ class LammpsDumpReader(Reader):
             if not p.is_file():
                 raise InputFileError(p, "file not found")
         paths.sort(key=lambda p: self._first_step(p))
+        pairs = self._pair_stream(config)
         last = None
         skipped = 0
         for p in paths:
@@ -313,6 +337,11 @@ class LammpsDumpReader(Reader):
                     skipped += 1
                     continue
                 last = frame.step
+                if pairs is not None:
+                    from granflow_reader_lammps.pairs import contacts_for
+
+                    table = pairs.at(frame.step)
+                    frame.contacts = contacts_for(frame, table, pairs.scale, pairs.paths[0])
                 yield frame
         if skipped:
             warnings.warn(
@@ -321,6 +350,19 @@ class LammpsDumpReader(Reader):
                 UserWarning,
                 stacklevel=2,
             )
+
+    @staticmethod
+    def _pair_stream(cfg: LammpsDumpConfig):
+        if not cfg.pairs:
+            return None
+        from granflow_reader_lammps.pairs import PairStream
+
+        for p in cfg.pairs:
+            if not Path(p).is_file():
+                raise InputFileError(Path(p), "pair dump (reader.pairs) not found")
+        paths = sorted((Path(p) for p in cfg.pairs), key=LammpsDumpReader._first_step)
+        scale = cfg.time_unit**2 / (cfg.mass_unit * cfg.length_unit)  # force → m σ/τ²
+        return PairStream(paths, dict(cfg.pair_columns), cfg.axes, scale)
 
     @staticmethod
     def _first_step(path: Path) -> int:

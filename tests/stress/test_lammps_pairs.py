@@ -1,0 +1,82 @@
+"""The contact stress from real LAMMPS files: a frictional pile that LAMMPS settled at rest on a
+bumpy slope, read as its ``dump custom`` plus a ``dump local`` of every contact
+(granflow_reader_lammps.pairs). A static pile carries its weight exactly: S_yx = sin θ W and
+S_yy = −cos θ W in every layer, whatever the contact law; the couple-stress balance holds up to
+the angular momentum that LAMMPS's torques do not conserve (they use the full radius as lever
+arm, so a contact's two torques add to (R_i + R_j)(n × f_t), not r (n × f_t))."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from granflow.constitutive import balances
+from granflow.data import SceneMeta
+from granflow.errors import InputFileError
+from granflow.profiling import ProfileSettings, profile_frames
+
+from .lammps_pile import settled_pile
+
+
+def _read(atoms, pairs, sin_theta, **extra):
+    from granflow_reader_lammps import LammpsDumpConfig, LammpsDumpReader
+
+    cfg = LammpsDumpConfig(base_types=[2], pairs=[pairs], sin_theta=sin_theta, **extra)
+    return list(LammpsDumpReader().frames([atoms], cfg))
+
+
+@pytest.fixture(scope="module")
+def pile(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("lammps_pile")
+    atoms, pairs = settled_pile(folder, sin_theta=0.2)
+    return atoms, pairs, _read(atoms, pairs, 0.2)[-1]
+
+
+def test_a_lammps_pile_on_a_slope_carries_its_weight_exactly(pile):
+    *_, frame = pile
+    assert np.abs(frame.velocity).max() < 1e-8  # at rest
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # one frame: no error bars
+        ps = profile_frames([frame], ProfileSettings(), SceneMeta(sin_theta=0.2))
+    b = balances(ps)
+    loaded = ps.fields["weight_above"].mean > 0.05
+    assert loaded.sum() >= 5
+    # friction and the bumpy base carry the down-slope weight; every layer, to round-off
+    assert np.max(b["yx"].relative[loaded]) < 1e-9
+    assert np.max(b["yy"].relative[loaded]) < 1e-9
+    # the stress is not symmetric contact by contact (tangential forces), only on average
+    assert np.max(np.abs(ps.fields["stress_antisymmetric"].mean)) > 1e-2
+    # spin: exact but for LAMMPS's lever arm, Σ |R_i + R_j - r| |n x f_t| per area at most
+    c = frame.contacts
+    r = np.hypot(*c.branch.T)
+    R = 0.5 * frame.diameter
+    lever = R[c.i] + R[c.j] - r
+    ft = np.abs(c.branch[:, 0] * c.force[:, 1] - c.branch[:, 1] * c.force[:, 0]) / r
+    bound = np.sum(np.abs(lever) * ft) / (frame.box.length[0] * ps.layer_width)
+    couple = np.max(np.abs(ps.fields["couple_stress_yz"].mean))
+    assert np.max(np.abs(b["spin"].residual[loaded])) <= bound < 0.05 * couple
+    assert np.max(np.abs(b["spin"].residual[loaded])) < 0.01 * couple
+
+
+def test_pair_dump_problems_name_the_file_and_the_step(pile, tmp_path):
+    atoms, pairs, _ = pile
+    text = pairs.read_text()
+    renamed = tmp_path / "renamed.dump"
+    renamed.write_text(text.replace(" ftx ", " shear_x "))
+    with pytest.raises(InputFileError, match="no column 'ftx'"):
+        _read(atoms, renamed, 0.2)
+    # mapping the renamed column by role reads it again
+    frame = _read(atoms, renamed, 0.2, pair_columns={"ftx": "shear_x"})[-1]
+    assert frame.contacts.n_contacts > 0
+    other_step = tmp_path / "other_step.dump"
+    lines = text.splitlines()
+    lines[1] = str(int(lines[1]) + 7)
+    other_step.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputFileError, match="timestep"):
+        _read(atoms, other_step, 0.2)
+    with pytest.raises(InputFileError, match="not found"):
+        _read(atoms, tmp_path / "missing.dump", 0.2)
+    with pytest.raises(InputFileError, match="atom dump"):
+        _read(atoms, atoms, 0.2)  # an atom dump given as the pair dump
