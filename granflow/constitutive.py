@@ -36,7 +36,8 @@ from granflow.profiling import gradient_matrix
 NEEDED = ("stress_symmetric_xy", "stress_antisymmetric", "couple_stress_yz", "u", "omega")
 #: a coefficient's layer is used only where its denominator (u', u' + 2ω, ω') is resolved by
 #: this many standard errors: a ratio over an unresolved difference has no honest error bar
-MIN_SIGNIFICANCE = 3.0
+#: (the delta method is first order in the denominator's relative error, 1/4 here)
+MIN_SIGNIFICANCE = 4.0
 #: the summary α(0), β are averaged over the layers 0 ≤ y ≤ this (the dense part, where the
 #: density fit is made too: docs/mn01-calibration.md)
 SUMMARY_Y_MAX = 5.5

@@ -216,6 +216,10 @@ class FitResult:
         }
         if "uncertainty" in self.info:
             out["uncertainty"] = {k: num(v) for k, v in self.info["uncertainty"].items()}
+        if "field_chi2" in self.info:  # how well each field is described (independent layers)
+            out["field_chi2"] = {
+                k: {kk: num(vv) for kk, vv in v.items()} for k, v in self.info["field_chi2"].items()
+            }
         return out
 
 

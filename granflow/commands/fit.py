@@ -193,10 +193,11 @@ def as_input_error(path: Path):
 @click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
 @click.option(
     "--parameters",
-    type=click.Choice(["fitted", "kinetic"]),
+    type=click.Choice(["fitted", "kinetic", "measured"]),
     default=None,
-    help="micropolar: fit alpha, beta (default) or use the paper's kinetic estimates "
-    "alpha = (n0 sigma^2)^2, beta = 1/8.",
+    help="micropolar: fit alpha, beta (default), use the paper's kinetic estimates "
+    "alpha = (n0 sigma^2)^2, beta = 1/8, or the alpha(0), beta measured from the profiles' "
+    "stress and couple stress (docs/profiles.md).",
 )
 @click.option("--no-store", is_flag=True, help="Do not write the fit into the profile file.")
 @profile_options
@@ -226,8 +227,7 @@ def command(
     cls, cfg, resolved = resolve_model(model_name, overrides, extra=extra)
     if parameters is not None and "parameters" not in type(cfg).model_fields:
         raise ConfigError(
-            f"model {model_name!r} has no kinetic-theory estimates (--parameters applies to "
-            "micropolar)",
+            f"model {model_name!r} has no alpha, beta to fix (--parameters applies to micropolar)",
             source="--parameters",
         )
     if not no_store and is_hdf5(profiles):
@@ -270,6 +270,11 @@ def command(
             stdout.print(f"errors: {unc['note']}")
         if "solver" in result.info:
             stdout.print(f"solver: {result.info['solver']} ({result.info['solver_reason']})")
+        per_field = result.info.get("field_chi2") or {}
+        if per_field:
+            parts = [f"{k}: chi2 = {v['chi2']:.4g} over {v['points']} layers"
+                     for k, v in per_field.items()]  # fmt: skip
+            stdout.print("per field, layers independent: " + "; ".join(parts))
     for w in result.warnings:
         console.print(f"[yellow]warning:[/yellow] {w}", markup=True, highlight=False)
     if not no_store:

@@ -57,9 +57,11 @@ class MicropolarConfig(FlowConfig):
         description="'paper': omega(0), u(0) and the spin slope free; 'couple-stress-free': "
         "domega/dy -> 0 far from the base",
     )
-    parameters: Literal["fitted", "kinetic"] = Field(
+    parameters: Literal["fitted", "kinetic", "measured"] = Field(
         "fitted",
-        description="'fitted': alpha, beta free; 'kinetic': alpha = (n0 sigma^2)^2, beta = 1/8",
+        description="'fitted': alpha, beta free; 'kinetic': alpha = (n0 sigma^2)^2, beta = 1/8; "
+        "'measured': alpha(0) and beta measured from the stress profiles (granflow.constitutive), "
+        "not fitted",
     )
     starts: int = Field(
         3, ge=1, le=20, description="refine this many of the best (alpha, beta) grid cells"
@@ -317,9 +319,14 @@ class MicropolarModel(Model):
         eps = profiles.scene.diameter / h
         n0, n0_err = data.density.parameters["n0"]
         n0s2 = n0 * profiles.scene.diameter**2
-        kinetic_mode = cfg.parameters == "kinetic"
         alpha_kin, beta_kin = kinetic.alpha_estimate(n0s2), kinetic.beta_estimate()
-        fixed_point = (alpha_kin, beta_kin) if kinetic_mode else None
+        measured = _measured_point(profiles, h) if cfg.parameters == "measured" else None
+        fixed_point = {
+            "kinetic": (alpha_kin, beta_kin),
+            "measured": measured and (measured["alpha0"][0], measured["beta"][0]),
+        }.get(cfg.parameters)
+        kinetic_mode = fixed_point is not None  # α, β held (kinetic or measured)
+        alpha_fix, beta_fix = fixed_point or (alpha_kin, beta_kin)
 
         shear_start(profiles, data)  # a profile without significant shear: a clear error
         problem = MicropolarProblem(profiles, data, cfg, h)
@@ -331,7 +338,7 @@ class MicropolarModel(Model):
         res = self._final_fit(problem, la, lb, kinetic_point=fixed_point)
 
         def unpack(x: np.ndarray) -> dict[str, float]:
-            v = {"alpha": alpha_kin, "beta": beta_kin, "domega_inf": 0.0, "u0": 0.0}
+            v = {"alpha": alpha_fix, "beta": beta_fix, "domega_inf": 0.0, "u0": 0.0}
             v.update(zip(res.names, x, strict=False))
             return v
 
@@ -376,17 +383,22 @@ class MicropolarModel(Model):
         derived["b_eps2"] = (
             (lambda x: x[ib] * (profiles.scene.diameter / x[-1]) ** 2, True)
             if not kinetic_mode
-            else (lambda x: beta_kin * (profiles.scene.diameter / x[-1]) ** 2, True)
+            else (lambda x: beta_fix * (profiles.scene.diameter / x[-1]) ** 2, True)
         )
         parameters, details = report(res, with_h, derived)
         if not cfg.boundary == "paper":
             parameters["domega_inf"] = (0.0, 0.0)
             details["domega_inf"] = {"status": FIXED, "stderr_unscaled": 0.0}
-        if kinetic_mode:
+        if cfg.parameters == "kinetic":
             parameters["alpha"] = (alpha_kin, 2 * n0s2 * n0_err * profiles.scene.diameter**2)
             parameters["beta"] = (beta_kin, 0.0)
-            details["alpha"] = {"status": FIXED, "stderr_unscaled": parameters["alpha"][1]}
-            details["beta"] = {"status": FIXED, "stderr_unscaled": 0.0}
+        elif measured is not None:  # held at the measured values, with their measured errors
+            for key, name in (("alpha0", "alpha"), ("beta", "beta"),
+                              ("alpha_over_beta", "alpha_over_beta")):  # fmt: skip
+                parameters[name] = measured[key]
+        for name in ("alpha", "beta", "alpha_over_beta"):
+            if kinetic_mode and name in parameters:
+                details[name] = {"status": FIXED, "stderr_unscaled": parameters[name][1]}
         parameters.update(density_parameters(data.density))
         details.update(density_details(data.density))
 
@@ -450,6 +462,8 @@ class MicropolarModel(Model):
                 "series_order": cfg.series_order,
                 "rtol": cfg.rtol,
                 "kinetic_estimate": {"alpha": alpha_kin, "beta": beta_kin, "n0_sigma2": n0s2},
+                "measured_constitutive": measured,
+                "field_chi2": _field_chi2(profiles, curves, data),
                 "scales": {"u_s": sc.u_s, "omega_s": sc.omega_s, "h": h, "eps": eps},
                 "domega0_scaled": final["domega0_scaled"],
                 "density": {"chi2_dof": data.density.chi2_dof, **data.density.info},
@@ -554,6 +568,47 @@ class MicropolarModel(Model):
             "paper": (paper.ALPHA, paper.BETA),
             "kinetic": (kin.get("alpha"), kin.get("beta")),
         }
+
+
+def _measured_point(profiles: ProfileSet, h: float) -> dict[str, Any]:
+    """α(0), β and α/β measured from the stress profiles (granflow.constitutive), as
+    (value, stderr) pairs; a FitError naming what is missing where they cannot be measured."""
+    from granflow.constitutive import StressDataError, measure
+
+    try:
+        coefficients = measure(profiles, h=h)
+    except StressDataError as exc:
+        raise FitError(f"--parameters measured: {exc}") from None
+    summary = {k: (float(v), float(e)) for k, (v, e) in coefficients.summary.items()}
+    a, b = summary["alpha0"][0], summary["beta"][0]
+    if not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
+        notes = "; ".join(coefficients.notes) or "alpha(0) or beta not positive"
+        raise FitError(
+            f"--parameters measured: the stress profiles give no usable alpha(0) = {a:.3g} and "
+            f"beta = {b:.3g} ({notes})"
+        )
+    return {**summary, "layers_y": [float(v) for v in coefficients.y[coefficients.used]],
+            "notes": coefficients.notes}  # fmt: skip
+
+
+def _field_chi2(profiles: ProfileSet, curves: dict[str, np.ndarray], data) -> dict[str, Any]:
+    """Per fitted field, Σ ((data − model)/stderr)² over the fitted layers with independent
+    layers (a plain measure of how well the curve follows that field; the fit's own χ² uses
+    the covariance)."""
+    out = {}
+    for name, d in data.fields.items():
+        curve = curves.get(name)
+        if curve is None:
+            continue
+        at = np.asarray(d.layers, int)
+        model = np.asarray(curve, float)[at]
+        f = profiles.fields[name]
+        err = f.stderr[at]
+        ok = np.isfinite(model) & np.isfinite(err) & (err > 0)
+        r = (f.mean[at][ok] - model[ok]) / err[ok]
+        out[name] = {"chi2": float(np.sum(r**2)), "points": int(ok.sum()),
+                     "rms_pull": float(np.sqrt(np.mean(r**2))) if ok.any() else None}  # fmt: skip
+    return out
 
 
 def _map_axis(values: list[float], points: int) -> np.ndarray:

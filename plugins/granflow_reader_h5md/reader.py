@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -355,7 +356,7 @@ class GranflowRunReader(_H5MDBase):
 
     name = "granflow"
     Config = GranflowRunConfig
-    capabilities = frozenset({"spin", "scene", "stored_profiles"})
+    capabilities = frozenset({"spin", "scene", "stored_profiles", "kinetic_stress"})
     description = "granflow run files (H5MD) and their on-the-fly profiles"
 
     def _frames_of(self, path: Path, config: GranflowRunConfig) -> Iterator[Frame]:
@@ -436,9 +437,24 @@ class GranflowRunReader(_H5MDBase):
                 except tomllib.TOMLDecodeError:
                     continue
                 if isinstance(section, dict):
-                    section = {k: v for k, v in section.items() if k != "sample_interval"}
+                    run_only = ("sample_interval", "contact_stress")  # OnTheFlyProfile's keys
+                    section = {k: v for k, v in section.items() if k not in run_only}
                     return section, f"{path} /{group} {attr} [profile]"
         return {}, None
+
+    def _warn_contact_stress_lost(self, paths: Sequence[Path]) -> None:
+        """Recomputing from frames cannot give the contact stress the run accumulated."""
+        for p in paths:
+            with self._open(Path(p)) as f:
+                if "profiles/layers/stress_yx_contact" in f:
+                    warnings.warn(
+                        f"{p}: the run's stored profiles have contact stresses, which its frames "
+                        "cannot give (the run file stores no contacts); the profiles recomputed "
+                        "from the frames have kinetic stress parts only. Use "
+                        "--set reader.profiles=stored for the run's own profiles",
+                        UserWarning,
+                        stacklevel=3,
+                    )
 
     def stored_profiles(
         self, paths: Sequence[Path], config: GranflowRunConfig
@@ -450,6 +466,7 @@ class GranflowRunReader(_H5MDBase):
         if config.profiles == "recompute":
             return None
         if config.profiles == "auto" and all(self.has_trajectory(Path(p)) for p in paths):
+            self._warn_contact_stress_lost(paths)
             return None
         if len(paths) != 1:
             raise InputFileError(
@@ -473,7 +490,7 @@ class H5MDReader(_H5MDBase):
 
     name = "h5md"
     Config = H5MDConfig
-    capabilities = frozenset({"spin"})
+    capabilities = frozenset({"spin", "kinetic_stress"})
     description = "H5MD trajectories written by other programs (LAMMPS dump h5md, pyh5md)"
 
     @classmethod

@@ -126,7 +126,7 @@ class MercuryDataReader(Reader):
 
     name = "mercurydpm"
     Config = MercuryDataConfig
-    capabilities = frozenset({"spin", "variable_atom_count", "gzip"})
+    capabilities = frozenset({"spin", "variable_atom_count", "gzip", "kinetic_stress"})
     description = "MercuryDPM .data files (2D or 3D), plain or gzip, streamed"
 
     @classmethod
