@@ -417,7 +417,7 @@ class RunDriver:
         s, step = self.schedule, self.stepper.step
         if s.due(s.observable_every, step):
             self.writer.append_observables(step, self.stepper.time, self.stepper.observables())
-        wants_frame = s.due(s.frame_every, step)
+        wants_frame = s.frame_due(step)
         wants_sample = self.accumulator is not None and s.due(s.sample_every, step)
         if wants_frame or wants_sample:
             frame = frame if frame is not None else self.stepper.frame()

@@ -33,6 +33,12 @@ class RunSettings(StrictModel):
         description="time between stored frames, tau (0: no frames, e.g. long runs "
         "that only accumulate profiles)",
     )
+    frame_start: float = Field(
+        0.0,
+        ge=0,
+        description="store frames only from this time on, tau (a short burst at the end of a "
+        "long run that only accumulates profiles: a picture of the flow, cheaply)",
+    )
     observable_interval: float | None = Field(
         None,
         gt=0,
@@ -142,6 +148,7 @@ class Schedule:
     observable_every: int
     sample_every: int
     checkpoint_every: int
+    frame_start_step: int = 0
 
     @classmethod
     def of(cls, run: RunSettings, profile: OnTheFlyProfile | None, dt: float) -> Schedule:
@@ -154,6 +161,7 @@ class Schedule:
             checkpoint_every=(
                 steps_every(run.checkpoint_interval, dt) if run.checkpoint_interval > 0 else 0
             ),
+            frame_start_step=int(math.ceil(run.frame_start / dt - 1e-9)),
         )
 
     @property
@@ -164,14 +172,19 @@ class Schedule:
         """The next step after ``step`` at which an output is due, at most ``chunk`` steps on
         and never past the end."""
         target = min(self.end_step, step + chunk)
-        for every in self.intervals:
+        starts = (self.frame_start_step, 0, 0, 0)  # frames only from frame_start on
+        for every, start in zip(self.intervals, starts, strict=True):
             if every:
-                target = min(target, (step // every + 1) * every)
+                after = max(step, start - 1)
+                target = min(target, (after // every + 1) * every)
         return target
 
     @staticmethod
     def due(every: int, step: int) -> bool:
         return every > 0 and step % every == 0
+
+    def frame_due(self, step: int) -> bool:
+        return step >= self.frame_start_step and self.due(self.frame_every, step)
 
     def plan_lines(self, run: RunSettings) -> list[str]:
         lines = [f"run to t = {run.t_end:g}: {self.end_step} steps of dt = {self.dt:.6g}"]

@@ -198,6 +198,17 @@ def read_box(f) -> Box:
     return Box(lo=lo, hi=lo + edges, periodic=periodic)
 
 
+def frame_count(path: str | Path) -> int:
+    """Frames stored in a granflow trajectory (0 for a run written without frames)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        part = f.get(PARTICLES)
+        if part is None or "position" not in part:
+            return 0
+        return int(part["position"]["step"].shape[0])
+
+
 def iter_frames(
     path: str | Path, *, start: int = 0, stop: int | None = None, stride: int = 1
 ) -> Iterator[Frame]:

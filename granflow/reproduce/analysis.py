@@ -124,9 +124,98 @@ def checks(cmp: Comparison) -> dict[str, Any]:
     return out
 
 
-def analyse(profiles_path: Path, figures_dir: Path) -> dict[str, Any]:
+#: the measured and the fitted α/β agree when they differ by less than this many σ
+AGREE_SIGMA = 2.0
+
+
+def _free_ratio(cmp: Comparison) -> dict[str, tuple[float, float]]:
+    mp = cmp.fit("micropolar")
+    if mp is None:
+        return {}
+    p = mp.result.parameters
+    return {k: p[k] for k in ("alpha", "beta", "alpha_over_beta") if k in p}
+
+
+def _measured_fit(ps, cmp: Comparison) -> dict[str, Any]:
+    """The micropolar model with α, β held at the measured values: how well it describes u, ω."""
+    from granflow.comparison import fit_with_density
+    from granflow.errors import GranflowError
+    from granflow.plugin import resolve_plugin_section
+
+    cls, cfg = resolve_plugin_section(
+        "model", {"kind": "micropolar", **MODEL_SETTINGS["micropolar"], "parameters": "measured"},
+        source="reproduce", prefix="micropolar",
+    )  # fmt: skip
+    try:
+        fit = fit_with_density(cls(), ps, cfg, cmp.density)
+    except GranflowError as exc:
+        return {"error": str(exc)}
+    return finite(
+        {
+            "chi2_dof": fit.chi2_dof,
+            "dof": fit.dof,
+            "field_chi2": fit.info["field_chi2"],
+            "parameters": fit.to_json()["parameters"],
+            "warnings": fit.warnings,
+        }
+    )
+
+
+def constitutive(ps, cmp: Comparison, figures_dir: Path, frame=None) -> dict[str, Any]:
+    """The constitutive law measured from the stress profiles (docs/profiles.md): the balances
+    in the dense layers, μ, μ_r, μ_B, α(y), β(y), the constants α(0), β, α/β beside the fit's
+    and the paper's, the verdict on α/β, the prediction with the measured α, β; and the
+    figures (with the picture of the flow when ``frame`` is given)."""
+    from granflow import paper
+    from granflow.constitutive import balances, dense_layers, has_stress, measure
+    from granflow.reproduce.figures import draw_all
+
+    fitted = _free_ratio(cmp)
+    record: dict[str, Any] = {"available": has_stress(ps)}
+    paper_values = {"alpha": paper.ALPHA, "beta": paper.BETA}
+    if not record["available"]:
+        record["note"] = (
+            "the profiles have no contact parts of the stress (the run was made without "
+            "[profile] contact_stress = true, or by an engine without that capability): only "
+            "the kinetic parts are known, and no constitutive coefficient can be measured"
+        )
+        figures = draw_all(ps, None, None, paper_values, frame, figures_dir)
+        record["figures"] = sorted(p.name for p in figures if p.suffix == ".png")
+        return record
+    h = cmp.density.parameters["h"][0]
+    coef = measure(ps, h=h)
+    dense = dense_layers(ps)
+    found = balances(ps)
+    record["dense_y"] = [float(v) for v in ps.y[dense]]
+    record["balances"] = {k: b.to_json(dense) for k, b in found.items()}
+    record["balance_worst"] = {
+        k: finite(float(np.nanmax(b.relative[dense]))) if dense.any() else None
+        for k, b in found.items() if k != "spin"
+    }  # fmt: skip
+    record["coefficients"] = coef.to_json()
+    record["fitted"] = {k: list(v) for k, v in fitted.items()}
+    record["paper"] = {**paper_values, "alpha_over_beta": paper.ALPHA_OVER_BETA}
+    r_m, e_m = coef.summary["alpha_over_beta"]
+    r_f, e_f = fitted.get("alpha_over_beta", (math.nan, math.nan))
+    z = (r_m - r_f) / math.hypot(e_m, e_f) if np.isfinite(r_m * r_f * e_m * e_f) else math.nan
+    record["verdict"] = finite({
+        "measured_alpha_over_beta": [r_m, e_m], "fitted_alpha_over_beta": [r_f, e_f],
+        "difference_sigma": z, "agree": bool(abs(z) < AGREE_SIGMA) if np.isfinite(z) else None,
+        "agree_within_sigma": AGREE_SIGMA,
+    })  # fmt: skip
+    record["measured_fit"] = _measured_fit(ps, cmp)
+    mp = cmp.fit("micropolar")
+    if mp is not None:
+        record["fitted_field_chi2"] = finite(mp.result.info.get("field_chi2", {}))
+        record["fitted_chi2_dof"] = finite(mp.result.chi2_dof)
+    figures = draw_all(ps, coef, fitted, paper_values, frame, figures_dir)
+    record["figures"] = sorted(p.name for p in figures if p.suffix == ".png")
+    return finite(record)
+
+
+def analyse(profiles_path: Path, figures_dir: Path, frame=None) -> dict[str, Any]:
     """Fit, store the fits in the profile file, draw, fit the variants, and return a JSON-able
-    record."""
+    record. ``frame``: a state of the run for the picture of the flow."""
     from granflow.density import DensitySettings, fit_density
     from granflow.schema import add_fit, read_profiles
 
@@ -155,5 +244,6 @@ def analyse(profiles_path: Path, figures_dir: Path) -> dict[str, Any]:
         "n0": finite(cmp.density.parameters.get("n0", (math.nan, math.nan))[0]),
         "figures": sorted(p.name for p in cmp.figures),
         "notes": cmp.notes,
+        "constitutive": constitutive(ps, cmp, figures_dir, frame),
     }
     return record

@@ -42,6 +42,14 @@ class Outcome:
     files: list[Path] = field(default_factory=list)
 
 
+def last_frame(run_file: Path):
+    """The run's last stored frame (the picture of the flow), None when it stores none."""
+    from granflow.trajectory import frame_count, iter_frames
+
+    n = frame_count(run_file)
+    return next(iter_frames(run_file, start=n - 1), None) if n else None
+
+
 def resolve_preset(preset: str, overrides: tuple[str, ...] = ()):
     """Both validation stages for the preset's scene (same path as ``granflow simulate``)."""
     from granflow.scene import resolve_scene
@@ -116,7 +124,7 @@ def run_pipeline(
 
         with atomic_output(fitted_h5) as tmp:
             shutil.copyfile(profiles_h5, tmp)
-        result = analyse(fitted_h5, figures)
+        result = analyse(fitted_h5, figures, frame=last_frame(run_file))
         comparison.update(result)
         with atomic_output(out / "comparison.json") as tmp:
             tmp.write_text(json.dumps(result, indent=1) + "\n")
@@ -124,7 +132,12 @@ def run_pipeline(
 
     stage(
         "compare",
-        {"profiles": profiles_h5, "granflow": __version__, "models": MODEL_SETTINGS},
+        {
+            "profiles": profiles_h5,
+            "run": run_file,
+            "granflow": __version__,
+            "models": MODEL_SETTINGS,
+        },  # fmt: skip
         [out / "comparison.json", fitted_h5],
         compare_stage,
     )

@@ -33,6 +33,18 @@ FIGURES = [
     ("alpha_beta_map", "the α–β valley: profile χ² of the micropolar fit over α and β (the "
                        "other parameters fitted at each point), Δχ² contours 2.30/6.18/11.8"),
 ]  # fmt: skip
+#: the figures of "the constitutive law, measured" (drawn where the profiles allow)
+CONSTITUTIVE_FIGURES = [
+    ("flow", "the flow: a 60σ stretch of the slope at the end of the run, every disk to scale "
+             "and coloured by its spin, the base disks grey; dashed: the profile origin y = 0"),
+    ("stress", "S_yx and S_yy per layer (total with errors, kinetic and contact parts) against "
+               "sin θ W and −cos θ W, W the measured weight above"),
+    ("couple_stress", "the couple stress C_yz (total, kinetic, contact) with the spin balance's "
+                      "∫_y^∞ (S_xy − S_yx) dy, and the antisymmetric stress S_xy − S_yx"),
+    ("coefficients", "μ, μ_B and μ_r per layer against the paper's kinetic-theory estimates "
+                     "(eq. (mumu), prefactors 1), and α(y) e^{2y/h}, β(y) against the measured "
+                     "constants (bands), the fit's (dashed) and the paper's (dotted)"),
+]  # fmt: skip
 VARIANT_LABELS = {
     "centre": "models at the layer centres",
     "diagonal": "layers independent (diagonal covariance)",
@@ -168,6 +180,104 @@ def _explain(summary: dict, comparison: dict) -> list[str]:
     if degenerate:
         lines.append("The fit's own identifiability warnings: " + "; ".join(degenerate))
     return lines
+
+
+def _pm(pair) -> str:
+    if not pair or pair[0] is None:
+        return "–"
+    return f"{_num(pair[0], 3)} ± {_num(pair[1], 2)}"
+
+
+def constitutive_blocks(record: dict | None) -> list[Block]:
+    """The section "the constitutive law, measured": balances, coefficients, verdict."""
+    out = [Block("h2", "The constitutive law, measured")]
+    if not record:
+        return []
+    figures = set(record.get("figures", []))
+    if "flow.png" in figures:
+        out.append(Block("figure", ("figures/flow.png", CONSTITUTIVE_FIGURES[0][1])))
+    if not record.get("available"):
+        out.append(Block("p", f"Not measured: {record.get('note', '')}."))
+        return out
+    out.append(Block("p", (
+        "The DEM knows every contact force, so the stress and couple stress are measured layer "
+        "by layer (docs/profiles.md: Irving–Kirkwood, every contact split along its branch line "
+        "between the layers it crosses, kinetic and contact parts), and the paper's "
+        "coefficients follow without a fit: μ = (S_xy + S_yx)/(2u'), "
+        "μ_r = (S_yx − S_xy)/(2(u' + 2ω)), μ_B = C_yz/ω', α(y) = μ_r/μ, β(y) = μ_B/(μσ²). "
+        "First the exact balances of steady flow, which any stress measurement must pass."
+    )))  # fmt: skip
+    bal = record.get("balances", {})
+    rows = [["y [σ]", "S_yx", "sin θ W", "rel.", "S_yy", "−cos θ W", "rel.",
+             "C_yz", "∫(S_xy − S_yx)", "diff. / stderr"]]  # fmt: skip
+    yx, yy, spin = bal.get("yx", {}), bal.get("yy", {}), bal.get("spin", {})
+    for k, y in enumerate(yx.get("y", [])):
+
+        def at(b, key, k=k):
+            v = b.get(key, [])
+            return v[k] if k < len(v) else None
+
+        pull = None
+        if at(spin, "residual") is not None and at(spin, "stderr"):
+            pull = at(spin, "residual") / at(spin, "stderr")
+        rows.append([_num(y), _num(at(yx, "measured"), 4), _num(at(yx, "predicted"), 4),
+                     _num(at(yx, "relative"), 2), _num(at(yy, "measured"), 4),
+                     _num(at(yy, "predicted"), 4), _num(at(yy, "relative"), 2),
+                     _num(at(spin, "measured"), 3), _num(at(spin, "predicted"), 3),
+                     _num(pull, 2)])  # fmt: skip
+    out.append(Block("table", rows))
+    worst = record.get("balance_worst", {})
+    out.append(Block("p", (
+        f"Dense layers (n at least a tenth of its largest): the largest relative deviation is "
+        f"{_num(worst.get('yx'), 2)} for S_yx = sin θ W and {_num(worst.get('yy'), 2)} for "
+        "S_yy = −cos θ W. The couple stress is compared with the exact layer form of "
+        "dC_yz/dy + S_xy − S_yx = 0; the last column is the difference in standard errors."
+    )))  # fmt: skip
+    s = record.get("coefficients", {}).get("summary", {})
+    fitted, paper = record.get("fitted", {}), record.get("paper", {})
+    rows = [["", "measured (no fit)", "fitted (micropolar)", "paper"]]
+    for key, name, label in (("alpha0", "alpha", "α(0)"), ("beta", "beta", "β"),
+                             ("alpha_over_beta", "alpha_over_beta", "α/β")):  # fmt: skip
+        m = s.get(key) or {}
+        rows.append([label, _pm((m.get("value"), m.get("stderr"))), _pm(fitted.get(name)),
+                     _num(paper.get(name), 3)])  # fmt: skip
+    out.append(Block("table", rows))
+    v = record.get("verdict", {})
+    agree = v.get("agree")
+    words = ("**agrees** with" if agree else "does **not** agree with") if agree is not None else (
+        "cannot be compared with")  # fmt: skip
+    out.append(Block("p", (
+        f"Verdict: the measured α/β = {_pm(v.get('measured_alpha_over_beta'))} {words} the "
+        f"fitted {_pm(v.get('fitted_alpha_over_beta'))} "
+        f"(difference {_num(v.get('difference_sigma'), 2)} σ, agreement meaning within "
+        f"{_num(v.get('agree_within_sigma'))} σ; the two come from the same run, so their "
+        "errors are not independent and the σ is indicative)."
+    )))  # fmt: skip
+    mf = record.get("measured_fit", {})
+    if "error" in mf:
+        out.append(Block("p", f"The micropolar model with the measured α, β: {mf['error']}"))
+    elif mf:
+        per = mf.get("field_chi2", {})
+        free = record.get("fitted_field_chi2", {})
+        parts = []
+        for name in ("u", "omega"):
+            if name in per:
+                p, f = per[name], free.get(name, {})
+                parts.append(f"{name}: χ² = {_num(p.get('chi2'), 3)} over {p.get('points')} "
+                             f"layers (free fit: {_num(f.get('chi2'), 3)})")  # fmt: skip
+        out.append(Block("p", (
+            "The micropolar model with α and β held at the measured values (the rest fitted: "
+            f"μ/ρ₀, ω(0), u(0), the far-field spin slope): χ²/dof = {_num(mf.get('chi2_dof'), 3)} "
+            f"against {_num(record.get('fitted_chi2_dof'), 3)} for the free fit; per field, "
+            "layers independent: " + "; ".join(parts) + "."
+        )))  # fmt: skip
+    notes = record.get("coefficients", {}).get("notes", [])
+    if notes:
+        out.append(Block("list", notes))
+    for stem, caption in CONSTITUTIVE_FIGURES[1:]:
+        if f"{stem}.png" in figures:
+            out.append(Block("figure", (f"figures/{stem}.png", caption)))
+    return out
 
 
 def _variant_rows(comparison: dict) -> list[list[str]]:
@@ -310,6 +420,7 @@ def blocks(
         )
     )
     b.append(Block("list", _explain(summary, comparison)))
+    b.extend(constitutive_blocks(comparison.get("constitutive")))
     if comparison.get("variants"):
         b.append(Block("h2", "What the forward model and the covariance change"))
         b.append(
@@ -522,6 +633,20 @@ def _chi2_record(comparison: dict) -> dict[str, dict[str, float | None]]:
     return out
 
 
+def _constitutive_summary(record: dict | None) -> dict | None:
+    if not record or not record.get("available"):
+        return None if not record else {"available": False}
+    return {
+        "available": True,
+        "measured": record.get("coefficients", {}).get("summary"),
+        "fitted": record.get("fitted"),
+        "paper": record.get("paper"),
+        "verdict": record.get("verdict"),
+        "balance_worst": record.get("balance_worst"),
+        "measured_fit_chi2_dof": (record.get("measured_fit") or {}).get("chi2_dof"),
+    }
+
+
 def write_report(
     out: Path,
     *,
@@ -566,6 +691,7 @@ def write_report(
             )
         },
         "chi2_dof": _chi2_record(comparison),
+        "constitutive": _constitutive_summary(comparison.get("constitutive")),
         "preset": preset,
         "cost": {k: v for k, v in sim.items() if k in ("steps", "wall_s", "steps_per_s", "dt")},
     }

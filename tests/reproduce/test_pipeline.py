@@ -19,6 +19,7 @@ TINY = (
     "run.t_end=60",
     "profile.t_start=20",
     "profile.t_end=60",  # 40 tau: layers enough for the 6-parameter micropolar fit (6 valid)
+    "run.frame_start=59",  # the burst of frames for the picture of the flow
 )
 
 
@@ -64,10 +65,20 @@ def test_report_shows_numbers_figures_and_settings(outcome):
     assert "clip_normal_force = true" in md  # the preset verbatim, silent choices marked
     assert "silent, calibrated" in md
     html = (outcome.out_dir / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 6  # figures inline
+    # every figure inline: the six of the fits, the picture of the flow (and the stress figures
+    # where the run measured contact stresses)
+    assert html.count("data:image/png;base64,") == md.count("](figures/") >= 7
     assert "What the forward model and the covariance change" in md
     assert "at the layer centres" in md
     assert "What the run cost" in html
+
+
+def test_report_has_the_measured_constitutive_law_section_and_the_picture(outcome):
+    md = (outcome.out_dir / "report.md").read_text()
+    assert "## The constitutive law, measured" in md
+    assert "figures/flow.png" in md and (outcome.out_dir / "figures" / "flow.png").exists()
+    record = json.loads((outcome.out_dir / "comparison.json").read_text())["constitutive"]
+    assert "available" in record
 
 
 def test_second_run_reuses_every_stage_and_force_redoes_them(outcome):
