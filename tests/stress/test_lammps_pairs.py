@@ -80,3 +80,29 @@ def test_pair_dump_problems_name_the_file_and_the_step(pile, tmp_path):
         _read(atoms, tmp_path / "missing.dump", 0.2)
     with pytest.raises(InputFileError, match="atom dump"):
         _read(atoms, atoms, 0.2)  # an atom dump given as the pair dump
+
+
+def test_lumping_the_contacts_at_the_centres_breaks_the_balance_layer_by_layer(pile):
+    """What the branch split changes: the same contacts put half at each centre (the
+    per-particle virial) miss S_yy = −cos θ W by several per cent in every layer of this pile,
+    and more where the packing is layered; split along the branches they meet it to round-off."""
+    from granflow.profiling import LayerAccumulator
+    from granflow.stress import C_YY, LayerGrid, contact_layer_sums
+
+    *_, frame = pile
+    acc = LayerAccumulator(ProfileSettings(), SceneMeta(sin_theta=0.2))
+    acc.add(frame)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ps = acc.result()
+    g = acc.layer_grid(frame)
+    grid = LayerGrid(g.y_lo, g.width, ps.y.size)
+    area = frame.box.length[0] * grid.width
+    y = frame.position[:, 1]
+    want = -SceneMeta(sin_theta=0.2).cos_theta * ps.fields["weight_above"].mean
+    loaded = ps.fields["weight_above"].mean > 0.05
+    branch = contact_layer_sums(frame.contacts, y, grid)[:, C_YY] / area
+    centres = contact_layer_sums(frame.contacts, y, grid, split="centres")[:, C_YY] / area
+    assert np.max(np.abs(branch / want - 1)[loaded]) < 1e-9
+    missed = np.abs(centres / want - 1)[loaded]
+    assert np.min(missed) > 0.01 and np.max(missed) > 0.2
