@@ -65,8 +65,11 @@ def _pair_force(law, ri, rj, vi, vj, wi, wj, Ri, Rj, m_eff, xi):
     return fn * n + ft * t, ft, dist, n
 
 
-def contacts(frame, law: Law, *, wall_y: float | None = None) -> list[Contact]:
-    """Every contact of ``frame`` (granflow.data.Frame) under ``law``."""
+def contacts(
+    frame, law: Law, *, wall_y: float | None = None, lid_y: float | None = None
+) -> list[Contact]:
+    """Every contact of ``frame`` (granflow.data.Frame) under ``law``, with a flat wall below
+    at ``wall_y`` (with friction) and a frictionless lid above at ``lid_y`` where given."""
     x = np.asarray(frame.position, float)
     v = np.asarray(frame.velocity, float)
     w = np.zeros(len(x)) if frame.omega is None else np.asarray(frame.omega, float)
@@ -110,6 +113,15 @@ def contacts(frame, law: Law, *, wall_y: float | None = None) -> list[Contact]:
                 ft = math.copysign(cap, ft)
             f = (-ft, fn)
             out.append(Contact(int(i), -1, (0.0, wall_y - x[i, 1]), f, -R[i] * ft, 0.0))
+    if lid_y is not None:
+        for i in np.flatnonzero(~fixed):
+            delta = R[i] - (lid_y - x[i, 1])
+            if delta <= 0:
+                continue
+            fn = law.k_n * delta + law.gamma_n(m[i]) * float(v[i, 1])  # n = (0, -1)
+            if law.clip:
+                fn = max(fn, 0.0)
+            out.append(Contact(int(i), -1, (0.0, lid_y - x[i, 1]), (0.0, -fn), 0.0, 0.0))
     return out
 
 

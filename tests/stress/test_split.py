@@ -65,10 +65,10 @@ def test_a_segment_inside_the_grid_is_split_whole():
     np.testing.assert_allclose(moment, 0.5, rtol=1e-15)
 
 
-@given(
-    y0=st.floats(-3, 8, allow_nan=False),
-    dy=st.floats(-4, 4, allow_nan=False),
-    y_lo=st.floats(-2, 2),
+@given(  # no subnormals: the reference's midpoint y0 + dy/2 underflows there (dy/2 -> 0)
+    y0=st.floats(-3, 8, allow_nan=False, allow_subnormal=False),
+    dy=st.floats(-4, 4, allow_nan=False, allow_subnormal=False),
+    y_lo=st.floats(-2, 2, allow_subnormal=False),
     w=st.floats(0.3, 2.0),
 )
 def test_split_matches_the_edge_walking_reference(y0, dy, y_lo, w):
