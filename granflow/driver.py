@@ -169,6 +169,14 @@ class RunDriver:
         check_profile_window(self.settings, profile, source=source)
         if profile is not None and profile.contact_stress:
             _require(engine, "contact_stress", "profile.contact_stress", source)
+            if engine.whole_run(config):  # replayed from dumps: no contact sums to ask for
+                raise ConfigError(
+                    f"the {engine.name} engine runs this scene in one piece (replayed from its "
+                    "dumps), which cannot measure what profile.contact_stress asks for; unset it "
+                    "or run the scene in this process (e.g. LAMMPS with mpi_ranks = 1)",
+                    source=source,
+                    key="profile.contact_stress",
+                )
         self.resumes = "resume" in engine.capabilities and not engine.whole_run(config)
         # set while running
         self.stepper: Stepper | None = None

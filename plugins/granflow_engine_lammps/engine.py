@@ -20,6 +20,7 @@ from __future__ import annotations
 import subprocess
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -54,6 +55,12 @@ OBSERVABLES = (
     "contact_count",
 )
 _ATOM, _VECTOR, _ARRAY = 1, 1, 2  # LAMMPS library: LMP_STYLE_ATOM, LMP_TYPE_VECTOR, _ARRAY
+_LOCAL, _ROWS = 2, 4  # LMP_STYLE_LOCAL, LMP_SIZE_ROWS
+#: the per-contact computes of the contact stress (as docs/profiles.md has them for a dump local)
+PAIR_COMPUTES = (
+    "compute granflow_pid all property/local patom1 patom2",
+    "compute granflow_pf all pair/local fx fy p1 p2",
+)
 
 
 class LammpsRunError(GranflowError):
@@ -70,6 +77,7 @@ class LammpsEngine(Engine):
         "on_the_fly_profiles",
         "mpi",
         "whole_run",
+        "contact_stress",
     }
     description: ClassVar[str] = (
         "LAMMPS through its Python module or mpiexec (optional extra: granflow[lammps])"
@@ -267,6 +275,33 @@ class LammpsStepper(_SceneStepper):
             omega=atoms["omega"][order, 2] if rotation else None,
             ids=scene.ids,
         )
+
+    def measure_contacts(self, grid) -> None:
+        """Define the per-contact computes; :meth:`contact_sums` reads them at each sample."""
+        self._grid = grid
+        self._call(lambda: self.lmp.commands_list([*PAIR_COMPUTES, "run 0 post no"]))
+
+    def contact_sums(self):
+        """The contact sums of the state now (a snapshot, ``duration = 0``: LAMMPS integrates
+        nothing between samples), from LAMMPS's own per-contact forces, split along the branch
+        lines as a reader's ``dump local`` is (granflow_reader_lammps.pairs)."""
+        from granflow_reader_lammps.pairs import PairTable, contacts_for
+
+        from granflow.stress import LayerContactSums, contact_layer_sums
+
+        lmp = self.lmp
+        rows = int(lmp.extract_compute("granflow_pf", _LOCAL, _ROWS) or 0)
+        ids = np.zeros((0, 2), np.int64)
+        forces = np.zeros((0, 4))
+        if rows:
+            ids = np.asarray(lmp.numpy.extract_compute("granflow_pid", _LOCAL, _ARRAY))[:rows]
+            forces = np.asarray(lmp.numpy.extract_compute("granflow_pf", _LOCAL, _ARRAY))[:rows]
+        frame = self.frame()  # rows in LAMMPS id order (1, 2, ...): the ids the computes give
+        frame = replace(frame, ids=np.arange(1, frame.n_particles + 1, dtype=np.int64))
+        table = PairTable(self.step, ids.astype(np.int64), forces[:, :2], forces[:, 2:4])
+        contacts = contacts_for(frame, table, 1.0, self._log)
+        sums = contact_layer_sums(contacts, frame.position[:, 1], self._grid)
+        return LayerContactSums(self._grid, sums, 0.0)
 
     def observables(self) -> dict[str, float]:
         """granflow's definitions (docs/lammps-engine.md), from the atoms and two computes

@@ -44,3 +44,26 @@ def test_a_negative_frame_start_is_refused(start):
 
     with pytest.raises(ValidationError):
         RunSettings(frame_start=start)
+
+
+def test_contact_stress_from_an_engine_without_the_capability_is_refused_before_running(tmp_path):
+    """The built-in engine does not (yet) integrate contact sums in its kernel: asking it for
+    them is a clear error naming the key (exit 2), before any step and with no output."""
+    from granflow_dem import DEMEngine, simulate
+    from granflow_dem.config import SceneConfig
+
+    from granflow.errors import ConfigError
+    from granflow.run import OnTheFlyProfile
+
+    assert "contact_stress" not in DEMEngine.capabilities
+    cfg = SceneConfig.model_validate({
+        "effects": ["gravity", "normal_contact", "bumpy_base", "periodic_x"],
+        "domain": {"length": 10.0}, "particles": {"count": 10},
+        "contact": {"k_n": 1e4}, "base": {"layout": "regular"},
+    })  # fmt: skip
+    profile = OnTheFlyProfile.from_section({"contact_stress": True}, source="test")
+    path = tmp_path / "run.h5"
+    with pytest.raises(ConfigError, match="profile.contact_stress") as err:
+        simulate(cfg, path, run=RunSettings(t_end=1.0, seed=1), profile=profile)
+    assert err.value.exit_code == 2 and "'contact_stress' capability" in str(err.value)
+    assert not path.exists() and not list(tmp_path.iterdir())

@@ -106,3 +106,60 @@ def test_lumping_the_contacts_at_the_centres_breaks_the_balance_layer_by_layer(p
     assert np.max(np.abs(branch / want - 1)[loaded]) < 1e-9
     missed = np.abs(centres / want - 1)[loaded]
     assert np.min(missed) > 0.01 and np.max(missed) > 0.2
+
+
+def _engine_scene(**top):
+    from granflow_engine_lammps import LammpsConfig
+
+    from granflow.config import validate
+
+    section = {
+        "domain": {"length": 16.0},
+        "particles": {"count": 90},
+        "contact": {"k_n": 2e4, "e_n": 0.1},
+        "gravity": {"sin_theta": 0.15},
+        **top,
+    }
+    return validate(LammpsConfig, section, source="t", prefix="engine")
+
+
+def test_the_lammps_engine_measures_the_contact_stress_of_a_pile_on_the_fly(tmp_path):
+    """The engine (one rank, in this process) reads LAMMPS's per-contact forces at every sample
+    (`[profile] contact_stress = true`): a dissipative pile that has come to rest on the slope
+    carries its weight in every loaded layer to round-off, as the reader path does above."""
+    from granflow_engine_lammps import simulate
+
+    from granflow.run import OnTheFlyProfile, RunSettings
+    from granflow.schema import read_profiles
+
+    from .lammps_pile import lammps_or_skip
+
+    lammps_or_skip()
+    section = {"sample_interval": 1.0, "t_start": 60.0, "contact_stress": True}
+    profile = OnTheFlyProfile.from_section(section, source="t")
+    out = tmp_path / "run.h5"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a pile at rest: "steady" tests on zero velocities
+        simulate(_engine_scene(), out, run=RunSettings(t_end=80.0, seed=3), profile=profile)
+    ps = read_profiles(out)
+    assert np.nanmax(np.abs(ps.fields["u"].mean)) < 1e-9  # at rest
+    b = balances(ps)
+    loaded = ps.fields["weight_above"].mean > 0.05
+    assert loaded.sum() >= 4
+    assert np.max(b["yx"].relative[loaded]) < 1e-9
+    assert np.max(b["yy"].relative[loaded]) < 1e-9
+    couple = np.max(np.abs(ps.fields["couple_stress_yz"].mean))
+    assert np.max(np.abs(b["spin"].residual[loaded])) < 0.01 * couple  # LAMMPS's lever arm
+
+
+def test_contact_stress_from_a_lammps_run_on_several_ranks_is_refused_before_running(tmp_path):
+    from granflow_engine_lammps import simulate
+
+    from granflow.errors import ConfigError
+    from granflow.run import OnTheFlyProfile, RunSettings
+
+    profile = OnTheFlyProfile.from_section({"contact_stress": True}, source="t")
+    out = tmp_path / "run.h5"
+    with pytest.raises(ConfigError, match="in one piece"):
+        simulate(_engine_scene(mpi_ranks=2), out, run=RunSettings(t_end=1.0), profile=profile)
+    assert not list(tmp_path.iterdir())
