@@ -139,6 +139,22 @@ class TestEngineContract:
         np.testing.assert_array_equal(a.frame().position, b.frame().position)
         np.testing.assert_array_equal(a.frame().velocity, b.frame().velocity)
 
+    def test_contact_sums_are_on_the_grid_asked_for_and_finite(self, engine, started):
+        if "contact_stress" not in engine.capabilities:
+            pytest.skip(f"{engine.name} does not declare the contact_stress capability")
+        from granflow.stress import N_CONTACT, LayerContactSums, LayerGrid
+
+        stepper = started()
+        grid = LayerGrid(-0.5, 1.0, 12)
+        stepper.measure_contacts(grid)
+        stepper.advance(400)
+        sums = stepper.contact_sums()
+        assert isinstance(sums, LayerContactSums) and sums.grid.same_as(grid)
+        assert sums.sums.shape[1] == N_CONTACT and sums.duration >= 0
+        assert np.all(np.isfinite(sums.sums))
+        if sums.duration > 0:  # integrated since the last call: stepping again restarts them
+            assert sums.duration == pytest.approx(400 * stepper.dt, rel=1e-12)
+
     @pytest.mark.filterwarnings("ignore::granflow.profiling.ProfileWarning")  # a short window
     def test_the_run_driver_writes_a_run_file_and_resumes_it(self, engine, config, tmp_path):
         dt = engine.time_step(config, 3)
