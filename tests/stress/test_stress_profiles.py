@@ -181,3 +181,37 @@ def test_a_checkpointed_accumulator_continues_bit_for_bit():
         resumed = acc.result()
     for name, field in whole.fields.items():
         np.testing.assert_array_equal(resumed.fields[name].mean, field.mean, err_msg=name)
+
+
+def test_an_elastic_gas_has_the_kinetic_pressure_nT_in_every_direction():
+    """A gas of elastic frictionless disks between a flat wall and a lid, without gravity, run
+    by the built-in engine: in equilibrium the kinetic stress is isotropic, −S_xx = −S_yy = nT
+    (equipartition), and shear-free, in every layer; the trace is nT by construction, to the
+    ratio estimator's difference (T and n are averaged separately)."""
+    from granflow_dem.config import SceneConfig
+    from granflow_dem.simulation import Simulation
+
+    cfg = SceneConfig.model_validate({
+        "effects": ["normal_contact", "flat_wall", "lid", "periodic_x"],
+        "domain": {"length": 30.0}, "particles": {"count": 120, "velocity_std": 1.0},
+        "contact": {"e_n": 1.0, "k_n": 1e4}, "wall": {"y": 0.0}, "lid": {"y": 30.0},
+    })  # fmt: skip
+    sim = Simulation(cfg, seed=2)
+    sim.advance(int(20 / sim.dt))  # the initial velocities relax to equilibrium
+    acc = LayerAccumulator(ProfileSettings(layer_width=5.0, origin=0.0), sim.scene_meta())
+    for _ in range(300):
+        sim.advance(int(0.5 / sim.dt))
+        acc.add(sim.frame())
+    ps = acc.result()
+    f = ps.fields
+    gas = ps.valid("n") & (f["n"].mean > 0.05)
+    assert gas.sum() == 6
+    nT = (f["n"].mean * f["T"].mean)[gas]
+    for ij in ("xx", "yy"):
+        s = f[f"stress_{ij}_kinetic"]
+        pull = (-s.mean[gas] - nT) / s.stderr[gas]
+        assert np.all(np.abs(pull) < 4), (ij, pull)
+    shear = f["stress_xy_kinetic"]
+    assert np.all(np.abs(shear.mean[gas] / shear.stderr[gas]) < 4)
+    trace = -(f["stress_xx_kinetic"].mean + f["stress_yy_kinetic"].mean)[gas] / 2
+    np.testing.assert_allclose(trace, nT, rtol=3e-3)
