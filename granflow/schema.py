@@ -17,6 +17,9 @@ Layout, relative to a *profile root* (``/`` of a profile file, ``/profiles`` of 
         parameter_names, value, stderr         (P,) every reported parameter
         free, covariance                       (F,), (F, F) the fitted ones
         curves/<field>                         (L,) the model on the layer grid
+    <root>/constitutive        attrs alpha0, beta, alpha_over_beta (+ _stderr), h, notes (1.3)
+        <coefficient>/         mean, stderr, resolved (L,) for mu, mu_r, mu_B, alpha, beta
+        kinetic/<coefficient>  (L,) the paper's eq. (mumu) estimates of mu, mu_r, mu_B
     <root>/provenance          attrs: versions, command line, resolved config, seed, time
 
 ``docs/schema.md`` documents this; ``tests/core/test_schema_doc.py`` checks the two agree.
@@ -399,6 +402,51 @@ def add_fit(path: str | Path, fit: FitResult) -> None:
             root = find_profile_root(f, p)
             fits = root.require_group("fits")
             _write_fit(fits, fit, root["layers"]["y"])
+
+
+#: the measured coefficients' units (2D: stress per length m/tau^2, u' 1/tau, omega' 1/(sigma tau))
+COEFFICIENT_UNITS = {
+    "mu": ("m/tau", "shear viscosity mu = (S_xy + S_yx) / (2 u')"),
+    "mu_r": ("m/tau", "rotational viscosity mu_r = (S_yx - S_xy) / (2 (u' + 2 omega))"),
+    "mu_B": ("m*sigma^2/tau", "couple-stress viscosity mu_B = C_yz / omega'"),
+    "alpha": ("1", "alpha(y) = mu_r / mu"),
+    "beta": ("1", "beta(y) = mu_B / (mu sigma^2)"),
+}
+
+
+def add_constitutive(path: str | Path, coefficients) -> None:
+    """Store (or replace) the measured constitutive coefficients
+    (:class:`granflow.constitutive.Coefficients`) in the profile file at ``path``, beside its
+    layers, as :func:`add_fit` does."""
+    h5py = _h5py()
+    p = Path(path)
+    with atomic_output(p) as tmp:
+        shutil.copyfile(p, tmp)
+        with h5py.File(tmp, "r+") as f:
+            root = find_profile_root(f, p)
+            if "constitutive" in root:
+                del root["constitutive"]
+            g = root.create_group("constitutive")
+            y = root["layers"]["y"]
+            for key, (value, err) in coefficients.summary.items():
+                g.attrs[key] = float(value)
+                g.attrs[f"{key}_stderr"] = float(err)
+            g.attrs["h"] = float(coefficients.h)
+            g.attrs["notes"] = _str_attr(list(coefficients.notes))
+            for name, est in coefficients.layers.items():
+                units, long_name = COEFFICIENT_UNITS[name]
+                c = g.create_group(name)
+                c.attrs["units"], c.attrs["long_name"] = units, long_name
+                for part, data in (("mean", est.mean), ("stderr", est.stderr)):
+                    _dataset(c, part, np.asarray(data, float), units, f"{long_name}: {part}")
+                    c[part].dims[0].attach_scale(y)
+                _dataset(c, "resolved", np.asarray(est.resolved, bool), "1",
+                         "its denominator differs from 0 by >= 4 standard errors")  # fmt: skip
+            k = g.create_group("kinetic")
+            for name, data in coefficients.kinetic.items():
+                units, _ = COEFFICIENT_UNITS[name]
+                _dataset(k, name, np.asarray(data, float), units,
+                         f"{name}: the paper's kinetic-theory estimate, eq. (mumu)")  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- CSV

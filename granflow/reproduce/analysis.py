@@ -161,11 +161,14 @@ def _measured_fit(ps, cmp: Comparison) -> dict[str, Any]:
     )
 
 
-def constitutive(ps, cmp: Comparison, figures_dir: Path, frame=None) -> dict[str, Any]:
+def constitutive(
+    ps, cmp: Comparison, figures_dir: Path, frame=None, store: Path | None = None
+) -> dict[str, Any]:
     """The constitutive law measured from the stress profiles (docs/profiles.md): the balances
     in the dense layers, μ, μ_r, μ_B, α(y), β(y), the constants α(0), β, α/β beside the fit's
     and the paper's, the verdict on α/β, the prediction with the measured α, β; and the
-    figures (with the picture of the flow when ``frame`` is given)."""
+    figures (with the picture of the flow when ``frame`` is given). The coefficients are
+    stored in the profile file ``store`` where given (docs/schema.md, ``constitutive``)."""
     from granflow import paper
     from granflow.constitutive import balances, dense_layers, has_stress, measure
     from granflow.reproduce.figures import draw_all
@@ -184,6 +187,10 @@ def constitutive(ps, cmp: Comparison, figures_dir: Path, frame=None) -> dict[str
         return record
     h = cmp.density.parameters["h"][0]
     coef = measure(ps, h=h)
+    if store is not None:
+        from granflow.schema import add_constitutive
+
+        add_constitutive(store, coef)
     dense = dense_layers(ps)
     found = balances(ps)
     record["dense_y"] = [float(v) for v in ps.y[dense]]
@@ -244,6 +251,6 @@ def analyse(profiles_path: Path, figures_dir: Path, frame=None) -> dict[str, Any
         "n0": finite(cmp.density.parameters.get("n0", (math.nan, math.nan))[0]),
         "figures": sorted(p.name for p in cmp.figures),
         "notes": cmp.notes,
-        "constitutive": constitutive(ps, cmp, figures_dir, frame),
+        "constitutive": constitutive(ps, cmp, figures_dir, frame, store=profiles_path),
     }
     return record

@@ -139,3 +139,37 @@ def test_fit_measured_without_stress_profiles_is_refused_clearly(tmp_path):
     res = _fit("fit", path, "--model", "micropolar", "--parameters", "measured")
     assert res.exit_code == 3
     assert "contact_stress" in res.output and "stress_antisymmetric" in res.output
+
+
+def test_the_coefficients_are_stored_with_the_profiles_and_documented(tmp_path):
+    import h5py
+
+    from granflow.schema import add_constitutive, read_profiles
+
+    truth = Truth()
+    w = 0.05
+    y = np.arange(0.5 * w, 6.0, w)
+    ps = profiles(exact_fields(truth, y), y, {}, w)
+    path = tmp_path / "p.h5"
+    write_profiles(path, ps)
+    c = measure(ps, h=truth.h)
+    add_constitutive(path, c)
+    add_constitutive(path, c)  # replaced, not duplicated
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "schema.md").read_text()
+    with h5py.File(path) as f:
+        g = f["constitutive"]
+        assert g.attrs["beta"] == c.summary["beta"][0] and g.attrs["h"] == truth.h
+        for name, est in c.layers.items():
+            np.testing.assert_array_equal(g[name]["mean"][()], est.mean)
+            np.testing.assert_array_equal(g[name]["resolved"][()], est.resolved)
+            assert g[name]["stderr"].dims[0][0].name == "/layers/y"
+        names = []
+        g.visit(names.append)
+        for name in names:
+            parts = name.split("/")
+            if parts[0] in c.layers or parts[0] == "kinetic" and len(parts) == 2:
+                parts[-1 if parts[0] == "kinetic" else 0] = "<coefficient>"
+            assert f"`constitutive/{'/'.join(parts)}`" in doc, name
+        for attr in g.attrs:
+            assert f"`{attr}`" in doc, attr
+    assert read_profiles(path).y.size == y.size  # readers of the profiles are unaffected
