@@ -27,6 +27,7 @@ Layout, relative to a *profile root* (``/`` of a profile file, ``/profiles`` of 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -391,17 +392,22 @@ def read_profiles(path: str | Path, scene_overrides: dict[str, float] | None = N
     return profiles
 
 
-def add_fit(path: str | Path, fit: FitResult) -> None:
-    """Add (or replace) ``fit`` in the profile file at ``path``: copy, modify, rename, so an
-    interrupted write never damages the original."""
+@contextlib.contextmanager
+def _editing(path: str | Path):
+    """The profile root of a copy of the file at ``path``, renamed over it when the block
+    ends without error (copy, modify, rename: an interrupted write never damages it)."""
     h5py = _h5py()
     p = Path(path)
     with atomic_output(p) as tmp:
         shutil.copyfile(p, tmp)
         with h5py.File(tmp, "r+") as f:
-            root = find_profile_root(f, p)
-            fits = root.require_group("fits")
-            _write_fit(fits, fit, root["layers"]["y"])
+            yield find_profile_root(f, p)
+
+
+def add_fit(path: str | Path, fit: FitResult) -> None:
+    """Add (or replace) ``fit`` in the profile file at ``path``."""
+    with _editing(path) as root:
+        _write_fit(root.require_group("fits"), fit, root["layers"]["y"])
 
 
 #: the measured coefficients' units (2D: stress per length m/tau^2, u' 1/tau, omega' 1/(sigma tau))
@@ -418,35 +424,29 @@ def add_constitutive(path: str | Path, coefficients) -> None:
     """Store (or replace) the measured constitutive coefficients
     (:class:`granflow.constitutive.Coefficients`) in the profile file at ``path``, beside its
     layers, as :func:`add_fit` does."""
-    h5py = _h5py()
-    p = Path(path)
-    with atomic_output(p) as tmp:
-        shutil.copyfile(p, tmp)
-        with h5py.File(tmp, "r+") as f:
-            root = find_profile_root(f, p)
-            if "constitutive" in root:
-                del root["constitutive"]
-            g = root.create_group("constitutive")
-            y = root["layers"]["y"]
-            for key, (value, err) in coefficients.summary.items():
-                g.attrs[key] = float(value)
-                g.attrs[f"{key}_stderr"] = float(err)
-            g.attrs["h"] = float(coefficients.h)
-            g.attrs["notes"] = _str_attr(list(coefficients.notes))
-            for name, est in coefficients.layers.items():
-                units, long_name = COEFFICIENT_UNITS[name]
-                c = g.create_group(name)
-                c.attrs["units"], c.attrs["long_name"] = units, long_name
-                for part, data in (("mean", est.mean), ("stderr", est.stderr)):
-                    _dataset(c, part, np.asarray(data, float), units, f"{long_name}: {part}")
-                    c[part].dims[0].attach_scale(y)
-                _dataset(c, "resolved", np.asarray(est.resolved, bool), "1",
-                         "its denominator differs from 0 by >= 4 standard errors")  # fmt: skip
-            k = g.create_group("kinetic")
-            for name, data in coefficients.kinetic.items():
-                units, _ = COEFFICIENT_UNITS[name]
-                _dataset(k, name, np.asarray(data, float), units,
-                         f"{name}: the paper's kinetic-theory estimate, eq. (mumu)")  # fmt: skip
+    with _editing(path) as root:
+        if "constitutive" in root:
+            del root["constitutive"]
+        g = root.create_group("constitutive")
+        y = root["layers"]["y"]
+        for key, (value, err) in coefficients.summary.items():
+            g.attrs[key] = float(value)
+            g.attrs[f"{key}_stderr"] = float(err)
+        g.attrs["h"] = float(coefficients.h)
+        g.attrs["notes"] = _str_attr(list(coefficients.notes))
+        for name, est in coefficients.layers.items():
+            units, long_name = COEFFICIENT_UNITS[name]
+            c = g.create_group(name)
+            c.attrs["units"], c.attrs["long_name"] = units, long_name
+            for part, data in (("mean", est.mean), ("stderr", est.stderr)):
+                _dataset(c, part, np.asarray(data, float), units, f"{long_name}: {part}")
+                c[part].dims[0].attach_scale(y)
+            _dataset(c, "resolved", np.asarray(est.resolved, bool), "1",
+                     "its denominator differs from 0 by >= 4 standard errors")  # fmt: skip
+        k = g.create_group("kinetic")
+        for name, data in coefficients.kinetic.items():
+            _dataset(k, name, np.asarray(data, float), COEFFICIENT_UNITS[name][0],
+                     f"{name}: the paper's kinetic-theory estimate, eq. (mumu)")  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- CSV
