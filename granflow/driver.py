@@ -156,6 +156,17 @@ def simulate(
     return driver.execute(output, resume=resume)
 
 
+def _require(engine: Engine, capability: str, key: str, source: str) -> None:
+    if capability not in engine.capabilities:
+        raise ConfigError(
+            f"the {engine.name} engine cannot measure what {key} asks for (it lacks the "
+            f"{capability!r} capability); unset {key} or run the scene with an engine that has "
+            "it (granflow plugins lists capabilities)",
+            source=source,
+            key=key,
+        )
+
+
 # ---------------------------------------------------------------------------- the driver
 class RunDriver:
     """Runs one scene with one engine and writes its run file (see the module docstring)."""
@@ -179,6 +190,16 @@ class RunDriver:
         self.provenance = provenance
         self.source = source
         check_profile_window(self.settings, profile, source=source)
+        if profile is not None and profile.contact_stress:
+            _require(engine, "contact_stress", "profile.contact_stress", source)
+            if engine.whole_run(config):  # replayed from dumps: no contact sums to ask for
+                raise ConfigError(
+                    f"the {engine.name} engine runs this scene in one piece (replayed from its "
+                    "dumps), which cannot measure what profile.contact_stress asks for; unset it "
+                    "or run the scene in this process (e.g. LAMMPS with mpi_ranks = 1)",
+                    source=source,
+                    key="profile.contact_stress",
+                )
         self.resumes = "resume" in engine.capabilities and not engine.whole_run(config)
         # set while running
         self.stepper: Stepper | None = None
@@ -362,7 +383,7 @@ class RunDriver:
             with h5py.File(tmp, "r+" if checkpoint is not None else "w") as f:
                 frame = self.stepper.frame()
                 self.n_flow = int(np.count_nonzero(~np.asarray(frame.fixed, bool)))
-                self._open_accumulator(checkpoint)
+                self._open_accumulator(checkpoint, frame)
                 if checkpoint is not None:
                     self._reopen_writer(f)
                 else:
@@ -422,7 +443,7 @@ class RunDriver:
         if "profiles" in f:  # written again from the accumulator at the end
             del f["profiles"]
 
-    def _open_accumulator(self, checkpoint: Checkpoint | None) -> None:
+    def _open_accumulator(self, checkpoint: Checkpoint | None, frame: Frame) -> None:
         if self.profile is None:
             return
         from granflow.profiling import LayerAccumulator
@@ -433,6 +454,8 @@ class RunDriver:
             self.accumulator = LayerAccumulator.from_state(saved, self.profile.settings, meta)
         else:
             self.accumulator = LayerAccumulator(self.profile.settings, meta)
+        if self.profile.contact_stress:  # the engine splits contacts on the profile's grid
+            self.stepper.measure_contacts(self.accumulator.layer_grid(frame))
 
     def _write_provenance(self, f, seed: int) -> None:
         from granflow.schema import write_provenance
@@ -457,13 +480,15 @@ class RunDriver:
         s, step = self.schedule, self.stepper.step
         if s.due(s.observable_every, step):
             self.writer.append_observables(step, self.stepper.time, self.stepper.observables())
-        wants_frame = s.due(s.frame_every, step)
+        wants_frame = s.frame_due(step)
         wants_sample = self.accumulator is not None and s.due(s.sample_every, step)
         if wants_frame or wants_sample:
             frame = frame if frame is not None else self.stepper.frame()
             if wants_frame:
                 self.writer.append_frame(frame)
             if wants_sample:
+                if self.profile.contact_stress:
+                    frame.layer_contacts = self.stepper.contact_sums()
                 self.accumulator.add(frame)
 
     def _checkpoint_due(self, step: int) -> bool:

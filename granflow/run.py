@@ -38,6 +38,12 @@ class RunSettings(StrictModel):
         description="time between stored frames, tau (0: no frames, e.g. long runs "
         "that only accumulate profiles)",
     )
+    frame_start: float = Field(
+        0.0,
+        ge=0,
+        description="store frames only from this time on, tau (a short burst at the end of a "
+        "long run that only accumulates profiles: a picture of the flow, cheaply)",
+    )
     observable_interval: float | None = Field(
         None,
         gt=0,
@@ -81,6 +87,12 @@ class OnTheFlyProfile(StrictModel):
     :class:`granflow.profiling.ProfileSettings` (layer_width, t_start, t_end, ...)."""
 
     sample_interval: float = Field(0.5, gt=0, description="time between profiled states, tau")
+    contact_stress: bool = Field(
+        False,
+        description="also profile the contact parts of the stress and couple stress: the engine "
+        "splits every contact's force along its branch line between the layers at every step "
+        "(engines with the 'contact_stress' capability; docs/profiles.md)",
+    )
     settings: ProfileSettings = Field(
         default_factory=ProfileSettings, description="how the sampled states become profiles"
     )
@@ -88,16 +100,28 @@ class OnTheFlyProfile(StrictModel):
     @classmethod
     def from_section(cls, section: dict[str, Any], *, source: str) -> OnTheFlyProfile:
         body = dict(section)
-        interval = body.pop("sample_interval", 0.5)
+        head_keys = ("sample_interval", "contact_stress")
+        head = {k: body.pop(k) for k in head_keys if k in body}
         settings = validate(ProfileSettings, body, source=source, prefix="profile")
-        head = validate(cls, {"sample_interval": interval}, source=source, prefix="profile")
-        return cls(sample_interval=head.sample_interval, settings=settings)
+        head = validate(cls, head, source=source, prefix="profile")
+        if head.contact_stress and settings.cg_width is not None:
+            raise ConfigError(
+                "contact stresses are profiled in bins, not with Gaussian coarse graining; "
+                "unset profile.cg_width or profile.contact_stress",
+                source=source,
+                key="profile.contact_stress",
+            )
+        return cls(
+            sample_interval=head.sample_interval,
+            contact_stress=head.contact_stress,
+            settings=settings,
+        )
 
     def to_section(self) -> dict[str, Any]:
-        return {
-            "sample_interval": self.sample_interval,
-            **self.settings.model_dump(mode="json", exclude_none=True),
-        }
+        out: dict[str, Any] = {"sample_interval": self.sample_interval}
+        if self.contact_stress:
+            out["contact_stress"] = True
+        return {**out, **self.settings.model_dump(mode="json", exclude_none=True)}
 
 
 def check_profile_window(
@@ -136,6 +160,7 @@ class Schedule:
     observable_every: int
     sample_every: int
     checkpoint_every: int
+    frame_start_step: int = 0
 
     @classmethod
     def of(cls, run: RunSettings, profile: OnTheFlyProfile | None, dt: float) -> Schedule:
@@ -148,6 +173,7 @@ class Schedule:
             checkpoint_every=(
                 steps_every(run.checkpoint_interval, dt) if run.checkpoint_interval > 0 else 0
             ),
+            frame_start_step=int(math.ceil(run.frame_start / dt - 1e-9)),
         )
 
     @property
@@ -158,14 +184,19 @@ class Schedule:
         """The next step after ``step`` at which an output is due, at most ``chunk`` steps on
         and never past the end."""
         target = min(self.end_step, step + chunk)
-        for every in self.intervals:
+        starts = (self.frame_start_step, 0, 0, 0)  # frames only from frame_start on
+        for every, start in zip(self.intervals, starts, strict=True):
             if every:
-                target = min(target, (step // every + 1) * every)
+                after = max(step, start - 1)
+                target = min(target, (after // every + 1) * every)
         return target
 
     @staticmethod
     def due(every: int, step: int) -> bool:
         return every > 0 and step % every == 0
+
+    def frame_due(self, step: int) -> bool:
+        return step >= self.frame_start_step and self.due(self.frame_every, step)
 
     def plan_lines(self, run: RunSettings) -> list[str]:
         lines = [f"run to t = {run.t_end:g}: {self.end_step} steps of dt = {self.dt:.6g}"]
