@@ -76,7 +76,19 @@ class Process:
     """A granflow command line in a new session (so a signal to its group reaches only it,
     and its workers, as a terminal's Ctrl-C would)."""
 
-    def __init__(self, argv: list[str], cwd: Path | None = None, umask: int | None = None):
+    def __init__(
+        self, argv: list[str], cwd: Path | None = None, umask: int | None = None, nice: int = 0
+    ):
+        """``nice``: run the command that much below this process's priority, so that a
+        busy-waiting observer still gets the CPU on a loaded machine (a checkpoint's copy in
+        flight lasts milliseconds, and a poller that is not scheduled misses it)."""
+
+        def before_exec() -> None:
+            if umask is not None:
+                os.umask(umask)
+            if nice:
+                os.nice(nice)
+
         self.proc = subprocess.Popen(
             argv,
             cwd=cwd,
@@ -84,7 +96,7 @@ class Process:
             stderr=subprocess.PIPE,
             text=True,
             start_new_session=True,
-            preexec_fn=None if umask is None else (lambda: os.umask(umask)),
+            preexec_fn=before_exec if umask is not None or nice else None,
         )
         self.sent = 0
 

@@ -81,12 +81,15 @@ def uninterrupted(tmp_path_factory):
     return scene, whole
 
 
-def send_at(moment: Moment, process: Process, out: Path) -> None:
+def send_at(moment: Moment, process: Process, out: Path) -> float | None:
+    """Send the signal at ``moment``; the simulated time of the checkpoint it was sent after
+    (None for the moments not tied to one)."""
+    seen = None
     process.wait_for_handlers()
     if moment.kind == "start":
         time.sleep(moment.at)
     elif moment.kind in ("time", "repeat"):
-        wait_for_checkpoint_time(out, moment.at, process)
+        seen = wait_for_checkpoint_time(out, moment.at, process)
     elif moment.kind == "publish":
         wait_for_checkpoint_time(out, moment.at, process)  # then the next copy, caught live
         wait_for_path(out.with_name(f".{out.name}.checkpoint.tmp"), process)
@@ -96,6 +99,7 @@ def send_at(moment: Moment, process: Process, out: Path) -> None:
         process.send_repeatedly(moment.signum)
     else:
         process.send(moment.signum)
+    return seen
 
 
 def where(out: Path, line: str) -> str:
@@ -116,17 +120,21 @@ def where_in_time(t: float) -> str:
     return "inside the window" if t < WINDOW[1] else "after the window"
 
 
-def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> str:
+def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> tuple[str, float | None]:
     """Signal a run at ``moment``, check what it leaves, continue it with the printed command
-    and compare it with the uninterrupted run; returns where the signal landed."""
+    and compare it with the uninterrupted run; returns where the signal landed and the time of
+    the checkpoint it was sent after (see send_at)."""
     scene, whole = uninterrupted
+    folder.mkdir(parents=True, exist_ok=True)
     out = folder / "cut.h5"
-    process = Process(granflow("simulate", scene, "-o", out, *OVERRIDES))
-    send_at(moment, process, out)
+    # a copy in flight is caught by busy-waiting: the run goes at the lowest priority then
+    nice = 19 if moment.kind == "publish" else 0
+    process = Process(granflow("simulate", scene, "-o", out, *OVERRIDES), nice=nice)
+    seen = send_at(moment, process, out)
     outcome = process.finish()
     if outcome.signals_sent == 0:  # the run had ended first (an "end" moment missed)
         assert outcome.returncode == 0, outcome.stderr
-        return "missed"
+        return "missed", seen
     assert outcome.returncode == STATUS[moment.signum], outcome.stderr
     ended = out.exists() and file_status(out)[0] == "complete"
     line = outcome.interrupt_line(after_work=ended)  # a complete run may have said its piece
@@ -143,7 +151,7 @@ def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> str:
         resumed = subprocess.run(hint_command(line), timeout=600, capture_output=True, text=True)
         assert resumed.returncode == 0, resumed.stderr
         assert_same_run(whole, out)
-    return landed
+    return landed, seen
 
 
 FAST = [
@@ -158,10 +166,21 @@ FAST = [
 def test_a_signal_at_any_moment_leaves_a_file_that_resumes_to_the_whole_run(
     uninterrupted, tmp_path, moment
 ):
-    landed = interrupt_and_resume(uninterrupted, tmp_path, moment)
-    # it stops within a chunk or two after the checkpoint it was sent after
-    expected = "before the run" if moment.kind == "start" else where_in_time(moment.at + 0.5)
-    assert landed == expected, (moment, landed)
+    landed, seen = interrupt_and_resume(uninterrupted, tmp_path / "1", moment)
+    for attempt in range(2, 5):  # a copy in flight can still be missed on a loaded machine
+        if landed != "missed" or moment.kind != "publish":
+            break
+        landed, seen = interrupt_and_resume(uninterrupted, tmp_path / str(attempt), moment)
+    if moment.kind == "publish":  # the copy caught may be any one after the time waited for
+        later = ("before the window", "inside the window", "after the window")
+        assert landed in later[later.index(where_in_time(moment.at)) :], (moment, landed)
+        return
+    if moment.kind == "start":
+        assert landed == "before the run", (moment, landed)
+        return
+    # it stops within a chunk or two after the checkpoint it was sent after (on a loaded
+    # machine that may be a later one than the time waited for)
+    assert landed in (where_in_time(seen), where_in_time(seen + 0.5)), (moment, seen, landed)
 
 
 def slow_moments(n: int = 24, seed: int = 18) -> list[Moment]:
@@ -184,7 +203,7 @@ def test_twenty_four_signals_at_random_moments(uninterrupted, tmp_path):
     for i, moment in enumerate(slow_moments()):
         folder = tmp_path / f"case{i}"
         folder.mkdir()
-        landed[str(moment)] = interrupt_and_resume(uninterrupted, folder, moment)
+        landed[str(moment)], _ = interrupt_and_resume(uninterrupted, folder, moment)
     print("\n".join(f"{m}: {w}" for m, w in landed.items()))
     hit = set(landed.values())
     for part in ("before the run", "before the window", "inside the window", "after the window"):
