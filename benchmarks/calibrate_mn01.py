@@ -65,7 +65,9 @@ def spacing(n: int) -> str:
 
 
 def gaps(n: int) -> str:
-    return f"{n} disks, spacing {1002.0 / n:.4f}, gaps of {1002.0 / n - 1:.3f}σ"
+    gap = 1002.0 / n - 1.0
+    kind = "gaps" if gap >= 0 else "overlaps"
+    return f"{n} disks, spacing {1002.0 / n:.4f}, {kind} of {abs(gap):.3f}σ"
 
 
 #: name -> (human-readable setting, --set overrides); the first is the literal reading
@@ -77,6 +79,8 @@ RUNS: dict[str, tuple[str, list[str]]] = {
     "clip-s1.05": (f"clip + base of {gaps(955)}", [CLIP, spacing(955)]),
     "clip-s1.07": (f"clip + base of {gaps(937)}", [CLIP, spacing(937)]),
     "clip-s1.10": (f"clip + base of {gaps(911)}", [CLIP, spacing(911)]),
+    "clip-dis": ("clip + disordered base: 1002 disks at jittered x (±σ/4), all at one height", [CLIP, 'engine.base.layout="disordered"', "engine.base.roughness=0.0"]),  # noqa: E501
+    "s0.97": (f"literal + base of {gaps(1033)}", [spacing(1033)]),
     "s1.01": (f"literal + base of {gaps(992)}", [spacing(992)]),
     "s1.03": (f"literal + base of {gaps(977)}", [spacing(977)]),
     "s1.05": (f"literal + base of {gaps(955)}", [spacing(955)]),
@@ -203,20 +207,37 @@ def _spacing(run: dict) -> float:
 
 def plot(record: dict) -> Path:
     """h (top) and the kinetic-energy trend (bottom) against each knob tried, one column per
-    knob; the paper's h ± 10 % shaded; open markers: not steady."""
+    knob; the paper's h ± 10 % shaded; seed 1 joined by lines, other seeds as small squares;
+    open markers: not steady."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     runs = {r["name"]: r for r in record["runs"]}
+    conventions = [  # the measured ones, in this order
+        (n, tick)
+        for n, tick in (
+            ("lammps", "LAMMPS\n(e_base 0.6)"),
+            ("clip-lammps", "LAMMPS\n+ clip"),
+            ("literal", "literal"),
+            ("clip", "clip F_n"),
+            ("clip-s1.03-gt0.5", "clip, 977\n+ γ_t"),
+            ("clip-dis", "clip,\ndisordered"),
+        )
+        if n in runs
+    ]
+    seeds: dict[str, list[dict]] = {}  # setting -> its rows of seeds other than 1
+    for r in record["runs"]:
+        if r.get("seed", 1) != 1:
+            seeds.setdefault(r["setting_name"], []).append(r)
     by_spacing = lambda names: [(_spacing(runs[n]), n) for n in names if n in runs]  # noqa: E731
     panels = {
         "base spacing / σ": {
             "F_n clipped": by_spacing(
                 ["clip", "clip-s1.03", "clip-s1.04", "clip-s1.05", "clip-s1.07", "clip-s1.10"]
             ),
-            "not clipped": by_spacing(["literal", "s1.01", "s1.03", "s1.05"]),
+            "not clipped": by_spacing(["s0.97", "literal", "s1.01", "s1.03", "s1.05"]),
         },  # fmt: skip
         "friction μ": {
             "clip, 977-disk base": [
@@ -228,14 +249,8 @@ def plot(record: dict) -> Path:
             "not clipped, touching": [(0.5, "literal"), (0.8, "mu0.8")],
         },  # fmt: skip
         "convention (touching base unless said)": {
-            "": [
-                (0, "lammps"),
-                (1, "clip-lammps"),
-                (2, "literal"),
-                (3, "clip"),
-                (4, "clip-s1.03-gt0.5"),
-            ],
-        },  # fmt: skip
+            "": [(i, n) for i, (n, _) in enumerate(conventions)]
+        },
     }
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.4), layout="constrained", sharey="row",
                              sharex="col")  # fmt: skip
@@ -257,15 +272,20 @@ def plot(record: dict) -> Path:
                             mfc=colour if r["steady"] else "white")  # fmt: skip
             for x, r in pts:
                 top.errorbar(x, r["h"], yerr=r["h_err"], color=colour, capsize=2)
+            for x, n in points:
+                for r in seeds.get(n, []):
+                    for ax, key in ((top, "h"), (bottom, "ke_drift_pct_per_100")):
+                        ax.plot(x, r[key], "s", ms=4, color=colour,
+                                mfc=colour if r["steady"] else "white")  # fmt: skip
         if col == 2:
-            bottom.set_xticks(range(5), ["LAMMPS\n(e_base 0.6)", "LAMMPS\n+ clip", "literal",
-                                         "clip F_n", "clip, 977\n+ γ_t"])  # fmt: skip
+            bottom.set_xticks(range(len(conventions)), [tick for _, tick in conventions])
+            bottom.set_xlim(-0.5, len(conventions) - 0.5)
         bottom.set_xlabel(label)
         top.legend(fontsize=7, loc="upper right")
     axes[0, 0].set_ylabel("h / σ (fit of n over 0 ≤ y ≤ 5.5)")
     axes[1, 0].set_ylabel("kinetic energy trend, 700 ≤ t < 1500\n[% of its mean per 100 τ]")
     axes[1, 0].legend(fontsize=7, loc="upper left")
-    fig.suptitle(f"MN01 silent choices, friction from the touch, seed 1, "
+    fig.suptitle(f"MN01 silent choices, friction from the touch (squares: seeds 2, 3), "
                  f"{record.get('t_end', 1500) - record.get('window', 500):g} ≤ t < "
                  f"{record.get('t_end', 1500):g} (open marker: the profile test finds it "
                  "unsteady)", fontsize=10)  # fmt: skip
@@ -313,7 +333,7 @@ def main() -> None:
                 )
                 with locked_record() as record:
                     rows = {r["name"]: r for r in record.get("runs", [])}
-                    rows[row["name"]] = row
+                    rows[row["name"]] = {**rows.get(row["name"], {}), **row}  # keeps its cost
                     record.update(
                         summary=(
                             "Silent choices one at a time (and named combinations) from the "
