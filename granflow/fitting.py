@@ -638,6 +638,10 @@ def covariance_noise_factors(jacobian: np.ndarray, white: Whitening) -> np.ndarr
     blocks)."""
     L = white.factor
     X = L @ jacobian  # the unwhitened design
+    # equilibrated columns: the factors (ratios per parameter) do not depend on the columns'
+    # scales, and the normal matrices of the draws stay invertible where the scales differ by
+    # many decades (a tiny LAMMPS flow made them singular to working precision)
+    X = X / np.where(np.linalg.norm(X, axis=0) > 0, np.linalg.norm(X, axis=0), 1.0)
     C = white.covariance
     n, nb = C.shape[0], white.n_blocks
     if nb < 3 or n / nb < 1e-3:  # so many blocks that the estimate's noise is negligible
@@ -671,13 +675,22 @@ def _noise_chunk(draws: np.ndarray, X: np.ndarray, C: np.ndarray, nb: int):
                   0.0, 1.0)  # fmt: skip
     shrunk = (1 - lam)[:, None, None] * R + lam[:, None, None] * np.eye(n)
     shrunk *= d[:, :, None] * d[:, None, :]
-    W = np.linalg.inv(shrunk)
+    W = _stacked_inverse(shrunk)
     XtW = X.T @ W  # (K, p, n)
-    M = np.linalg.inv(XtW @ X)
+    M = _stacked_inverse(XtW @ X)
     A = M @ XtW
     true_var = ((A @ C) * A).sum(axis=(0, 2))
     reported = np.diagonal(M, axis1=1, axis2=2).sum(axis=0)
     return true_var, reported
+
+
+def _stacked_inverse(a: np.ndarray) -> np.ndarray:
+    """Inverses of a stack of symmetric matrices; the pseudo-inverse where one of the draws is
+    singular (a draw is a resampled weighting: one degenerate draw must not end the fit)."""
+    try:
+        return np.linalg.inv(a)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(a, hermitian=True)
 
 
 def whitening(profiles, fields: Sequence[FieldData], mode: str = "full") -> Whitening:

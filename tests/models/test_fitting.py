@@ -230,3 +230,25 @@ def test_profile_limits_of_a_parabola_are_at_the_threshold():
         lower=-10, upper=10,
     )  # fmt: skip
     assert lo is None and hi == pytest.approx(1 + half, abs=1e-3)
+
+
+def test_covariance_noise_factors_of_a_nearly_degenerate_fit_are_finite():
+    """8 layers, 6 parameters, singular values over 12 decades and columns over 14 (the design
+    of a 60-disk LAMMPS flow's micropolar fit, which ended reproduce with LinAlgError): the
+    factors are finite and >= 1."""
+    from granflow.fitting import Whitening, covariance_noise_factors
+
+    rng = np.random.default_rng(5)
+    n, k = 8, 6
+    u, _ = np.linalg.qr(rng.standard_normal((n, k)))
+    v, _ = np.linalg.qr(rng.standard_normal((k, k)))
+    singular = np.array([2.2, 1.0, 0.29, 2.2e-10, 2.3e-11, 2.6e-12])
+    design = (u * singular) @ v.T
+    scales = np.array([2.2e7, 2.4e12, 7.1, 0.060, 0.068, 2.0])
+    a = rng.standard_normal((n, n))
+    factor = np.linalg.cholesky(a @ a.T / n + np.eye(n))
+    white = Whitening("full", factor, n_blocks=20)
+    jacobian = np.linalg.solve(factor, design * scales)  # whitened, as fit() passes it
+    factors = covariance_noise_factors(jacobian, white)
+    # finite, not equal to some number: at 12 decades of conditioning the digits are round-off
+    assert np.all(np.isfinite(factors)) and np.all(factors >= 1.0)
