@@ -1,10 +1,18 @@
 """granflow: from granular-flow simulations to layer profiles and fitted continuum models."""
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("granflow")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0+unknown"
-
 __all__ = ["__version__"]
+
+
+def __getattr__(name: str) -> str:
+    # looked up on first use: importlib.metadata costs a tenth of a second of every start-up
+    # (`granflow --help` never needs it)
+    if name != "__version__":
+        raise AttributeError(f"module 'granflow' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        value = version("granflow")
+    except PackageNotFoundError:  # running from a source tree that was never installed
+        value = "0.0.0+unknown"
+    globals()["__version__"] = value
+    return value

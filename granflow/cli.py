@@ -7,10 +7,10 @@ import sys
 
 import click
 
-from granflow import __version__
 from granflow.commands import (
     bench,
     compare,
+    compile_cmd,
     fit,
     plugins_cmd,
     profile,
@@ -42,19 +42,35 @@ def _show_warnings_through_rich(show_location: bool) -> None:
     print them as one readable line, with the code location only in verbose mode."""
     import warnings
 
-    from rich.markup import escape
-
-    from granflow.commands._common import console
-
     def show(message, category, filename, lineno, file=None, line=None):
+        from rich.markup import escape
+
+        from granflow.commands._common import console
+
         where = f" ({filename}:{lineno})" if show_location else ""
         console.print(f"[yellow]warning:[/yellow] {escape(str(message))}{where}", highlight=False)
 
     warnings.showwarning = show
 
 
+def _print_version(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    if not value or ctx.resilient_parsing:
+        return
+    from granflow import __version__  # looked up only here: the package metadata is slow
+
+    click.echo(f"granflow, version {__version__}")
+    ctx.exit()
+
+
 @click.group(cls=GranflowGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, "--version", prog_name="granflow")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_print_version,
+    help="Show the version and exit.",
+)
 @click.option("-v", "--verbose", "verbose", count=True, help="More detail (repeatable).")
 @click.option("-q", "--quiet", is_flag=True, help="Only errors and results; no progress bars.")
 @click.pass_context
@@ -75,7 +91,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     )
 
 
-for _module in (simulate, profile, fit, compare, reproduce, bench, sweep, plugins_cmd):
+for _module in (simulate, profile, fit, compare, reproduce, bench, sweep, compile_cmd, plugins_cmd):
     main.add_command(_module.command)
 
 

@@ -39,6 +39,7 @@ from granflow.checkpoint import (
     resumable,
     write_group,
 )
+from granflow.compile_notice import compile_notice
 from granflow.errors import ConfigError, GranflowError
 from granflow.progress import ProgressCallback, report
 from granflow.run import OnTheFlyProfile, RunSettings, Schedule, check_profile_window
@@ -231,7 +232,11 @@ class RunDriver:
         seed = checkpoint.seed if checkpoint is not None else resolve_seed(self.settings.seed)
         self.seed = seed
         t0 = time.perf_counter()
-        with deferred_signals(self.stop), self._workdir(output) as workdir:
+        with (
+            deferred_signals(self.stop),
+            self._workdir(output) as workdir,
+            compile_notice(self.progress, self.engine, self.config),
+        ):
             self.stepper = self._start(seed, workdir, checkpoint)
             try:
                 if self.stepper is None:  # a whole run stopped by a signal: nothing to write

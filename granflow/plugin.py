@@ -129,6 +129,12 @@ class Engine(Plugin):
         quick: nothing is compiled or started."""
         return [f"engine {self.name}"]
 
+    def compiles(self, config: StrictModel) -> str | None:
+        """What a first run of ``config`` compiles, in words for the notice the CLI shows while
+        numba compiles a kernel that is not in its cache ("the DEM kernel for effects gravity,
+        ...": granflow.compile_notice); None for an engine that compiles nothing."""
+        return None
+
     def whole_run(self, config: StrictModel) -> bool:
         """True when ``config`` runs in one piece (e.g. a child process) instead of in steps:
         then :meth:`run_whole` replaces :meth:`start`, and the run cannot be resumed."""
@@ -266,9 +272,27 @@ def plugin_infos(kind: str | None = None) -> list[PluginInfo]:
     return [info for k in kinds for info in _load_group(k)[1]]
 
 
+@functools.cache
+def _load_one(kind: str, name: str) -> type[Plugin] | None:
+    """The plugin ``name`` alone when exactly one entry point has that name and it loads, else
+    None (then the whole group is discovered, with its warnings): a command that names its
+    plugin does not import every other one at start-up."""
+    group, base = KINDS[kind]
+    matches = [ep for ep in _entry_points(group) if ep.name == name]
+    if len(matches) != 1:
+        return None
+    try:
+        obj = matches[0].load()
+    except Exception:  # reported by the full discovery
+        return None
+    return obj if isinstance(obj, type) and issubclass(obj, base) else None
+
+
 def get(kind: str, name: str) -> type[Plugin]:
     """The plugin class ``name`` of ``kind``, or a :class:`PluginNotFoundError` listing what is
     installed."""
+    if kind in KINDS and (only := _load_one(kind, name)) is not None:
+        return only
     plugins = available(kind)
     try:
         return plugins[name]
@@ -285,6 +309,7 @@ def get(kind: str, name: str) -> type[Plugin]:
 def clear_cache() -> None:
     """Forget discovered plugins (tests that install fake entry points call this)."""
     _load_group.cache_clear()
+    _load_one.cache_clear()
 
 
 def resolve_plugin_section(

@@ -5,18 +5,40 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-from rich.console import Console
 
-from granflow.config import to_toml
-from granflow.progress import ProgressCallback, ProgressEvent
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from granflow.progress import ProgressCallback, ProgressEvent
+
+
+class LazyConsole:
+    """A rich ``Console`` made on first use: importing rich costs a tenth of a second of every
+    start-up, and ``granflow --help`` never prints through it."""
+
+    def __init__(self, **options: Any):
+        self._options = options
+        self._console: Console | None = None
+
+    @property
+    def rich(self) -> Console:
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(**self._options)
+        return self._console
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.rich, name)
+
 
 # messages and progress go to stderr; soft_wrap: a message stays one line however long (a log
 # or a pipe gets no line breaks inserted at 80 columns)
-console = Console(stderr=True, highlight=False, soft_wrap=True)
-stdout = Console(highlight=False, soft_wrap=True)  # results (tables, JSON, TOML) go to stdout
+console = LazyConsole(stderr=True, highlight=False, soft_wrap=True)
+stdout = LazyConsole(highlight=False, soft_wrap=True)  # results (tables, JSON, TOML) to stdout
 
 
 def verbosity() -> int:
@@ -49,12 +71,25 @@ def config_options(func: Callable) -> Callable:
 
 def dry_run_exit(resolved: dict[str, Any], plan: list[str]) -> None:
     """Print the resolved config (stdout, valid TOML) and the plan (as TOML comments), exit 0."""
+    from granflow.config import to_toml
+
     click.echo(to_toml(resolved), nl=False)
     click.echo("")
     click.echo("# plan:")
     for line in plan:
         click.echo(f"#   {line}")
     raise SystemExit(0)
+
+
+def _label(event: ProgressEvent, bar: Any) -> str:
+    """A task's label in the bar; a compile's whole message is printed once as a line
+    (granflow.compile_notice), whatever the terminal's width, and its row is "compile"."""
+    from granflow.compile_notice import is_compile
+
+    if not is_compile(event):
+        return event.task
+    bar.console.print(event.task)
+    return "compile"
 
 
 @contextlib.contextmanager
@@ -79,11 +114,11 @@ def progress_bar(task: str) -> Iterator[ProgressCallback]:
         TimeElapsedColumn(),
         TimeRemainingColumn(),
         TextColumn("{task.fields[info]}"),
-        console=console,
+        console=console.rich,
         transient=False,
     ) as bar:
         tasks: dict[str, Any] = {}
-        last = [0.0]
+        last: dict[str, float] = {}  # per task: a rare task (a compile) is never skipped
         latest: dict[str, ProgressEvent] = {}  # the newest event of each task, drawn at the end
 
         def draw(event: ProgressEvent) -> None:
@@ -95,13 +130,14 @@ def progress_bar(task: str) -> Iterator[ProgressCallback]:
 
         def callback(event: ProgressEvent) -> None:
             if event.task not in tasks:
-                tasks[event.task] = bar.add_task(event.task, total=event.total, info="")
+                tasks[event.task] = bar.add_task(_label(event, bar), total=event.total, info="")
             latest[event.task] = event
             now = time.monotonic()
             finished = event.total is not None and event.completed >= event.total
-            if now - last[0] < 0.1 and not finished:  # redraw at most ten times a second
+            # redraw a task at most ten times a second
+            if now - last.get(event.task, -1.0) < 0.1 and not finished:
                 return
-            last[0] = now
+            last[event.task] = now
             draw(event)
 
         yield callback

@@ -11,11 +11,11 @@ are stored in the profile file's ``/fits/<model>`` group (HDF5 inputs) unless ``
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import click
-import numpy as np
 
 from granflow.commands._common import config_options, console, dry_run_exit, stdout
 
@@ -108,7 +108,7 @@ def correlation_table(result):
         cells = []
         for j in range(len(names)):
             c = corr[i, j]
-            text = f"{c:+.3f}" if np.isfinite(c) else "-"
+            text = f"{c:+.3f}" if math.isfinite(c) else "-"
             cells.append(f"[bold]{text}[/bold]" if i != j and abs(c) >= 0.95 else text)
         table.add_row(n, *cells)
     return table

@@ -43,6 +43,9 @@ class DEMEngine(Engine):
 
         return DEMStepper(Simulation(config, seed))
 
+    def compiles(self, config: SceneConfig) -> str:
+        return "the DEM kernel for effects " + ", ".join(config.effects)
+
     def time_step(self, config: SceneConfig, seed: int = 0) -> float:
         from granflow_dem.simulation import InitialScene
 

@@ -1,0 +1,114 @@
+"""The first-compile notice (granflow.compile_notice) against numba's real cache: a kernel that
+is not in the cache is announced while it compiles, the same kernel loaded from the cache is
+not, and compiles outside the engine's package are not the engine's to announce."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import uuid
+
+import pytest
+
+from granflow.compile_notice import compile_notice, compile_task
+
+ENGINE_MODULE = """
+from numba import njit
+
+from granflow.plugin import Engine
+
+
+@njit(cache=True)
+def triple(x):
+    return 3.0 * x
+
+
+class CompilingEngine(Engine):
+    name = "compiling"
+
+    def compiles(self, config):
+        return "the test kernel for effects " + config
+"""
+
+
+def load(path, name):
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture
+def engine_file(tmp_path):
+    # a fresh file each test: numba's cache (beside it, in __pycache__) starts empty
+    path = tmp_path / "engine_module.py"
+    path.write_text(ENGINE_MODULE)
+    package = f"granflow_compile_test_{uuid.uuid4().hex}"
+    yield path, package
+    for name in [n for n in sys.modules if n.startswith(package)]:
+        del sys.modules[name]
+
+
+def test_a_compile_is_announced_and_a_cached_kernel_is_not(engine_file):
+    path, package = engine_file
+    first = load(path, f"{package}_first")
+    events = []
+    with compile_notice(events.append, first.CompilingEngine(), "gravity") as spans:
+        assert first.triple(2.0) == 6.0
+    task = compile_task("the test kernel for effects gravity")
+    assert task == "compiling the test kernel for effects gravity, once per effect set"
+    assert [(e.task, e.completed, e.total, e.unit) for e in events] == [
+        (task, 0.0, 1.0, "kernels"),
+        (task, 1.0, 1.0, "kernels"),
+    ]
+    assert spans.compiled == 1 and spans.seconds > 0
+    # the same source loaded again: numba finds the machine code in its cache
+    again = load(path, f"{package}_again")
+    events.clear()
+    with compile_notice(events.append, again.CompilingEngine(), "gravity") as spans:
+        assert again.triple(2.0) == 6.0
+    assert events == [] and spans.compiled == 0
+
+
+def test_compiles_of_other_packages_are_not_the_engines(engine_file, tmp_path):
+    path, package = engine_file
+    engine = load(path, f"{package}_engine")
+    other = tmp_path / "other_kernel.py"
+    other.write_text("from numba import njit\n\n@njit(cache=True)\ndef f(x):\n    return x + 1\n")
+    foreign = load(other, f"other_{package}")
+    events = []
+    with compile_notice(events.append, engine.CompilingEngine(), "gravity"):
+        assert foreign.f(1) == 2
+    assert events == []
+
+
+def test_nothing_is_listened_to_without_a_listener_or_a_compiling_engine(engine_file):
+    path, package = engine_file
+    engine = load(path, f"{package}_engine")
+    with compile_notice(None, engine.CompilingEngine(), "gravity") as spans:
+        assert engine.triple(1.0) == 3.0
+    assert spans is None
+
+    class Quiet(engine.CompilingEngine):
+        def compiles(self, config):
+            return None
+
+    events = []
+    with compile_notice(events.append, Quiet(), "gravity") as spans:
+        pass
+    assert spans is None and events == []
+
+
+def test_the_cli_prints_the_whole_message_once(capsys):
+    from granflow.commands._common import progress_bar
+    from granflow.compile_notice import UNIT
+    from granflow.progress import ProgressEvent
+
+    effects = ", ".join(f"effect_{i}" for i in range(12))  # wider than any terminal default
+    task = compile_task(f"the test kernel for effects {effects}")
+    with progress_bar("simulate") as progress:
+        for done, known in [(0, 1), (1, 1), (1, 2), (2, 2)]:
+            progress(ProgressEvent(task, done, known, unit=UNIT))
+    lines = capsys.readouterr().err.splitlines()
+    assert lines.count(task) == 1
