@@ -9,10 +9,16 @@ PLUGIN_PACKAGES := $(wildcard plugins/*/__init__.py)
 
 .PHONY: install demo test test-slow lint format bench clean
 
+# The scenes whose kernels an install compiles ahead of time (`granflow compile`), so that the
+# first `granflow reproduce` or `granflow simulate examples/mn01.toml` does not wait for numba:
+# the embedded preset's effect set and the benchmark scene's (docs/performance.md).
+COMPILE_SCENES := granflow/presets/mn01_paper.toml examples/mn01.toml
+
 $(STAMP): pyproject.toml $(PLUGIN_PACKAGES)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test]"
+	$(VENV)/bin/granflow compile $(COMPILE_SCENES)
 	@touch $@
 
 install: $(STAMP)
@@ -23,12 +29,16 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce -o results
 
+# The fast tier on every core (pytest-xdist, a test file per worker at a time: a file's tests
+# share kernel variants); the kernel cache is safe to share between workers (docs/performance.md).
+TEST_WORKERS ?= auto
+
 test: $(STAMP)
 	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -m slow
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m slow
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples

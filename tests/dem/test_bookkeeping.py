@@ -45,7 +45,11 @@ def _pile_on_the_base(sin_theta=0.45, onset=True):
     return Simulation(sloped, seed=2, state=settled.state)
 
 
-@pytest.fixture(params=["small-scene loop", "large-scene loop"])
+# the large-scene loop without the onset band is a threaded kernel of its own, compiled for this
+# test alone (parallel=True: the costliest kind to compile): `make test-slow`
+@pytest.fixture(
+    params=["small-scene loop", pytest.param("large-scene loop", marks=pytest.mark.slow)]
+)
 def kernel(request, monkeypatch):
     """Both time loops: the large scenes' one (THREADS: renumbered, split between threads,
     its base pass screens without branches) is forced on the small pile."""

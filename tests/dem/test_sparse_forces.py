@@ -11,6 +11,7 @@ import functools
 from pathlib import Path
 
 import numpy as np
+import pytest
 from granflow_dem import compose
 from granflow_dem import reorder as R
 from granflow_dem import simulation as sim_module
@@ -27,6 +28,10 @@ PILE = {
     "gravity": {"sin_theta": 0.1},
 }
 STEPS = 16000  # landed: a pile with lasting base and pair contacts
+
+# two more threaded kernels compiled from edited templates (the costliest compiles of the
+# suite, a quarter of its empty-cache time) and 16000 steps each: `make test-slow`
+pytestmark = pytest.mark.slow
 
 
 def variant(sparse: bool, block: int) -> str:
