@@ -40,6 +40,7 @@ from granflow.checkpoint import (
     resumable,
     write_group,
 )
+from granflow.compile_notice import compile_notice
 from granflow.errors import ConfigError, GranflowError
 from granflow.progress import ProgressCallback, report
 from granflow.run import (
@@ -284,7 +285,11 @@ class RunDriver:
         seed = checkpoint.seed if checkpoint is not None else resolve_seed(self.settings.seed)
         self.seed = seed
         t0 = time.perf_counter()
-        with deferred_signals(self.stop), self._workdir(output) as workdir:
+        with (
+            deferred_signals(self.stop),
+            self._workdir(output) as workdir,
+            compile_notice(self.progress, self.engine, self.config),
+        ):
             if self.stop:  # a signal before the run began (the command line holds them)
                 summary = self._summary(output, seed, t0, start_step=0)
                 raise RunInterrupted(summary, self.stop.signum, self._not_started(resume))
