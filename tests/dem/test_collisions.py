@@ -1,4 +1,4 @@
-"""Binary collisions against the exact results of MODEL.md section 2.
+"""Binary collisions against the exact results in docs/dem.md ("Physics", "Measured accuracy").
 
 Head-on restitution (flow-flow and flow-base), the clipped model against an exact ODE solution
 (scipy solve_ivp with an event at F_n = 0), the order of convergence in dt, and oblique
