@@ -49,10 +49,17 @@ def _models(changes: dict | None = None):
 
 def variants(ps) -> dict[str, Any]:
     """The micropolar and Navier–Stokes fits (and the density) with each of :data:`VARIANTS`,
-    as JSON-able records: {variant: {"density": ..., "models": [...]}}."""
+    as JSON-able records: {variant: {"density": ..., "models": [...]}}, or {variant:
+    {"error": why}} for a variant whose fits failed (FitError; the default fits stand)."""
+    from granflow.errors import FitError
+
     out = {}
     for name, changes in VARIANTS.items():
-        cmp = compare(ps, _models(changes), variants=False, maps=False)
+        try:
+            cmp = compare(ps, _models(changes), variants=False, maps=False)
+        except FitError as exc:  # a variant is context: the report says why it is missing
+            out[name] = {"error": str(exc)}
+            continue
         out[name] = {"density": cmp.density.to_json(), "models": cmp.summary()}
     return out
 

@@ -432,6 +432,10 @@ def blocks(
             )
         )
         b.append(Block("table", _variant_rows(comparison)))
+        for key, label in VARIANT_LABELS.items():
+            error = (comparison["variants"].get(key) or {}).get("error")
+            if error:
+                b.append(Block("p", f"The variant with {label} could not be fitted: {error}."))
 
     b.append(Block("h2", "All fits"))
     rows = [["model", "free", "χ²/dof", "AIC", "BIC", "warnings"]]
