@@ -21,10 +21,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from real_signals import small_scene  # noqa: E402
-
 from granflow.cli import main  # noqa: E402
+
+from .real_signals import small_scene
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "examples" / "mn01.toml"

@@ -20,7 +20,6 @@ from __future__ import annotations
 import random
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,8 +27,9 @@ from pathlib import Path
 import h5py
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from real_signals import (  # noqa: E402
+from granflow.driver import RunInterrupted  # noqa: E402
+
+from .real_signals import (
     Process,
     assert_same_run,
     digest,
@@ -41,8 +41,6 @@ from real_signals import (  # noqa: E402
     wait_for_path,
     wait_for_status,
 )
-
-from granflow.driver import RunInterrupted  # noqa: E402
 
 T_END, WINDOW = 12.0, (4.0, 8.0)
 CHECKPOINT = 0.5  # simulated time between the periodic checkpoints a moment is observed by

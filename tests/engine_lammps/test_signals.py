@@ -11,7 +11,6 @@ import random
 import signal
 import stat
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,8 +19,7 @@ import numpy as np
 import pytest
 from granflow_engine_lammps import lammps_available
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
-from real_signals import Process, datasets, file_status, granflow  # noqa: E402
+from ..core.real_signals import Process, datasets, file_status, granflow
 
 pytestmark = pytest.mark.skipif(
     not lammps_available(), reason='LAMMPS is not importable (pip install "lammps[mpi]")'

@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fuzzing import MERCURY, SCENE, cli  # noqa: E402
+from .fuzzing import MERCURY, SCENE, cli
 
 
 @pytest.fixture(scope="session")
@@ -35,7 +31,7 @@ def pyh5md_file(tmp_path_factory):
     """MercuryDPM's chute frames (the first 53 particles of each frame that has them),
     written by pyh5md."""
     pyh5md = pytest.importorskip("pyh5md")
-    from test_real_programs import read_mercury_plainly
+    from ..readers.test_real_programs import read_mercury_plainly
 
     n = 53
     frames = [f for f in read_mercury_plainly(MERCURY) if len(f[2]) >= n]

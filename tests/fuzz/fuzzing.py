@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import signal
-import sys
 from pathlib import Path
 
 from click.testing import CliRunner
@@ -27,7 +26,6 @@ LAMMPS_DUMP = ROOT / "tests" / "fixtures" / "lammps" / "chute_small.dump"
 LAMMPS_GZ = ROOT / "tests" / "fixtures" / "lammps" / "chute_varying.dump.gz"
 MERCURY = ROOT / "tests" / "data" / "mercurydpm" / "chute_demo_no_restart.data"
 SCENE = ROOT / "examples" / "mn01.toml"
-sys.path.insert(0, str(ROOT / "tests" / "readers"))
 
 #: the longest one fuzz case may take before it counts as a hang (each takes milliseconds)
 HANG_S = 60

@@ -13,7 +13,11 @@ import contextlib
 from pathlib import Path
 
 import pytest
-from fuzzing import (
+from hypothesis import HealthCheck, given, settings
+
+from granflow.errors import GranflowError
+
+from .fuzzing import (
     LAMMPS_DUMP,
     LAMMPS_GZ,
     MERCURY,
@@ -25,9 +29,6 @@ from fuzzing import (
     mutations,
     no_hang,
 )
-from hypothesis import HealthCheck, given, settings
-
-from granflow.errors import GranflowError
 
 TIERS = [
     pytest.param(12, id="fast"),

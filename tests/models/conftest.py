@@ -3,16 +3,9 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
-
-from truth import Truth, at, synthetic_profiles  # noqa: E402
+from .truth import Truth, at, synthetic_profiles
 
 
 @pytest.fixture

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from truth import Truth, omega0, synthetic_profiles
 
 from granflow.density import fit_density
+
+from .truth import Truth, omega0, synthetic_profiles
 
 N = 200
 SCENARIOS = {

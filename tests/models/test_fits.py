@@ -12,9 +12,10 @@ import pytest
 from granflow_model_density import DensityConfig, DensityModel
 from granflow_model_micropolar import MicropolarConfig, MicropolarModel
 from granflow_model_ns import NavierStokesConfig, NavierStokesModel
-from truth import N0, omega0
 
 from granflow.fitting import DataError, FitError
+
+from .truth import N0, omega0
 
 COS_THETA = math.sqrt(1 - 0.45**2)
 STATUSES = {"determined", "at a bound", "undetermined", "fixed"}

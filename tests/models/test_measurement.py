@@ -5,7 +5,6 @@ particles placed deterministically at the quantiles of the density."""
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +19,7 @@ def _series(alpha: str, b: str, digits: int):
     """The mpmath η-series of the spin basis (tests/reference, independent of the plugin)."""
     import mpmath as mp
 
-    if str(REFERENCE) not in sys.path:
-        sys.path.insert(0, str(REFERENCE))
-    from make_micropolar_reference import series_functions
+    from ..reference.make_micropolar_reference import series_functions
 
     mp.mp.dps = digits
     funcs = series_functions(mp.mpf(alpha), mp.mpf(b))

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from profiling_synthetic import SCENE, Truth, make_frames
 from pydantic import ValidationError
 
 from granflow.config import validate
@@ -24,6 +23,8 @@ from granflow.profiling import (
     profile_frames,
     velocity_gradient,
 )
+
+from .profiling_synthetic import SCENE, Truth, make_frames
 
 
 def reference_profile(frames, origin_lab, y_lo_rel, width, n_layers):

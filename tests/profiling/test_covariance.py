@@ -8,10 +8,11 @@ import warnings
 
 import numpy as np
 import pytest
-from profiling_synthetic import SCENE, Truth, make_frames
 
 from granflow.blocking import ratio_covariance, ratio_estimate
 from granflow.profiling import ProfileSettings, ProfileWarning, profile_frames
+
+from .profiling_synthetic import SCENE, Truth, make_frames
 
 
 def _profiles(truth, n_frames, seed, **settings):

@@ -3,7 +3,6 @@ no output file behind."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,10 +12,8 @@ from click.testing import CliRunner
 from granflow.cli import main
 from granflow.schema import read_profiles
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent / "readers"))
-from profiling_synthetic import Truth, make_frames  # noqa: E402
-from reader_writers import LAMMPS_FIXTURES, write_granflow_run, write_lammps_dump  # noqa: E402
+from ..readers.reader_writers import LAMMPS_FIXTURES, write_granflow_run, write_lammps_dump
+from .profiling_synthetic import Truth, make_frames
 
 FIXTURE = LAMMPS_FIXTURES / "chute_small.dump"
 
@@ -125,7 +122,7 @@ TINY_RUN = [
     "--set", "run.t_end=12", "--set", "run.checkpoint_interval=0", "--set", "run.seed=3",
     "--set", "profile.t_start=8", "--set", "profile.t_end=12",
 ]  # fmt: skip
-SCENE = HERE.parent.parent / "examples" / "mn01.toml"
+SCENE = Path(__file__).resolve().parents[2] / "examples" / "mn01.toml"
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,10 @@ import warnings
 
 import numpy as np
 import pytest
-from profiling_synthetic import SCENE, Truth, make_frames
 
 from granflow.profiling import ProfileSettings, ProfileWarning, profile_frames
+
+from .profiling_synthetic import SCENE, Truth, make_frames
 
 FIELDS = (
     "n",

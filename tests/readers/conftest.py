@@ -2,18 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-HERE = Path(__file__).resolve().parent
-for helper_dir in (HERE, HERE.parent / "profiling"):
-    if str(helper_dir) not in sys.path:
-        sys.path.insert(0, str(helper_dir))
-
-from profiling_synthetic import Truth, make_frames  # noqa: E402
-from reader_writers import (  # noqa: E402
+from ..profiling.profiling_synthetic import Truth, make_frames
+from .reader_writers import (
     READER_CONFIG,  # noqa: F401  (re-exported for tests)
     write_granflow_run,
     write_h5md_lammps_style,

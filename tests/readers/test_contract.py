@@ -11,11 +11,12 @@ import gzip
 
 import numpy as np
 import pytest
-from reader_writers import READER_CONFIG
 
 from granflow import plugin as registry
 from granflow.data import Frame, SceneMeta
 from granflow.errors import InputFileError
+
+from .reader_writers import READER_CONFIG
 
 READERS = sorted(registry.available("reader"))
 

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 from granflow_reader_h5md import GranflowRunConfig, GranflowRunReader, H5MDConfig, H5MDReader
 from granflow_reader_mercury import MercuryDataConfig, MercuryDataReader
-from reader_writers import write_granflow_run, write_h5md_lammps_style, write_mercury_data
 
 from granflow.errors import InputFileError, SchemaVersionError
 from granflow.profiling import LayerAccumulator, ProfileSettings
 from granflow.schema import write_profiles
+
+from .reader_writers import write_granflow_run, write_h5md_lammps_style, write_mercury_data
 
 
 def test_granflow_run_gives_frames_scene_and_ids(tmp_path, small_frames):

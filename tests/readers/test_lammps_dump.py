@@ -12,12 +12,13 @@ from granflow_reader_h5md import GranflowRunConfig, GranflowRunReader
 from granflow_reader_lammps import LammpsDumpConfig, LammpsDumpReader
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reader_writers import LAMMPS_FIXTURES, write_granflow_run, write_lammps_dump
 
 from granflow.data import SceneMeta
 from granflow.errors import InputFileError
 from granflow.profiling import ProfileSettings, ProfileWarning, profile_frames
 from granflow.reading import parse_block
+
+from .reader_writers import LAMMPS_FIXTURES, write_granflow_run, write_lammps_dump
 
 META = json.loads((LAMMPS_FIXTURES / "fixtures.json").read_text())
 SCENE = SceneMeta(sin_theta=0.45)

@@ -15,12 +15,13 @@ from click.testing import CliRunner
 from granflow_reader_h5md import H5MDConfig, H5MDReader
 from granflow_reader_lammps import LammpsDumpConfig, LammpsDumpReader
 from granflow_reader_mercury import MercuryDataConfig, MercuryDataReader
-from lammps_scenes import insertion_dump, quasi2d_dump, read_dump_plainly
 
 from granflow.cli import main
 from granflow.errors import InputFileError
 from granflow.profiling import ProfileWarning
 from granflow.schema import read_profiles
+
+from .lammps_scenes import insertion_dump, quasi2d_dump, read_dump_plainly
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 CHUTE_DEMO = DATA / "mercurydpm" / "chute_demo_no_restart.data"

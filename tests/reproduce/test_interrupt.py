@@ -6,24 +6,21 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
-sys.path[:0] = [str(HERE.parent / "core"), str(HERE)]
-from real_signals import (  # noqa: E402
+from granflow.reproduce.pipeline import preset_path
+
+from ..core.real_signals import (
     Process,
     assert_same_run,
     file_status,
     granflow,
     wait_for_checkpoint_time,
 )
-from test_pipeline import TINY  # noqa: E402  (the tiny preset of the pipeline's own tests)
-
-from granflow.reproduce.pipeline import preset_path  # noqa: E402
+from .test_pipeline import TINY  # the tiny preset of the pipeline's own tests
 
 # published copies every 0.3 s show how far the simulation is
 OVERRIDES = (*TINY, "run.checkpoint_wall_interval=0.3")

@@ -5,7 +5,6 @@ fluid are recovered from its stresses, the delta-method errors match a Monte Car
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,11 +16,7 @@ from granflow.constitutive import measure
 from granflow.data import Field, ProfileSet, SceneMeta
 from granflow.schema import write_profiles
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
-if str(MODELS) not in sys.path:
-    sys.path.insert(0, str(MODELS))
-
-from truth import N0, SIN_THETA, Truth, spin_solution, synthetic_profiles  # noqa: E402
+from ..models.truth import N0, SIN_THETA, Truth, spin_solution, synthetic_profiles
 
 
 def exact_fields(truth: Truth, y: np.ndarray) -> dict[str, np.ndarray]:

@@ -10,19 +10,17 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import h5py
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
-from real_signals import Process, granflow  # noqa: E402
-
 from granflow.schema import read_profiles  # noqa: E402
 from granflow.sweep import build_plan, run_sweep  # noqa: E402
 from granflow.sweep.plan import result_done  # noqa: E402
+
+from ..core.real_signals import Process, granflow
 
 pytest.importorskip("distributed")
 
