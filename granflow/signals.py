@@ -80,6 +80,9 @@ _lock = threading.Lock()
 _runs: list[tuple[str | None, StopFlag]] = []  # active runs outside the main thread
 _stopped_groups: dict[str, int] = {}  # run groups told to stop, and by which signal
 _local = threading.local()  # .group: the run group of this thread's runs
+#: the signal a sweep's worker process took (install_worker_handlers), if any: a run that
+#: starts in it afterwards stops at once, before writing anything
+_worker_stopped: list[int] = []
 
 
 @contextlib.contextmanager
@@ -119,12 +122,20 @@ def group_stopped(group: str | None) -> int | None:
         return _stopped_groups.get(group) if group is not None else None
 
 
+def worker_stopped() -> int | None:
+    """The signal this sweep worker process took (install_worker_handlers), or None."""
+    with _lock:
+        return _worker_stopped[0] if _worker_stopped else None
+
+
 @contextlib.contextmanager
 def _registered(stop: StopFlag) -> Iterator[StopFlag]:
     group = getattr(_local, "group", None)
     with _lock:
         if group in _stopped_groups:
             stop.set(_stopped_groups[group])
+        elif _worker_stopped:
+            stop.set(_worker_stopped[0])
         entry = (group, stop)
         _runs.append(entry)
     try:
@@ -191,6 +202,12 @@ def install_worker_handlers() -> bool:
         return False
 
     def handler(signum, frame):
+        # the runs of this process stop, and one the scheduler hands it before the sweep has
+        # cancelled its queue does not start (the race left a third interrupted file with two
+        # workers)
+        with _lock:
+            if not _worker_stopped:
+                _worker_stopped.append(int(signum))
         stop_runs(signum)
         if signum == signal.SIGTERM:
             threading.Thread(target=_end_when_written, daemon=True).start()

@@ -64,9 +64,10 @@ def _fit(task: RunTask, record: dict[str, Any]) -> dict[str, str]:
 def execute_run(task: RunTask, group: str | None = None) -> dict[str, Any]:
     """Run one task; returns ``{index, key, status, stage, error, warnings, ...}``. ``group``:
     the sweep's run group (granflow.signals.run_group), which an interrupted sweep stops."""
-    from granflow.signals import group_stopped, run_group
+    from granflow.signals import group_stopped, run_group, worker_stopped
 
-    if group_stopped(group) is not None:  # the sweep was interrupted before this task began
+    # the sweep, or this worker process, was interrupted before this task began
+    if group_stopped(group) is not None or worker_stopped() is not None:
         return _record(task, status="interrupted", stage="not started")
     with run_group(group):
         return _execute(task)
