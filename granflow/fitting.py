@@ -641,7 +641,8 @@ def covariance_noise_factors(jacobian: np.ndarray, white: Whitening) -> np.ndarr
     # equilibrated columns: the factors (ratios per parameter) do not depend on the columns'
     # scales, and the normal matrices of the draws stay invertible where the scales differ by
     # many decades (a tiny LAMMPS flow made them singular to working precision)
-    X = X / np.where(np.linalg.norm(X, axis=0) > 0, np.linalg.norm(X, axis=0), 1.0)
+    norms = np.linalg.norm(X, axis=0)
+    X = X / np.where(norms > 0, norms, 1.0)
     C = white.covariance
     n, nb = C.shape[0], white.n_blocks
     if nb < 3 or n / nb < 1e-3:  # so many blocks that the estimate's noise is negligible

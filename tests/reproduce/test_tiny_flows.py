@@ -15,6 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 from granflow.cli import main
+from granflow.reproduce.report import VARIANT_LABELS
 
 pytest.importorskip("lammps")
 
@@ -39,10 +40,11 @@ def test_a_tiny_lammps_flow_gets_a_report(tmp_path, contact_stress):
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
-    assert summary  # written whole
     report = (tmp_path / "r" / "report.md").read_text()
     assert "Traceback" not in result.output
-    # every variant is either fitted or named with the reason it could not be
-    missing = [line for line in report.splitlines() if "could not be fitted" in line]
-    for line in missing:
-        assert line.startswith("The variant with "), line
+    # every variant is either fitted (its numbers in the summary) or named in the report with
+    # the reason it could not be, never both, never neither
+    for key, label in VARIANT_LABELS.items():
+        fitted = summary["mu_over_rho0"][key]["value"] is not None
+        named = f"The variant with {label} could not be fitted" in report
+        assert fitted != named, (key, fitted, named)
