@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from granflow.data import FitResult, Frame, ProfileSet, SceneMeta
     from granflow.progress import ProgressCallback
     from granflow.run import Schedule
+    from granflow.stress import LayerContactSums, LayerGrid
 
 #: the base of every plugin's ``Config``: granflow's strict model (unknown keys are errors)
 PluginConfig = StrictModel
@@ -100,6 +101,19 @@ class Stepper:
         """A few numbers for the progress display (``{"contacts": 311}``)."""
         return {}
 
+    def measure_contacts(self, grid: LayerGrid) -> None:
+        """Start integrating the per-layer contact sums of :mod:`granflow.stress` on ``grid``
+        over every step (engines with the ``contact_stress`` capability; the driver calls it
+        once, before the first :meth:`advance`, and after :meth:`restore` the sums restored
+        from a checkpoint go on)."""
+        raise NotImplementedError
+
+    def contact_sums(self) -> LayerContactSums:
+        """The contact sums integrated since the previous call (a snapshot of the present state,
+        ``duration = 0``, when no step was taken since), and start the next interval. Their
+        state belongs in :meth:`state`, so a resumed run continues them."""
+        raise NotImplementedError
+
     def close(self) -> None:
         """Release what :meth:`Engine.start` acquired (a library instance, a child process)."""
 
@@ -108,7 +122,7 @@ class Engine(Plugin):
     """A simulation engine: starts a scene as a :class:`Stepper`. Capabilities name the effects
     it can simulate and what its steppers can do: ``resume`` (:meth:`Stepper.state` and
     :meth:`Stepper.restore`), ``on_the_fly_profiles``, ``whole_run`` (some scenes run in one
-    piece: :meth:`whole_run`)."""
+    piece: :meth:`whole_run`), ``contact_stress`` (:meth:`Stepper.measure_contacts`)."""
 
     #: the stepper writes files of its own (input decks, logs): the driver gives it a folder,
     #: kept as ``<output>.<engine name>`` beside the output when the stepper leaves files in it
@@ -128,6 +142,12 @@ class Engine(Plugin):
         """Human-readable lines describing the scene the engine would build (``--dry-run``);
         quick: nothing is compiled or started."""
         return [f"engine {self.name}"]
+
+    def compiles(self, config: StrictModel) -> str | None:
+        """What a first run of ``config`` compiles, in words for the notice the CLI shows while
+        numba compiles a kernel that is not in its cache ("the DEM kernel for effects gravity,
+        ...": granflow.compile_notice); None for an engine that compiles nothing."""
+        return None
 
     def whole_run(self, config: StrictModel) -> bool:
         """True when ``config`` runs in one piece (e.g. a child process) instead of in steps:
@@ -266,9 +286,27 @@ def plugin_infos(kind: str | None = None) -> list[PluginInfo]:
     return [info for k in kinds for info in _load_group(k)[1]]
 
 
+@functools.cache
+def _load_one(kind: str, name: str) -> type[Plugin] | None:
+    """The plugin ``name`` alone when exactly one entry point has that name and it loads, else
+    None (then the whole group is discovered, with its warnings): a command that names its
+    plugin does not import every other one at start-up."""
+    group, base = KINDS[kind]
+    matches = [ep for ep in _entry_points(group) if ep.name == name]
+    if len(matches) != 1:
+        return None
+    try:
+        obj = matches[0].load()
+    except Exception:  # reported by the full discovery
+        return None
+    return obj if isinstance(obj, type) and issubclass(obj, base) else None
+
+
 def get(kind: str, name: str) -> type[Plugin]:
     """The plugin class ``name`` of ``kind``, or a :class:`PluginNotFoundError` listing what is
     installed."""
+    if kind in KINDS and (only := _load_one(kind, name)) is not None:
+        return only
     plugins = available(kind)
     try:
         return plugins[name]
@@ -285,6 +323,7 @@ def get(kind: str, name: str) -> type[Plugin]:
 def clear_cache() -> None:
     """Forget discovered plugins (tests that install fake entry points call this)."""
     _load_group.cache_clear()
+    _load_one.cache_clear()
 
 
 def resolve_plugin_section(

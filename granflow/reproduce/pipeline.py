@@ -18,10 +18,13 @@ import time
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from granflow.paper import PAPER
 from granflow.progress import ProgressCallback, report
+
+if TYPE_CHECKING:
+    from granflow.signals import StopFlag
 
 __all__ = ["PAPER", "Outcome", "preset_path", "resolve_preset", "run_pipeline"]
 
@@ -42,6 +45,28 @@ class Outcome:
     files: list[Path] = field(default_factory=list)
 
 
+def stop_before(stage: str, stop: StopFlag | None, outcome: Outcome) -> None:
+    """Raise RunInterrupted before ``stage`` if a signal came (the stages before are done)."""
+    if not stop:
+        return
+    from granflow.driver import RunInterrupted
+
+    done = ", ".join(outcome.stages) or "none"
+    message = (
+        f"interrupted by {stop.name} before the {stage} stage (stages done: {done}); run "
+        "the same command again to continue"
+    )
+    raise RunInterrupted({"stage": stage}, stop.signum, message)
+
+
+def last_frame(run_file: Path):
+    """The run's last stored frame (the picture of the flow), None when it stores none."""
+    from granflow.trajectory import frame_count, iter_frames
+
+    n = frame_count(run_file)
+    return next(iter_frames(run_file, start=n - 1), None) if n else None
+
+
 def resolve_preset(preset: str, overrides: tuple[str, ...] = ()):
     """Both validation stages for the preset's scene (same path as ``granflow simulate``)."""
     from granflow.scene import resolve_scene
@@ -56,7 +81,12 @@ def run_pipeline(
     overrides: tuple[str, ...] = (),
     force: bool = False,
     progress: ProgressCallback | None = None,
+    stop: StopFlag | None = None,
 ) -> Outcome:
+    """Run the stages (module docstring) into ``out_dir``. ``stop``: a flag set by SIGINT /
+    SIGTERM (granflow.signals); the simulation stops at the end of its chunk with a
+    checkpoint, the other stages are never cut: the pipeline stops before the next one,
+    raising :class:`granflow.driver.RunInterrupted`. Run again, it continues."""
     from granflow import __version__
     from granflow.cache import StageCache
     from granflow.pipeline import run_profiles, simulate_stage
@@ -73,6 +103,7 @@ def run_pipeline(
     figures = out / "figures"
 
     def begin(name: str) -> float:
+        stop_before(name, stop, outcome)
         report(progress, "reproduce", len(outcome.stages), 4, unit="stages", info={"stage": name})
         return time.perf_counter()
 
@@ -116,7 +147,7 @@ def run_pipeline(
 
         with atomic_output(fitted_h5) as tmp:
             shutil.copyfile(profiles_h5, tmp)
-        result = analyse(fitted_h5, figures)
+        result = analyse(fitted_h5, figures, frame=last_frame(run_file))
         comparison.update(result)
         with atomic_output(out / "comparison.json") as tmp:
             tmp.write_text(json.dumps(result, indent=1) + "\n")
@@ -124,7 +155,12 @@ def run_pipeline(
 
     stage(
         "compare",
-        {"profiles": profiles_h5, "granflow": __version__, "models": MODEL_SETTINGS},
+        {
+            "profiles": profiles_h5,
+            "run": run_file,
+            "granflow": __version__,
+            "models": MODEL_SETTINGS,
+        },  # fmt: skip
         [out / "comparison.json", fitted_h5],
         compare_stage,
     )
@@ -134,6 +170,7 @@ def run_pipeline(
     # 4. report --------------------------------------------------------------------------
     from granflow.reproduce.report import write_report
 
+    stop_before("report", stop, outcome)
     report(progress, "reproduce", 3, 4, unit="stages", info={"stage": "report"})
     outcome.summary = write_report(
         out,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+import pytest
 from granflow_dem import effects
 from granflow_dem import reorder as R
 from granflow_dem import simulation as sim_module
@@ -26,6 +27,10 @@ PILE = {
 }
 STEPS = 16000  # landed: a pile with lasting base and pair contacts
 STATE = ("x", "v", "w", "f", "tq", "pair_xi", "base_xi")
+
+# two more threaded kernels compiled from edited templates (the costliest compiles of the
+# suite, a quarter of its empty-cache time) and 16000 steps each: `make test-slow`
+pytestmark = pytest.mark.slow
 
 
 def run(monkeypatch, sparse: bool, block: int, chunks: list[int], threads: int = 1) -> Simulation:
