@@ -4,3 +4,9 @@
 NUMBA_FLAGS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 #: the time loop of a threaded scene (the THREADS effect flag): the same, plus prange
 PARALLEL_FLAGS = {**NUMBA_FLAGS, "parallel": True}
+#: the serial kick pass and its parts: they allocate nothing and return no arrays, so they are
+#: compiled without numba's reference counting (their caller holds every array they take for
+#: the whole call). numba's pass that removes reference counts leaves them in any kernel with
+#: more than one loop: two atomic operations per array per call (docs/dem.md, "The kernel's
+#: parts").
+BORROWING_FLAGS = {**NUMBA_FLAGS, "_nrt": False}

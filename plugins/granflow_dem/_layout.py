@@ -73,12 +73,11 @@ Sample = namedtuple("Sample", ["pred", "spring_dt", "band"], module=__name__)
 
 #: the force buffers of a step: the forces and torques of the current positions (the kick
 #: and the predicted velocities read them) and the ones the force passes write, each with its
-#: bit set of the particles whose force it holds and whether it must be treated as dense
-#: (SPARSE_FORCES; see kernel/step.py)
+#: bit set of the particles whose force it holds (SPARSE_FORCES; see kernel/step.py). The time
+#: loop makes the two of them once, one per parity of the step (``buffers[cur]``), and whether
+#: a buffer must be treated as dense is kept beside them (``dense[cur]``, ``dense[1 - cur]``).
 Forces = namedtuple(
-    "Forces",
-    ["f_old", "tq_old", "f_new", "tq_new", "mark_old", "mark_new", "dense_old", "dense_new"],
-    module=__name__,
+    "Forces", ["f_old", "tq_old", "f_new", "tq_new", "mark_old", "mark_new"], module=__name__
 )
 
 #: a time loop call's workspace: flat views and per-component constants of the kick-drift

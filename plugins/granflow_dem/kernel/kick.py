@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
+from granflow_dem._flags import BORROWING_FLAGS, NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._layout import Work
 
 from .flags import FRICTION, GRAVITY, PERIODIC, ROTATION, SPARSE_FORCES, THREADS
@@ -73,7 +73,7 @@ def make_workspace(arrays, bodies, params, span):
     )
 
 
-@njit(**NUMBA_FLAGS, inline="always")
+@njit(**BORROWING_FLAGS)
 def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     """The kick and drift of the velocity / position components [k0, k1) with the forces
     ``f_kick`` (flat), the integer max of |v_k|'s bits (see ``speed_bound``) and, when
@@ -81,14 +81,17 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     without branches, which LLVM vectorizes. Returns (any x outside [0, L), the max of the
     magnitude bits).
 
-    It takes whole arrays and slices them itself: a kernel that calls no other keeps no
-    reference counts (numba's pass removes them), so the slices cost nothing here, where in
-    the caller each would cost two atomic operations per block (docs/dem.md, "The kernel's
-    parts")."""
+    It takes whole arrays and slices them itself, and is compiled without reference counts
+    (BORROWING_FLAGS), so the slices cost nothing here, where in the caller each would cost
+    two atomic operations per block (docs/dem.md, "The kernel's parts")."""
     vb = work.v[k0:k1]
     xb = work.x[k0:k1]
     fb = f_kick[k0:k1]
-    mb = work.inv_m if work.uniform_mass else work.inv_m[k0:k1]  # one block's worth, or all
+    # one block's worth of 1/m serves every block, or the block's own; chosen by an offset,
+    # not by a conditional array (an array that is one of two makes numba keep every
+    # reference count of the kernel: docs/dem.md, "The kernel's parts")
+    m0 = 0 if work.uniform_mass else k0
+    mb = work.inv_m[m0 : m0 + (k1 - k0)]
     bb = work.v_bits[k0:k1]
     g2 = work.g
     lo2 = work.lo
@@ -115,7 +118,7 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     return outside, top
 
 
-@njit(**NUMBA_FLAGS, inline="always")
+@njit(**BORROWING_FLAGS)
 def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
     """The spin kick of particles [i0, i1), and, when ``zero``, zeroing their next torques
     ``tq_zero`` (whole arrays, sliced here as in ``kick_drift``)."""
@@ -128,23 +131,28 @@ def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
         tq_zero[i0:i1] = 0.0
 
 
-# serial: inlined into the step loop, so that no call hands it the workspace's and the
-# forces' arrays each step (numba counts a reference per array per call: ~1 us a step at
-# N = 1e3, docs/dem.md "The kernel's parts"); threaded: a parallel function of its own
-@njit(**PARALLEL_FLAGS) if THREADS else njit(**NUMBA_FLAGS, inline="always")
-def kick_pass(work, w, inv_I, forces, n_flow, dt):
+# serial: a kernel of its own without reference counts (BORROWING_FLAGS): with several loops
+# numba's pass would keep two atomic counts per array it takes, per step (docs/dem.md, "The
+# kernel's parts"); threaded: a parallel kernel
+@njit(**(PARALLEL_FLAGS if THREADS else BORROWING_FLAGS))
+def kick_pass(work, arrays, bodies, forces, dense_old, dense_new, params):
     """A whole step's kick (the half kicks of two steps at once), the drift, the speed bound
     and zeroing the next forces where they are dense, block by block (with THREADS the blocks
     in parallel: each writes its own components and result slots); the marked spin kicks
-    and zeroing of a sparse buffer after it. Returns (any x outside [0, L), the max of
-    |v_k|'s bits)."""
+    and zeroing of a sparse buffer after it; ``dense_old`` / ``dense_new``: whether the
+    buffers of ``forces`` are to be treated as dense. Returns (any x outside [0, L), the max
+    of |v_k|'s bits)."""
     spin = ROTATION and FRICTION
+    w = arrays.w
+    inv_I = bodies.inv_I
+    n_flow = params.n_flow
+    dt = params.dt
     f_kick = forces.f_old.reshape(-1)
     f_zero = forces.f_new.reshape(-1)
     tc = forces.tq_old
     tn = forces.tq_new
-    zero_dense = forces.dense_new
-    spin_dense = forces.dense_old
+    zero_dense = dense_new
+    spin_dense = dense_old
     nf2 = work.n_components
     blk = work.block
     block_outside = work.block_outside

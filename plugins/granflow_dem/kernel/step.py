@@ -79,14 +79,19 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
     # N = 10^3 5 % slower.)
     marks = np.zeros((2, (n_flow + 63) // 64), np.uint64)
     dense = np.ones(2, np.bool_)
-    fc = arrays.f
-    fn_ = np.empty_like(arrays.f)
-    tc = arrays.tq
-    tn = np.empty_like(arrays.tq)
+    f2 = np.empty_like(arrays.f)
+    tq2 = np.empty_like(arrays.tq)
+    # The buffers of the two parities of a step, made once, and each kernel called with one
+    # of them by name: a tuple of arrays made, or chosen, in the loop costs numba two atomic
+    # reference counts per array per step (docs/dem.md, "The kernel's parts").
+    even = Forces(arrays.f, arrays.tq, f2, tq2, marks[0], marks[1])
+    odd = Forces(f2, tq2, arrays.f, arrays.tq, marks[1], marks[0])
     cur = 0
+    bits = work.bits
+    visit = work.visit
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
-    speed_old = speed_bound(work.v_bits, work.n_components, work.bits)
+    speed_old = speed_bound(work.v_bits, work.n_components, bits)
     # how far any particle may have moved since the list was built: the true distance now,
     # then grown by each step's bound on the longest step, so the loop needs no per-particle
     # distance test (a rebuild never changes a force: pairs beyond reach add nothing, and the
@@ -109,15 +114,17 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
     top = np.int64(0)  # the max of |v_k|'s bits after the kick
     for step in range(n_steps):
         new = 1 - cur
-        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new])
         if not kicked:
-            outside, top = kick_pass(work, arrays.w, bodies.inv_I, forces, n_flow, dt)
+            if cur == 0:
+                outside, top = kick_pass(work, arrays, bodies, even, dense[0], dense[1], params)
+            else:
+                outside, top = kick_pass(work, arrays, bodies, odd, dense[1], dense[0], params)
             dense[new] = not SPARSE_FORCES
         kicked = False
         if PERIODIC and outside:
             _wrap(arrays, params)
         # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
-        speed_new = bits_to_speed(top, work.bits)
+        speed_new = bits_to_speed(top, bits)
         if speed_new >= speed_check:
             status = _check_speeds(arrays.v, n_flow, vmax2, half_skin2, dt)
             if status != OK:
@@ -144,22 +151,25 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
                     break
                 rebuilds += 1
                 moved = 0.0
-        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new])
         sample = Sample(0.5 * dt, dt, band)
         if THREADS:
             fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
-            tally, status, bad, outside, top = threaded_step(
-                arrays, bodies, pairs, params, forces, sample, work, fuse
-            )
+            if cur == 0:
+                tally, status, bad, outside, top = threaded_step(
+                    arrays, bodies, pairs, params, even, dense[0], sample, work, fuse
+                )
+            else:
+                tally, status, bad, outside, top = threaded_step(
+                    arrays, bodies, pairs, params, odd, dense[1], sample, work, fuse
+                )
             if fuse and status == OK:
                 kicked = True
                 dense[cur] = not SPARSE_FORCES
         else:
-            tally, status, bad = serial_step(
-                arrays, bodies, pairs, params, forces, sample, work.visit
-            )
-        fc, fn_ = fn_, fc
-        tc, tn = tn, tc
+            if cur == 0:
+                tally, status, bad = serial_step(arrays, bodies, pairs, params, even, sample, visit)
+            else:
+                tally, status, bad = serial_step(arrays, bodies, pairs, params, odd, sample, visit)
         cur = new
         dissipated += tally.dissipated
         elastic = tally.elastic
@@ -168,9 +178,9 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
         if status != OK:
             break
     if done % 2 == 1:  # the current forces live in the scratch arrays: hand them back in f
-        arrays.f[:, :] = fc
+        arrays.f[:, :] = f2
         if FRICTION and ROTATION:
-            arrays.tq[:] = tc
+            arrays.tq[:] = tq2
     return StepResult(done, status, bad, pairs, Totals(dissipated, elastic, contacts, rebuilds))
 
 
@@ -242,9 +252,10 @@ def serial_step(arrays, bodies, pairs, params, forces, sample, visit):
 
 
 @njit(**PARALLEL_FLAGS)
-def threaded_step(arrays, bodies, pairs, params, forces, sample, work, fuse):
+def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work, fuse):
     """The force passes of a step split between threads, with the next step's kick (when
-    ``fuse``). Returns (Tally, status, bad particle, any x outside [0, L), max |v_k| bits).
+    ``fuse``; ``dense_old``: whether the current forces are to be treated as dense). Returns
+    (Tally, status, bad particle, any x outside [0, L), max |v_k| bits).
 
     Two parts, each on one thread: particles [0, half) and [half, n_flow) (half a multiple
     of 64: the parts never share a word of the force marks). The pairs between the parts come
@@ -266,7 +277,7 @@ def threaded_step(arrays, bodies, pairs, params, forces, sample, work, fuse):
     part_top = np.zeros(2, np.int64)
     for t in prange(2):
         tally, st, b, out_t, top_t = _part(
-            t, half, n_lo, arrays, bodies, pairs, params, forces, sample, work, fuse
+            t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sample, work, fuse
         )
         part_e[t] = tally.elastic
         part_c[t] = tally.contacts
@@ -291,7 +302,7 @@ def threaded_step(arrays, bodies, pairs, params, forces, sample, work, fuse):
 
 
 @njit(**NUMBA_FLAGS)
-def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, sample, work, fuse):
+def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sample, work, fuse):
     """Part t of a threaded step, particles [0, half) or [half, n_flow), block by block: the
     block's base / wall / lid forces, the pairs of its rows (i in the block, j > i in the
     part), and, as every force on a particle of the block is then summed (a pair (i', i) has
@@ -338,12 +349,12 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, sample, work, fu
             outside |= out_b
             top = top if top > top_b else top_b
     if fuse and status == OK:
-        _finish_part(arrays, bodies, params, forces, i0, i1)
+        _finish_part(arrays, bodies, params, forces, dense_old, i0, i1)
     return Tally(elastic, contacts, dissipated), status, bad, outside, top
 
 
 @njit(**NUMBA_FLAGS)
-def _finish_part(arrays, bodies, params, forces, i0, i1):
+def _finish_part(arrays, bodies, params, forces, dense_old, i0, i1):
     """The part's spin kick (its torques are now whole), and its old forces zeroed: the next
     step writes them."""
     spin = ROTATION and FRICTION
@@ -353,7 +364,7 @@ def _finish_part(arrays, bodies, params, forces, i0, i1):
             spin_marked(arrays.w, tn, bodies.inv_I, forces.mark_new, i0, i1, params.dt)
         else:
             spin_kick(arrays.w, tn, bodies.inv_I, tn, i0, i1, False, params.dt)
-    if forces.dense_old:
+    if dense_old:
         forces.f_old[i0:i1] = 0.0
         if spin:
             forces.tq_old[i0:i1] = 0.0
@@ -390,7 +401,7 @@ def prime_forces(arrays, bodies, pairs, params):
         tq[:] = 0.0
     n_flow = params.n_flow
     marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
-    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, True, True)
+    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks)
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
     visit = np.empty(n_flow, np.int32)
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)
