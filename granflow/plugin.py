@@ -1,11 +1,13 @@
 """Plugin kinds, their contracts, and their discovery through entry points.
 
-Three kinds, one small base class each (after xarray's ``BackendEntrypoint``):
+Four kinds, one small base class each (after xarray's ``BackendEntrypoint``):
 
 - :class:`Engine` (group ``granflow.engines``): starts a scene as a :class:`Stepper`; the core's
   :class:`granflow.driver.RunDriver` runs it (outputs, profiles, checkpoints, signals).
 - :class:`Reader` (group ``granflow.readers``): turns trajectory files into :class:`Frame` s.
 - :class:`Model` (group ``granflow.models``): fits a continuum model to a :class:`ProfileSet`.
+- :class:`BenchKnobs` (group ``granflow.bench_knobs``): a package's knobs of ``granflow bench``
+  (:mod:`granflow.bench`), measured where their internals live.
 
 Built-in plugins live in ``plugins/`` and are registered in ``pyproject.toml`` through the very
 same entry-point groups a third-party package uses; nothing here knows their names. The second
@@ -203,10 +205,23 @@ class Model(Plugin):
         raise NotImplementedError
 
 
+class BenchKnobs(Plugin):
+    """A set of knobs of ``granflow bench``: the numerical settings of one package, each with
+    its error-versus-time measurement (docs/accuracy.md). The set's ``name`` is its entry
+    point's; the knobs' names are global (``granflow bench KNOB``)."""
+
+    def knobs(self) -> Sequence[Any]:
+        """The set's :class:`granflow.bench.Knob` s, in the order ``granflow bench`` runs them.
+        Quick, and light to import: a knob's ``measure`` imports what it measures when it runs,
+        so ``granflow bench --list`` and ``granflow plugins`` stay fast."""
+        raise NotImplementedError
+
+
 KINDS: dict[str, tuple[str, type[Plugin]]] = {
     "engine": ("granflow.engines", Engine),
     "reader": ("granflow.readers", Reader),
     "model": ("granflow.models", Model),
+    "bench_knobs": ("granflow.bench_knobs", BenchKnobs),
 }
 
 

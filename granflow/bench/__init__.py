@@ -2,30 +2,30 @@
 
 A *knob* is one numerical setting (steps per collision, series order, solver tolerance, averaging
 window, layer width, ...). For each knob the suite measures, at several settings, an error
-against a reference and the wall time it costs, on this machine, now. Knobs register themselves
-in :data:`KNOBS` (:mod:`granflow.bench.framework`; the core's are listed in
-:mod:`granflow.bench.knobs`, a plugin's come through an entry point); :func:`run` measures
-them, :mod:`granflow.bench.report` prints, records and plots the curves.
+against a reference and the wall time it costs, on this machine, now. Knobs come in sets, one
+per package, through the registry (plugin kind ``bench_knobs``,
+:class:`granflow.plugin.BenchKnobs`): the core's set ``granflow`` is
+:mod:`granflow.bench.knobs`, the DEM engine's and the micropolar model's live in their plugins.
+:func:`load_knobs` finds them, :func:`run` measures them, :mod:`granflow.bench.report` prints,
+records and plots the curves.
 """
 
 from granflow.bench.framework import (
-    KNOBS,
     Knob,
     KnobResult,
     Measurement,
+    clear_cache,
     load_knobs,
     monotonicity_violations,
-    register,
     run,
 )
 
 __all__ = [
-    "KNOBS",
     "Knob",
     "KnobResult",
     "Measurement",
+    "clear_cache",
     "load_knobs",
     "monotonicity_violations",
-    "register",
     "run",
 ]

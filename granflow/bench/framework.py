@@ -1,14 +1,16 @@
-"""The bench framework: knobs, their measurements, the registry of knobs, running them.
+"""The bench framework: knobs, their measurements, the installed knobs, running them.
 
-A knob module registers its knobs with :func:`register` when it is imported. The core's knobs
-are the modules :mod:`granflow.bench.knobs` lists; a plugin brings its own through an entry
-point in the group ``granflow.bench_knobs`` naming a module (``dem = "granflow_dem.knobs"``),
-loaded the first time the knobs are asked for (:func:`load_knobs`), so the bench measures a
-plugin's internals without the core importing them.
+Knobs come in sets, one per package, through the registry's plugin kind ``bench_knobs``
+(:class:`granflow.plugin.BenchKnobs`, entry-point group ``granflow.bench_knobs``): the core's
+own set ``granflow`` (:mod:`granflow.bench.knobs`) is registered exactly as a plugin's
+(``dem = "granflow_dem.bench_knobs:DEMKnobs"``), so each knob is measured in the package whose
+internals it needs and the core imports none of them. :func:`load_knobs` discovers them once.
 """
 
 from __future__ import annotations
 
+import functools
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -73,46 +75,60 @@ class Knob:
     notes: tuple[str, ...] = ()
 
 
-KNOBS: dict[str, Knob] = {}
-#: the entry-point group of plugins' knob modules
-ENTRY_POINT_GROUP = "granflow.bench_knobs"
-
-
 def load_knobs() -> dict[str, Knob]:
-    """Import the core's knob modules and every plugin's (entry points of
-    :data:`ENTRY_POINT_GROUP`), once; a plugin's module that fails to import is skipped with a
-    warning, as a plugin that fails to load is."""
-    import importlib
-    import warnings
-    from importlib.metadata import entry_points
+    """Every installed knob by name, in the order ``granflow bench`` runs them: the sets by
+    name, each set's knobs in its own order. Discovered once (:func:`clear_cache` forgets)."""
+    return dict(_discover()[0])
 
-    importlib.import_module("granflow.bench.knobs")
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        if ep.value in _LOADED:
-            continue
-        _LOADED.add(ep.value)
+
+@functools.cache
+def _discover() -> tuple[dict[str, Knob], tuple[str, ...]]:
+    """The knobs of every set that loads. A set that fails, a knob that is not a
+    :class:`Knob` or whose default is not among its settings, and a second knob of one name
+    are skipped with a warning, as a plugin that fails to load is: one broken package never
+    breaks the bench. Returns the knobs and the names of the sets."""
+    from granflow.plugin import available
+
+    knobs: dict[str, Knob] = {}
+    owner: dict[str, str] = {}
+    sets = sorted(available("bench_knobs").items())
+    for set_name, cls in sets:
         try:
-            importlib.import_module(ep.value)
+            found = list(cls().knobs())
         except Exception as exc:  # third-party code must not break the bench
-            warnings.warn(
-                f"granflow bench knobs {ep.name!r} ({ep.value}) failed to load "
-                f"({type(exc).__name__}: {exc}); they are skipped",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-    return KNOBS
+            _skip(f"the bench knobs of {set_name!r} failed to load ({type(exc).__name__}: {exc})")
+            continue
+        for knob in found:
+            problem = _knob_problem(knob)
+            if problem is None and knob.name in knobs:
+                problem = f"the name is taken by a knob of {owner[knob.name]!r}"
+            if problem is not None:
+                label = getattr(knob, "name", repr(knob))
+                _skip(f"bench knob {label!r} of {set_name!r}: {problem}")
+                continue
+            knobs[knob.name] = knob
+            owner[knob.name] = set_name
+    return knobs, tuple(name for name, _ in sets)
 
 
-_LOADED: set[str] = set()
-
-
-def register(knob: Knob) -> Knob:
-    if knob.name in KNOBS:
-        raise ValueError(f"knob {knob.name!r} registered twice")
+def _knob_problem(knob: object) -> str | None:
+    if not isinstance(knob, Knob):
+        return f"{type(knob).__name__} is not a granflow.bench.Knob"
     if knob.default not in knob.quick_settings or knob.default not in knob.full_settings:
-        raise ValueError(f"knob {knob.name!r}: the default must be among the measured settings")
-    KNOBS[knob.name] = knob
-    return knob
+        return "the default must be among the measured settings (quick and full)"
+    if knob.monotone not in ("error", "-error", None):
+        return f"monotone = {knob.monotone!r}; expected 'error', '-error' or None"
+    return None
+
+
+def _skip(message: str) -> None:
+    warnings.warn(f"{message}; it is skipped", RuntimeWarning, stacklevel=3)
+
+
+def clear_cache() -> None:
+    """Forget the discovered knobs (tests that install fake entry points call this, with
+    :func:`granflow.plugin.clear_cache`)."""
+    _discover.cache_clear()
 
 
 def monotonicity_violations(result: KnobResult, slack: float = 1.0) -> list[str]:
@@ -142,17 +158,18 @@ def run(
     """Measure the named knobs (all when ``names`` is empty)."""
     from granflow.errors import ConfigError
 
-    load_knobs()
-    names = list(names or KNOBS)
-    unknown = [n for n in names if n not in KNOBS]
+    knobs, sets = _discover()
+    names = list(names or knobs)
+    unknown = [n for n in names if n not in knobs]
     if unknown:
         raise ConfigError(
-            f"unknown knob(s) {', '.join(unknown)}; knobs: {', '.join(sorted(KNOBS))}",
+            f"unknown knob(s) {', '.join(unknown)}; knobs: {', '.join(sorted(knobs)) or 'none'} "
+            f"(from the installed bench_knobs plugins: {', '.join(sets) or 'none'})",
             source="KNOBS",
         )
     results = []
     for i, name in enumerate(names):
-        knob = KNOBS[name]
+        knob = knobs[name]
         _progress(progress, "bench", i, len(names), unit="knobs", info={"knob": name})
         settings = knob.quick_settings if quick else knob.full_settings
         rows = knob.measure(settings, quick)

@@ -1,15 +1,26 @@
-"""The core's knobs of `granflow bench`. Each registers itself with
-:func:`granflow.bench.framework.register` (a plugin's knobs come through an entry point:
-:func:`granflow.bench.framework.load_knobs`).
-
-Measurement functions import their subsystem lazily, so `granflow bench --list` stays fast.
-One module per subsystem: DEM (n_c, skin), averaging (window, layer width), micropolar (series
-order, stable solver tolerance), profile extraction (time per frame against N).
+"""The core's set of `granflow bench` knobs, ``granflow``: the averaging window and the layer
+width (:mod:`granflow.bench.knobs_averaging`) and profile extraction's time per frame
+(:mod:`granflow.bench.knobs_profile`). It is registered in pyproject.toml under the group
+``granflow.bench_knobs``, as a plugin's set is; the DEM engine's knobs (n_c, skin) and the
+micropolar model's (series order, solver tolerance) are their plugins' ``bench_knobs`` modules.
 """
 
 from __future__ import annotations
 
-import granflow.bench.knobs_averaging  # noqa: F401
-import granflow.bench.knobs_dem  # noqa: F401
-import granflow.bench.knobs_micropolar  # noqa: F401
-import granflow.bench.knobs_profile  # noqa: F401
+from typing import ClassVar
+
+from granflow.bench.framework import Knob
+from granflow.plugin import BenchKnobs
+
+
+class CoreKnobs(BenchKnobs):
+    """The core's knobs: the averaging window, the layer width, profile extraction."""
+
+    name: ClassVar[str] = "granflow"
+    description: ClassVar[str] = "core: averaging window, layer width, profile extraction"
+
+    def knobs(self) -> tuple[Knob, ...]:
+        from granflow.bench.knobs_averaging import LAYER_WIDTH, WINDOW
+        from granflow.bench.knobs_profile import PROFILE_FRAME
+
+        return (WINDOW, LAYER_WIDTH, PROFILE_FRAME)

@@ -1,6 +1,7 @@
 """Averaging knobs: the statistical error of u, omega and T against the averaging window and
 against the layer width, all from ONE long run of the bench's MN01 box (simulated once and
-cached, see :func:`granflow.bench.knobs_dem.long_run`), profiled by granflow.profiling.
+cached: :func:`granflow.bench.flow.long_run`, the core's run driver with the engine found
+through the registry), profiled by granflow.profiling.
 
 The error of a profile is its own block-averaged standard error (what `granflow profile`
 reports), RMS over the layers centred in 0 <= y < 4 sigma and divided by the field's largest
@@ -19,8 +20,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from granflow.bench.framework import Knob, Measurement, register
-from granflow.bench.knobs_dem import bench_scene, long_run
+from granflow.bench.flow import bench_scene, long_run, seconds_per_tau
+from granflow.bench.framework import Knob, Measurement
 
 FIELDS = ("u", "omega", "T")
 DEFAULT_WINDOW = 500.0  # the paper: 1000 <= t < 1500
@@ -43,15 +44,6 @@ def _frames(quick: bool):
     with h5py.File(path, "r") as f:
         sin_theta = float(f["parameters"].attrs["sin_theta"])
     return tuple(frames), sin_theta
-
-
-def _sim_seconds_per_tau(quick: bool) -> float:
-    """What one tau of the bench flow costs to simulate (default n_c and skin), on this
-    machine now: the price of a longer window."""
-    from granflow.bench.knobs_dem import DEFAULT_N_C, seconds_per_tau, steady_state, timing_tau
-
-    count = bench_scene(quick).count
-    return seconds_per_tau(count, steady_state(quick), n_c=DEFAULT_N_C, t=timing_tau(quick))
 
 
 def profile_window(quick: bool, t_start: float, length: float, width: float):
@@ -131,7 +123,9 @@ def measure_window(settings: Sequence[float], quick: bool) -> list[Measurement]:
     total = bs.t_end - bs.t_settle
     whole, _ = profile_window(quick, bs.t_settle, total, DEFAULT_WIDTH)
     scales = field_scales(whole)
-    sim_cost = _sim_seconds_per_tau(quick)
+    # what one tau of the steady flow costs to simulate (default n_c and skin), on this
+    # machine now: the price of a longer window
+    sim_cost = seconds_per_tau(quick)
     rows = []
     for requested in settings:
         # the quick run is shorter than the paper's window: it stands in with what it has
@@ -176,47 +170,43 @@ def measure_width(settings: Sequence[float], quick: bool) -> list[Measurement]:
     return rows
 
 
-register(
-    Knob(
-        name="window",
-        description="averaging window: statistical error of u, omega, T (one long run)",
-        setting_label="window length (tau)",
-        error_label="max over u, omega, T of RMS stderr / max|field|",
-        time_label="wall s (simulate the window + profile it)",
-        default=DEFAULT_WINDOW,
-        # quick: the 150 tau of the quick run stand in; 500 is clipped to what exists
-        quick_settings=(25.0, 75.0, 500.0),
-        full_settings=(25.0, 50.0, 100.0, 250.0, 500.0, 1000.0),
-        measure=measure_window,
-        monotone="error",
-        slack=1.3,
-        notes=(
-            "bench box L = N = 200 (full) / 100 (quick): MN01's errors are sqrt(L/1002) of these",
-            "quick: the run holds 150 tau after t_settle = 100; longer windows are clipped to "
-            "it (extra: window_used)",
-        ),
-    )
+WINDOW = Knob(
+    name="window",
+    description="averaging window: statistical error of u, omega, T (one long run)",
+    setting_label="window length (tau)",
+    error_label="max over u, omega, T of RMS stderr / max|field|",
+    time_label="wall s (simulate the window + profile it)",
+    default=DEFAULT_WINDOW,
+    # quick: the 150 tau of the quick run stand in; 500 is clipped to what exists
+    quick_settings=(25.0, 75.0, 500.0),
+    full_settings=(25.0, 50.0, 100.0, 250.0, 500.0, 1000.0),
+    measure=measure_window,
+    monotone="error",
+    slack=1.3,
+    notes=(
+        "bench box L = N = 200 (full) / 100 (quick): MN01's errors are sqrt(L/1002) of these",
+        "quick: the run holds 150 tau after t_settle = 100; longer windows are clipped to "
+        "it (extra: window_used)",
+    ),
 )
 
-register(
-    Knob(
-        name="layer_width",
-        description="layer width: statistical error of u, omega, T (one long run)",
-        setting_label="layer width (sigma)",
-        error_label="max over u, omega, T of RMS stderr / max|field|",
-        time_label="wall s to profile the window",
-        default=DEFAULT_WIDTH,
-        quick_settings=(0.5, 1.0, 2.0),
-        full_settings=(0.25, 0.5, 1.0, 2.0),
-        measure=measure_width,
-        # measured: the error barely falls with the width, since the fluctuations of a
-        # collisional flow are collective (whole layers move together), not per disk
-        monotone=None,
-        notes=(
-            "the statistical error is not required to fall with the width: fluctuations are "
-            "correlated across neighbouring layers, so wider layers average little more",
-            "wider layers also blur the profile (u changes by ~40% per h = 2.24 sigma); that "
-            "resolution cost is not in this curve",
-        ),
-    )
+LAYER_WIDTH = Knob(
+    name="layer_width",
+    description="layer width: statistical error of u, omega, T (one long run)",
+    setting_label="layer width (sigma)",
+    error_label="max over u, omega, T of RMS stderr / max|field|",
+    time_label="wall s to profile the window",
+    default=DEFAULT_WIDTH,
+    quick_settings=(0.5, 1.0, 2.0),
+    full_settings=(0.25, 0.5, 1.0, 2.0),
+    measure=measure_width,
+    # measured: the error barely falls with the width, since the fluctuations of a
+    # collisional flow are collective (whole layers move together), not per disk
+    monotone=None,
+    notes=(
+        "the statistical error is not required to fall with the width: fluctuations are "
+        "correlated across neighbouring layers, so wider layers average little more",
+        "wider layers also blur the profile (u changes by ~40% per h = 2.24 sigma); that "
+        "resolution cost is not in this curve",
+    ),
 )

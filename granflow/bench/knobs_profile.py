@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from granflow import paper
-from granflow.bench.framework import Knob, Measurement, register
+from granflow.bench.framework import Knob, Measurement
 
 FRAMES = 20
 SIN_THETA = paper.SIN_THETA
@@ -108,18 +108,16 @@ def measure_profile_frames(settings: Sequence[float], quick: bool) -> list[Measu
     return rows
 
 
-register(
-    Knob(
-        name="profile_frame",
-        description="profile extraction: time per frame against N (granflow.profiling)",
-        setting_label="N (flowing disks per frame)",
-        error_label="max difference from plain numpy binning (n, u)",
-        time_label="wall s per frame",
-        default=1000.0,
-        quick_settings=(100.0, 1000.0, 10000.0),
-        full_settings=(100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0),
-        measure=measure_profile_frames,
-        monotone=None,
-        notes=("N = 1000 is MN01's; the error column must be round-off for every N",),
-    )
+PROFILE_FRAME = Knob(
+    name="profile_frame",
+    description="profile extraction: time per frame against N (granflow.profiling)",
+    setting_label="N (flowing disks per frame)",
+    error_label="max difference from plain numpy binning (n, u)",
+    time_label="wall s per frame",
+    default=1000.0,
+    quick_settings=(100.0, 1000.0, 10000.0),
+    full_settings=(100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0),
+    measure=measure_profile_frames,
+    monotone=None,
+    notes=("N = 1000 is MN01's; the error column must be round-off for every N",),
 )

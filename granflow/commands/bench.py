@@ -34,9 +34,9 @@ def command(knobs, quick, output, list_only, as_json):
 
     if output is not None:
         check_output_dir(output)
-    bench.load_knobs()
+    installed = bench.load_knobs()
     if list_only:
-        for name, knob in sorted(bench.KNOBS.items()):
+        for name, knob in sorted(installed.items()):
             stdout.print(f"{name:24s} {knob.description} (default {knob.default:g})")
         return
     with progress_bar("bench") as progress:
@@ -61,7 +61,7 @@ def command(knobs, quick, output, list_only, as_json):
             report.plot(output / result.knob, result)
         console.print(f"wrote {output / 'bench.json'} and {len(results)} plots")
     problems = [
-        p for r in results for p in bench.monotonicity_violations(r, bench.KNOBS[r.knob].slack)
+        p for r in results for p in bench.monotonicity_violations(r, installed[r.knob].slack)
     ]
     if problems:
         raise GranflowError("curves that must be monotone are not:\n  " + "\n  ".join(problems))

@@ -12,10 +12,13 @@ from granflow.commands._common import stdout
 @click.command("plugins")
 @click.option("--json", "as_json", is_flag=True, help="Print the list as JSON.")
 @click.option(
-    "--kind", type=click.Choice(["engine", "reader", "model"]), help="Only plugins of this kind."
+    "--kind",
+    type=click.Choice(["engine", "reader", "model", "bench_knobs"]),
+    help="Only plugins of this kind.",
 )
 def command(as_json: bool, kind: str | None) -> None:
-    """List every engine, reader and model plugin with its package, version and capabilities."""
+    """List every engine, reader, model and bench-knob plugin with its package, version and
+    capabilities."""
     import warnings
 
     from granflow.plugin import plugin_infos

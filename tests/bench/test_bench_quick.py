@@ -15,7 +15,6 @@ import pytest
 from click.testing import CliRunner
 
 from granflow import bench
-from granflow.bench import knobs as _  # noqa: F401  (registers the knobs)
 from granflow.cli import main as cli
 
 ALL_KNOBS = {
@@ -42,7 +41,7 @@ def check_record(out, record, names):
     assert [k["knob"] for k in record["knobs"]] == list(names)
     for k in record["knobs"]:
         assert set(k) >= KNOB_KEYS
-        knob = bench.KNOBS[k["knob"]]
+        knob = bench.load_knobs()[k["knob"]]
         assert k["default"] == knob.default
         assert [r["setting"] for r in k["rows"]] == list(knob.quick_settings)
         for r in k["rows"]:
@@ -61,11 +60,8 @@ def check_record(out, record, names):
             assert (out / f"{k['knob']}.{ext}").stat().st_size > 1000
 
 
-def test_every_knob_is_registered_with_its_default_measured():
-    assert set(bench.KNOBS) == ALL_KNOBS
-    for knob in bench.KNOBS.values():
-        assert knob.default in knob.quick_settings and knob.default in knob.full_settings
-        assert knob.monotone in ("error", "-error", None)
+def test_every_knob_is_installed():
+    assert set(bench.load_knobs()) == ALL_KNOBS
 
 
 def test_list_names_every_knob():
@@ -87,7 +83,7 @@ def test_quick_micropolar_and_profile_knobs(tmp_path):
     by_name = {k["knob"]: k for k in record["knobs"]}
     # converged series and the default tolerance reach the reference to ~1e-12 or better
     series = {r["setting"]: r["error"] for r in by_name["series_order"]["rows"]}
-    assert series[bench.KNOBS["series_order"].default] < 1e-12
+    assert series[bench.load_knobs()["series_order"].default] < 1e-12
     assert series[2.0] > 0.1  # two terms are far off at the paper's point
     rtol = {r["setting"]: r["error"] for r in by_name["stable_rtol"]["rows"]}
     assert rtol[1e-12] < 1e-10 and rtol[1e-4] > 1e-6
@@ -99,7 +95,7 @@ def test_quick_micropolar_and_profile_knobs(tmp_path):
 @pytest.mark.slow
 def test_whole_quick_run(tmp_path):
     out, record, _output = run_quick(tmp_path)
-    check_record(out, record, list(bench.KNOBS))
+    check_record(out, record, list(bench.load_knobs()))
     by_name = {k["knob"]: k for k in record["knobs"]}
     # the Verlet skin changes nothing but time: trajectories agree to round-off
     assert all(r["error"] < 1e-10 for r in by_name["skin"]["rows"])

@@ -76,8 +76,8 @@ def oblique_table() -> None:
 
 
 def knob() -> None:
-    """The tangential errors of the nc_restitution bench knob (granflow/bench/knobs_dem.py)."""
-    from granflow.bench import knobs_dem as K
+    """The tangential errors of the nc_restitution bench knob (granflow_dem/bench_knobs.py)."""
+    from granflow_dem import bench_knobs as K
 
     for n_c in NC_KNOB:
         errors = K.tangential_errors(n_c)
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", choices=("head-on", "formulas", "oblique", "knob"))
     args = parser.parse_args(argv)
     if args.only in (None, "knob"):
-        from granflow.bench import knobs_dem as K
+        from granflow_dem import bench_knobs as K
 
         for collision in K.OBLIQUE:  # the knob's reference: always the working tree's loop
             K._oblique_reference(collision)

@@ -1,11 +1,14 @@
-"""Micropolar knobs: the series order K and the stable solver's tolerance rtol.
+"""The ``micropolar`` model's knobs of `granflow bench`: the series order K and the stable
+solver's tolerance rtol.
 
 Errors are against the high-precision (mpmath, >= 25 digits) spin basis of
-the package data granflow_model_micropolar/data/micropolar_reference.json (made by
+this package's data granflow_model_micropolar/data/micropolar_reference.json (made by
 tests/reference/make_micropolar_reference.py):
 the largest of |x - x_ref| / max(1, |x_ref|) over U, U', V, V', R, R' at its Y points. Times are
 per solve of the basis on that grid, and per full fit of synthetic paper-point profiles (the
-model plugin's ``fit``, the same profiles for every setting).
+model plugin's ``fit``, the same profiles for every setting). The scales of the scaled
+variables are the flow models' shared ones (``granflow_model_ns.flow.Scales``, which the model
+itself uses).
 """
 
 from __future__ import annotations
@@ -13,15 +16,17 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Sequence
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
 from granflow import paper
-from granflow.bench.framework import Knob, Measurement, register
+from granflow.bench.framework import Knob, Measurement
 from granflow.bench.knobs_timing import best_time
+from granflow.plugin import BenchKnobs
 
 #: the paper's point (granflow.paper). The paper gives neither omega(0) nor u(0): with its
 #: omega'(0) = 2.9 and a bounded spin far from the base (domega_inf = 0) omega(0) = -2.34, the
@@ -35,6 +40,7 @@ REFERENCE = Path(
 )
 
 
+@cache
 def converged_order() -> int:
     """K the default fit uses at the paper's point: ``series_order = None`` sums the series
     until its terms are negligible, which takes this many."""
@@ -89,10 +95,10 @@ def solve_seconds(case: dict, **solver) -> float:
 def paper_truth() -> dict:
     """The paper's parameters plus the omega(0) that gives omega'(0) = 2.9 with a bounded
     far-field spin: omega~'(0) = omega~0 U'(0) + s V'(0) + R'(0) with s = 0."""
-    from granflow_model_micropolar.solution import spin_basis
     from granflow_model_ns.flow import Scales
 
     from granflow.data import ProfileSet, SceneMeta
+    from granflow_model_micropolar.solution import spin_basis
 
     p = dict(PAPER)
     dummy = ProfileSet(y=np.zeros(1), fields={}, scene=SceneMeta(sin_theta=paper.SIN_THETA))
@@ -109,9 +115,8 @@ def paper_profiles():
     """Exact paper-point micropolar profiles of n, u, omega at 1-sigma spacing, with the
     standard errors of a typical DEM profile (u 0.05, omega 0.02, n 2%) but no noise, so
     the fit's answer is the truth and its distance from it is the solver's doing."""
-    from granflow_model_micropolar.model import micropolar_fields
-
     from granflow.data import Field, ProfileSet, SceneMeta
+    from granflow_model_micropolar.model import micropolar_fields
 
     t = paper_truth()
     y = np.arange(0.5, 10.0, 1.0)
@@ -156,7 +161,7 @@ def measure_series_order(settings: Sequence[float], quick: bool) -> list[Measure
         order = int(k)
         extra = {"alpha": case["alpha"], "b_eps2": case["b_eps2"]}
         # a fit per setting is the slow part: quick fits at the default only
-        if not quick or k == SERIES_DEFAULT:
+        if not quick or k == converged_order():
             extra.update(fit_cost(solver="series", series_order=order, starts=2))
         rows.append(
             Measurement(
@@ -187,7 +192,6 @@ def measure_rtol(settings: Sequence[float], quick: bool) -> list[Measurement]:
     return rows
 
 
-SERIES_DEFAULT = float(converged_order())
 RTOL_DEFAULT = 1e-12
 
 
@@ -195,44 +199,53 @@ def _with_default(values: Sequence[float], default: float) -> tuple[float, ...]:
     return tuple(sorted(set(values) | {default}))
 
 
-register(
-    Knob(
+def series_order_knob() -> Knob:
+    default = float(converged_order())
+    return Knob(
         name="series_order",
         description="micropolar eta-series order K at the paper's point vs the mpmath reference",
         setting_label="K (series terms)",
         error_label="max rel. error of the spin basis",
         time_label="wall s per solve (11 points)",
-        default=SERIES_DEFAULT,
-        quick_settings=_with_default((2.0, 5.0, 10.0), SERIES_DEFAULT),
-        full_settings=_with_default((1.0, 2.0, 3.0, 5.0, 8.0, 11.0, 14.0, 24.0), SERIES_DEFAULT),
+        default=default,
+        quick_settings=_with_default((2.0, 5.0, 10.0), default),
+        full_settings=_with_default((1.0, 2.0, 3.0, 5.0, 8.0, 11.0, 14.0, 24.0), default),
         measure=measure_series_order,
         monotone="error",
         # at and beyond convergence the error is round-off (~1e-16), which need not fall
         slack=4.0,
         notes=(
             "the default (series_order unset) sums until the terms are negligible: "
-            f"K = {int(SERIES_DEFAULT)} at alpha = 0.1, beta*eps^2 = {PAPER_B_EPS2:.4f}; "
+            f"K = {int(default)} at alpha = 0.1, beta*eps^2 = {PAPER_B_EPS2:.4f}; "
             "extra: fit_s, the time of one full fit with that K (2 starts)",
         ),
     )
+
+
+STABLE_RTOL = Knob(
+    name="stable_rtol",
+    description="micropolar stable solver tolerance vs the mpmath reference (all cases)",
+    setting_label="rtol",
+    error_label="max rel. error of the spin basis over the reference cases",
+    time_label="wall s per solve (mean over cases)",
+    default=RTOL_DEFAULT,
+    quick_settings=(1e-4, 1e-8, 1e-12),
+    full_settings=(1e-4, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14),
+    measure=measure_rtol,
+    monotone="-error",
+    slack=3.0,
+    notes=(
+        "cases: the paper point, beta*eps^2 = 1e-2 ... 1e-4, alpha = 0.5, 1, 1.5, 5 "
+        "(quick: the paper point and beta*eps^2 = 1e-3)",
+    ),
 )
 
-register(
-    Knob(
-        name="stable_rtol",
-        description="micropolar stable solver tolerance vs the mpmath reference (all cases)",
-        setting_label="rtol",
-        error_label="max rel. error of the spin basis over the reference cases",
-        time_label="wall s per solve (mean over cases)",
-        default=RTOL_DEFAULT,
-        quick_settings=(1e-4, 1e-8, 1e-12),
-        full_settings=(1e-4, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14),
-        measure=measure_rtol,
-        monotone="-error",
-        slack=3.0,
-        notes=(
-            "cases: the paper point, beta*eps^2 = 1e-2 ... 1e-4, alpha = 0.5, 1, 1.5, 5 "
-            "(quick: the paper point and beta*eps^2 = 1e-3)",
-        ),
-    )
-)
+
+class MicropolarKnobs(BenchKnobs):
+    """The ``micropolar`` model's knobs: the series order and the stable solver's rtol."""
+
+    name: ClassVar[str] = "micropolar"
+    description: ClassVar[str] = "micropolar model: series order K, stable solver rtol"
+
+    def knobs(self) -> tuple[Knob, ...]:
+        return (series_order_knob(), STABLE_RTOL)
