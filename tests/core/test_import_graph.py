@@ -11,30 +11,18 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[2] / "granflow"
 
-#: core modules that still import a plugin package directly, each with the reason and the
-#: issue that removes it; the test fails when one of them stops doing so (shrink the list)
-KNOWN_PLUGIN_IMPORTS = {
-    # bench knobs that need engine / model internals move to their plugins (issue 17, after
-    # the kernel and model rewrites that edit these two files)
-    ("granflow.bench.knobs_dem", "granflow_dem"),
-    ("granflow.bench.knobs_micropolar", "granflow_model_micropolar"),
-    ("granflow.bench.knobs_micropolar", "granflow_model_ns"),
-}
 
-
-def module_name(path: Path) -> str:
-    parts = path.relative_to(ROOT.parent).with_suffix("").parts
+def module_name(path: Path, root: Path = ROOT) -> str:
+    parts = path.relative_to(root.parent).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def imports_of(path: Path) -> set[str]:
-    """Every module ``path`` imports (absolute names; ``from a import b`` gives ``a`` and, when
-    ``a.b`` is a module of the package, ``a.b``)."""
-    name = module_name(path)
+def imports_of(path: Path, root: Path = ROOT) -> set[str]:
+    """Every module ``path`` (in the package ``root``) imports (absolute names; ``from a import
+    b`` gives ``a`` and, when ``a.b`` is a module of the package, ``a.b``)."""
+    name = module_name(path, root)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
@@ -112,21 +100,55 @@ def test_the_cycle_finder_finds_a_cycle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
-def plugin_imports() -> set[tuple[str, str]]:
+def plugin_packages() -> set[str]:
+    """Every top-level package of an installed plugin: the modules its entry points name in
+    any of the registry's groups (third-party ones included), and the built-ins' folders."""
+    from importlib.metadata import entry_points
+
+    from granflow.plugin import KINDS
+
+    found = {p.name for p in (ROOT.parent / "plugins").iterdir() if (p / "__init__.py").exists()}
+    for group, _ in KINDS.values():
+        for ep in entry_points(group=group):
+            found.add(ep.module.partition(".")[0])
+    return found - {"granflow"}
+
+
+def plugin_imports(root: Path = ROOT) -> set[tuple[str, str]]:
+    """(core module, plugin package) for every import of a plugin package in ``root``."""
+    packages = plugin_packages()
     found = set()
-    for path in ROOT.rglob("*.py"):
-        for target in imports_of(path):
+    for path in root.rglob("*.py"):
+        for target in imports_of(path, root):
             top = target.split(".")[0]
-            if top.startswith("granflow_"):
-                found.add((module_name(path), top))
+            if top in packages or top.startswith("granflow_"):
+                found.add((module_name(path, root), top))
     return found
 
 
 def test_the_core_reaches_plugins_only_through_the_registry():
-    unexpected = plugin_imports() - KNOWN_PLUGIN_IMPORTS
-    assert not unexpected, f"core modules importing plugin packages: {sorted(unexpected)}"
+    found = plugin_imports()
+    assert not found, f"core modules importing plugin packages: {sorted(found)}"
 
 
-@pytest.mark.parametrize("known", sorted(KNOWN_PLUGIN_IMPORTS))
-def test_every_known_exception_is_still_needed(known):
-    assert known in plugin_imports(), f"{known} no longer imports the plugin: drop it from the list"
+def test_the_plugin_packages_include_every_built_in_and_kind():
+    packages = plugin_packages()
+    assert {"granflow_dem", "granflow_model_micropolar", "granflow_model_ns"} <= packages
+    assert {"granflow_reader_h5md", "granflow_engine_lammps"} <= packages
+
+
+def test_a_plugin_import_is_seen_wherever_it_stands(tmp_path):
+    # the check itself: a lazy import, a type-only one and a from-import are all found
+    package = tmp_path / "granflow"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "lazy.py").write_text("def f():\n    import granflow_dem.simulation\n")
+    (package / "typed.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+        "    from granflow_model_ns.flow import Scales\n"
+    )
+    (package / "clean.py").write_text("from granflow import plugin\n")
+    assert plugin_imports(package) == {
+        ("granflow.lazy", "granflow_dem"),
+        ("granflow.typed", "granflow_model_ns"),
+    }
