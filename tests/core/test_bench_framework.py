@@ -1,9 +1,27 @@
-"""The bench framework: monotonicity checks, records and plots (with a synthetic knob)."""
+"""The bench framework: monotonicity checks, records and plots (with a synthetic knob), and the
+discovery of the installed knobs (with fake entry points: no installs needed)."""
 
 import json
+import sys
+import types
+import warnings
+from importlib.metadata import EntryPoint
 
-from granflow.bench import KnobResult, Measurement, monotonicity_violations
+import pytest
+
+from granflow import plugin as registry
+from granflow.bench import (
+    Knob,
+    KnobResult,
+    Measurement,
+    clear_cache,
+    load_knobs,
+    monotonicity_violations,
+)
+from granflow.bench import run as bench_run
 from granflow.bench.report import plot, table, write_record
+from granflow.errors import ConfigError
+from granflow.plugin import BenchKnobs
 
 
 def make(errors, monotone="error"):
@@ -35,3 +53,87 @@ def test_relative_cost_and_record(tmp_path):
     assert [f.suffix for f in files] == [".png", ".pdf"]
     assert all(f.stat().st_size > 1000 for f in files)
     assert table(result).row_count == 4
+
+
+# ---------------------------------------------------------------------- discovery
+def _knob(name, default=1.0, settings=(1.0, 2.0)):
+    return Knob(name, "a knob", "n", "error", "seconds", default, settings, settings,
+                measure=lambda settings, quick: [])  # fmt: skip
+
+
+class GoodKnobs(BenchKnobs):
+    name = "good"
+    description = "two fine knobs"
+
+    def knobs(self):
+        return (_knob("first"), _knob("second"))
+
+
+class FaultyKnobs(BenchKnobs):
+    name = "faulty"
+
+    def knobs(self):
+        return (
+            _knob("unmeasured_default", default=3.0),
+            "not a knob",
+            _knob("first", default=2.0),  # the name of one of 'good'
+            _knob("third"),
+        )
+
+
+class BrokenKnobs(BenchKnobs):
+    def knobs(self):
+        raise RuntimeError("cannot build")
+
+
+@pytest.fixture
+def fake_knob_sets(monkeypatch):
+    module = types.ModuleType("granflow_fake_knobs")
+    module.GoodKnobs, module.FaultyKnobs, module.BrokenKnobs = GoodKnobs, FaultyKnobs, BrokenKnobs
+    monkeypatch.setitem(sys.modules, "granflow_fake_knobs", module)
+    group = "granflow.bench_knobs"
+    eps = {
+        group: tuple(
+            EntryPoint(name, f"granflow_fake_knobs:{attr}", group)
+            for name, attr in (
+                ("good", "GoodKnobs"),
+                ("zfaulty", "FaultyKnobs"),
+                ("broken", "BrokenKnobs"),
+            )
+        )  # fmt: skip
+    }
+    monkeypatch.setattr(registry, "_entry_points", lambda group: eps.get(group, ()))
+    registry.clear_cache()
+    clear_cache()
+    yield
+    registry.clear_cache()
+    clear_cache()
+
+
+def test_knobs_come_from_every_set_in_name_order_and_faults_are_skipped(fake_knob_sets):
+    with pytest.warns(RuntimeWarning) as record:
+        knobs = load_knobs()
+    # sets by name (broken, good, zfaulty), each set's knobs in its order
+    assert list(knobs) == ["first", "second", "third"]
+    assert knobs["first"].default == 1.0  # the first set's, by name
+    messages = [str(w.message) for w in record]
+    assert any("'broken'" in m and "RuntimeError: cannot build" in m for m in messages)
+    assert any("'unmeasured_default'" in m and "among the measured settings" in m for m in messages)
+    assert any("str is not a granflow.bench.Knob" in m for m in messages)
+    assert any("'first' of 'zfaulty'" in m and "taken by a knob of 'good'" in m for m in messages)
+
+
+def test_discovery_is_cached(fake_knob_sets):
+    with pytest.warns(RuntimeWarning):
+        load_knobs()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a second look discovers nothing again
+        assert list(load_knobs()) == ["first", "second", "third"]
+
+
+def test_an_unknown_knob_lists_the_knobs_and_the_sets(fake_knob_sets):
+    with pytest.warns(RuntimeWarning), pytest.raises(ConfigError) as err:
+        bench_run(["fifth"])
+    message = str(err.value)
+    assert "unknown knob(s) fifth; knobs: first, second, third" in message
+    assert "bench_knobs plugins: broken, good, zfaulty" in message
