@@ -78,8 +78,13 @@ def test_split_matches_the_edge_walking_reference(y0, dy, y_lo, w):
     want = {}
     for k, s1, s2 in ref._pieces(y0, dy, y_lo, w, 5):
         want[k] = want.get(k, 0.0) + s2 - s1
+    # where an edge lies within rounding of an end, the two place that end's sliver on either
+    # side of it: a layer edge y_e is known to eps |y_e|, so its s = (y_e - y0) / dy to
+    # eps (|y_e| + |y0|) / |dy| (y0 = 0.5, dy = 1e-12 against an edge at 0.5 + 1e-12: 2e-5)
+    scale = abs(y0) + abs(y_lo) + 5 * w + abs(dy)
+    tol = 1e-12 + (8 * np.finfo(float).eps * scale / abs(dy) if dy else 0.0)
     for k in set(got) | set(want):
-        assert got.get(k, 0.0) == pytest.approx(want.get(k, 0.0), abs=1e-12)
+        assert got.get(k, 0.0) == pytest.approx(want.get(k, 0.0), abs=tol)
 
 
 def _random_contacts(rng, n_particles=30, k=40):
