@@ -10,3 +10,15 @@ PARALLEL_FLAGS = {**NUMBA_FLAGS, "parallel": True}
 #: more than one loop: two atomic operations per array per call (docs/dem.md, "The kernel's
 #: parts").
 BORROWING_FLAGS = {**NUMBA_FLAGS, "_nrt": False}
+
+
+def _numba_takes_nrt() -> bool:
+    """Whether this numba has the (private) ``_nrt`` option; without it the kick pass keeps
+    its reference counts: slower by a few tenths of a microsecond a step, the same numbers."""
+    from numba.core.cpu import CPUTargetOptions
+
+    return hasattr(CPUTargetOptions, "_nrt")
+
+
+if not _numba_takes_nrt():
+    BORROWING_FLAGS = NUMBA_FLAGS
