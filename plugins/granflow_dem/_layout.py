@@ -62,6 +62,9 @@ Params = namedtuple(
         "base_count",
         "wall_y",  # flat wall height
         "lid_y",  # lid height
+        "layer_y_lo",  # CONTACT_STRESS: the profile's layer grid (granflow.stress.LayerGrid)
+        "layer_width",
+        "layer_count",  # its layers (more are measured where a contact reaches higher)
     ],
     module=__name__,
 )
@@ -74,12 +77,32 @@ Sample = namedtuple("Sample", ["pred", "spring_dt", "band"], module=__name__)
 #: the force buffers of a step: the forces and torques of the current positions (the kick
 #: and the predicted velocities read them) and the ones the force passes write, each with its
 #: bit set of the particles whose force it holds and whether it must be treated as dense
-#: (SPARSE_FORCES; see kernel/step.py)
+#: (SPARSE_FORCES; see kernel/step.py); and the contact sums the passes add to
+#: (CONTACT_STRESS, kernel/stress.py): ``sums`` (STRESS_WRITERS, layers, 6), ``writer`` the
+#: first of it this evaluation writes, -1 for none (an evaluation that is not measured)
 Forces = namedtuple(
     "Forces",
-    ["f_old", "tq_old", "f_new", "tq_new", "mark_old", "mark_new", "dense_old", "dense_new"],
+    [
+        "f_old",
+        "tq_old",
+        "f_new",
+        "tq_new",
+        "mark_old",
+        "mark_new",
+        "dense_old",
+        "dense_new",
+        "sums",
+        "writer",
+    ],
     module=__name__,
 )
+#: the writers of the contact sums: a serial step's passes (or a threaded step's pairs between
+#: its parts) write sums[0], part t of a threaded step sums[1 + t]; summed afterwards in this
+#: order, so the sums never depend on the thread count
+STRESS_WRITERS = 3
+#: the contact sums measure at most this many layers above the grid's lower edge: a state
+#: with a particle higher up stops the run (status LAYERS_FAR) rather than allocate for it
+MAX_LAYERS = 1 << 16
 
 #: a time loop call's workspace: flat views and per-component constants of the kick-drift
 #: loops (kernel/kick.py), each block's results, and scratch
@@ -114,8 +137,11 @@ Totals = namedtuple("Totals", ["dissipated", "elastic", "contacts", "rebuilds"],
 NO_TOTALS = Totals(0.0, 0.0, 0, 0)
 
 #: what the time loop returns: steps done, status (below), the particle behind a non-OK
-#: status, the neighbour list (rebuilt inside) and the totals
-StepResult = namedtuple("StepResult", ["done", "status", "bad", "pairs", "totals"], module=__name__)
+#: status, the neighbour list (rebuilt inside), the totals, and the contact sums of its last
+#: step (CONTACT_STRESS; else an empty array)
+StepResult = namedtuple(
+    "StepResult", ["done", "status", "bad", "pairs", "totals", "sums"], module=__name__
+)
 
 # status codes returned by the time loop
 OK = 0
@@ -123,3 +149,4 @@ NOT_FINITE = 1  # a speed is not finite or above max_speed
 TOO_FAST = 2  # a particle moved more than half the skin in one step
 BASE_SLOTS = 3  # more simultaneous base contacts than history slots
 FAR_AWAY = 4  # a position too far out for the cell hash
+LAYERS_FAR = 5  # CONTACT_STRESS: a particle above kernel/stress.py's MAX_LAYERS layers

@@ -181,6 +181,14 @@ TABLE: tuple[Row, ...] = (
         kind=int,
         rule=lambda config, n_flow: 1024,
     ),
+    # a measurement, not physics: never on from the scene; the run driver turns it on for
+    # profile.contact_stress (Simulation.measure_contacts), and it never changes a number
+    Row(
+        "CONTACT_STRESS",
+        "per-layer contact sums of granflow.stress at the last step of each time-loop call "
+        "(kernel/stress.py; one (layers, 6) array per writer of the step)",
+        rule=lambda config, n_flow: False,
+    ),
 )
 
 #: every state array, in the order of the kernels' named tuples

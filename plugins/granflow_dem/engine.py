@@ -40,6 +40,7 @@ class DEMEngine(Engine):
         "spin",
         "on_the_fly_profiles",
         "resume",
+        "contact_stress",
     }
     description: ClassVar[str] = "built-in numba DEM (2D disks, spring-dashpot, Cundall-Strack)"
 
@@ -144,6 +145,15 @@ class DEMStepper(Stepper):
 
     def progress_info(self) -> dict[str, Any]:
         return {"contacts": self.sim.contact_count}
+
+    def measure_contacts(self, grid) -> None:
+        """The CONTACT_STRESS kernel from now on (Simulation.measure_contacts): it measures
+        the sums at the last step of every advance, the step the driver samples."""
+        self.sim.measure_contacts(grid)
+
+    def contact_sums(self):
+        """A snapshot of the current state's sums (``duration = 0``), as the LAMMPS engine's."""
+        return self.sim.contact_sums()
 
 
 def simulate(config: SceneConfig, output: str | Path, **options: Any) -> dict[str, Any]:

@@ -7,6 +7,7 @@ spins or torques.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -26,11 +27,12 @@ from granflow.placement import (
     regular_base,
 )
 from granflow.scene import disk_mass
+from granflow.stress import LayerContactSums, LayerGrid
 from granflow_dem import _layout as L
 from granflow_dem import reorder
-from granflow_dem._layout import Bodies, Params
+from granflow_dem._layout import MAX_LAYERS, Bodies, Pairs, Params
 from granflow_dem.config import SceneConfig
-from granflow_dem.effects import KernelFlags, kernel_flags
+from granflow_dem.effects import OWNER, STATE, KernelFlags, kernel_flags
 from granflow_dem.specialise import kernels_for
 from granflow_dem.state import Start, State, allocate, compact_base_slots, names_for
 
@@ -76,6 +78,12 @@ def _status_message(status: int, particle: int, sim: Simulation) -> str:
         return (
             f"t = {t:.6g}: a particle is too far from the scene (|y| / cell above 2^52) for "
             "the cell hash"
+        )
+    if status == L.LAYERS_FAR:
+        return (
+            f"t = {t:.6g}: a particle is more than {MAX_LAYERS} layers above the profile's "
+            "lowest layer; the contact stresses (profile.contact_stress) are not measured so far "
+            "out"
         )
     return f"t = {t:.6g}: kernel status {status}"
 
@@ -188,6 +196,10 @@ class Simulation:
         self._check_box(source)
         self.kernels = kernels_for(self.flags)
         self.params = self._params()
+        # CONTACT_STRESS (measure_contacts): the grid, and the last sums measured with their step
+        self._grid: LayerGrid | None = None
+        self._sums: tuple[int, np.ndarray] | None = None
+        self._primed: tuple[np.ndarray, np.ndarray | None] | None = None  # v, w the prime saw
         if state is None:
             if (
                 (cfg.particles.source == "file" or particles is not None)
@@ -221,6 +233,7 @@ class Simulation:
         if self.state.order is not None:  # the static arrays back in input order first
             self._permute_bodies(np.argsort(self.state.order))
         self._adopt(state)
+        self._sums = self._primed = None
 
     def _adopt(self, state: State) -> None:
         missing = [n for n in names_for(self.flags) if getattr(state, n) is None]
@@ -294,6 +307,9 @@ class Simulation:
             base_count=b.count if b is not None else 0,
             wall_y=cfg.wall.y,
             lid_y=cfg.lid.y,
+            layer_y_lo=0.0,
+            layer_width=1.0,
+            layer_count=0,
         )
 
     def _base_slots(self) -> int:
@@ -326,8 +342,14 @@ class Simulation:
             if not ok:
                 raise NumericalError(_status_message(L.FAR_AWAY, -1, self))
             s.set_pairs(pairs)
-        elastic, contacts = k.prime_forces(s.kernel_arrays(), self.bodies, s.pairs(), self.params)
+        elastic, contacts, sums = k.prime_forces(
+            s.kernel_arrays(), self.bodies, s.pairs(), self.params
+        )
         s.totals = s.totals._replace(elastic=elastic, contacts=contacts)
+        self._keep_sums(sums)
+        # what the forces were computed from, for measure_contacts at step 0 (the prime's
+        # dashpots saw the full-step velocities, which the half kick below replaces)
+        self._primed = (s.v.copy(), None if s.w is None else s.w.copy())
         # the loop keeps half-step velocities (leapfrog form of velocity Verlet)
         nf = self.n_flow
         s.v[:nf] -= 0.5 * self.dt * self._accelerations()
@@ -434,8 +456,68 @@ class Simulation:
         s.set_pairs(result.pairs)
         s.totals = result.totals
         s.step += int(result.done)
+        self._primed = None
         if result.status != L.OK:
             raise NumericalError(_status_message(int(result.status), int(result.bad), self))
+        self._keep_sums(result.sums)
+
+    # ------------------------------------------------------------------ contact stress
+    def measure_contacts(self, grid: LayerGrid) -> None:
+        """From now on measure the per-layer contact sums of granflow.stress on ``grid`` at
+        the last step of every kernel call (the CONTACT_STRESS kernel; it never changes a
+        number of the run). At step 0 of a fresh simulation the initial state's sums are
+        measured at once (from the velocities its forces were computed from)."""
+        self.flags = dataclasses.replace(self.flags, contact_stress=True)
+        self.kernels = kernels_for(self.flags)
+        self.params = self.params._replace(
+            layer_y_lo=float(grid.y_lo), layer_width=float(grid.width), layer_count=grid.n_layers
+        )
+        self._grid = grid
+        self._sums = None
+        if self._primed is not None:
+            self._measure_primed()
+
+    def contact_sums(self) -> LayerContactSums:
+        """The contact sums of the current state (a snapshot, ``duration = 0``): the writers'
+        arrays summed in their fixed order, so the numbers never depend on the thread count."""
+        if self._grid is None:
+            raise RuntimeError("contact_sums before measure_contacts")
+        if self._sums is None or self._sums[0] != self.state.step:
+            raise RuntimeError(
+                f"no contact sums measured at step {self.state.step}: they are measured at the "
+                "last step of each advance (and at step 0 of a fresh simulation)"
+            )
+        per_writer = self._sums[1]
+        total = per_writer[0].copy()
+        for k in range(1, per_writer.shape[0]):
+            total += per_writer[k]
+        return LayerContactSums(self._grid, total, 0.0)
+
+    def _keep_sums(self, sums: np.ndarray) -> None:
+        if self.flags.contact_stress:
+            if sums.shape[1] == 0:  # the prime's signal that a particle is too far up
+                raise NumericalError(_status_message(L.LAYERS_FAR, -1, self))
+            self._sums = (self.state.step, sums)
+
+    def _measure_primed(self) -> None:
+        """The sums of the initial state: its forces evaluated again, exactly as the prime
+        evaluated them, on copies: the same positions and list, the velocities the prime saw,
+        and the springs as they were before it (a fresh state's: their initial values)."""
+        s = self.state
+        v0, w0 = self._primed
+        copies = {name: arr.copy() for name, arr in s.kernel_arrays()._asdict().items()}
+        copies["v"] = v0.copy()
+        if w0 is not None:
+            copies["w"] = w0.copy()
+        for spec in STATE:  # the springs (the friction row's arrays) at their initial values
+            if OWNER[spec.name] == "FRICTION" and spec.name in copies:
+                copies[spec.name] = np.full_like(copies[spec.name], spec.start)
+        listed = s.pairs()
+        pairs = Pairs(listed.i, listed.j, np.zeros_like(listed.xi))  # (pair_xi starts at 0)
+        _, _, sums = self.kernels.prime_forces(
+            type(s.kernel_arrays())(**copies), self.bodies, pairs, self.params
+        )
+        self._keep_sums(sums)
 
     # ------------------------------------------------------------------ looking
     @property

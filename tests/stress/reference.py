@@ -27,7 +27,7 @@ class Law:
     mu: float = 0.0
     gamma_t_ratio: float = 0.0
     clip: bool = False
-    springs: dict = field(default_factory=dict)  # (i, j) with i < j, or (i, "wall"): ξ
+    springs: dict = field(default_factory=dict)  # (i, j) with i < j, (i, "wall"), (i, "lid"): ξ
 
     def gamma_n(self, m_eff: float) -> float:
         if self.e_n >= 1.0:
@@ -69,7 +69,7 @@ def contacts(
     frame, law: Law, *, wall_y: float | None = None, lid_y: float | None = None
 ) -> list[Contact]:
     """Every contact of ``frame`` (granflow.data.Frame) under ``law``, with a flat wall below
-    at ``wall_y`` (with friction) and a frictionless lid above at ``lid_y`` where given."""
+    at ``wall_y`` and a lid above at ``lid_y`` where given (both with friction)."""
     x = np.asarray(frame.position, float)
     v = np.asarray(frame.velocity, float)
     w = np.zeros(len(x)) if frame.omega is None else np.asarray(frame.omega, float)
@@ -121,7 +121,14 @@ def contacts(
             fn = law.k_n * delta + law.gamma_n(m[i]) * float(v[i, 1])  # n = (0, -1)
             if law.clip:
                 fn = max(fn, 0.0)
-            out.append(Contact(int(i), -1, (0.0, lid_y - x[i, 1]), (0.0, -fn), 0.0, 0.0))
+            vt = float(v[i, 0]) - R[i] * w[i]  # t = z x n = (1, 0) for n = (0, -1)
+            ft = -law.k_t * law.springs.get((int(i), "lid"), 0.0) - (
+                law.gamma_t_ratio * law.gamma_n(m[i]) * vt
+            )
+            cap = law.mu * max(fn, 0.0)
+            if abs(ft) > cap:
+                ft = math.copysign(cap, ft)
+            out.append(Contact(int(i), -1, (0.0, lid_y - x[i, 1]), (ft, -fn), -R[i] * ft, 0.0))
     return out
 
 

@@ -47,15 +47,20 @@ def test_a_negative_frame_start_is_refused(start):
 
 
 def test_contact_stress_from_an_engine_without_the_capability_is_refused_before_running(tmp_path):
-    """The built-in engine does not (yet) integrate contact sums in its kernel: asking it for
-    them is a clear error naming the key (exit 2), before any step and with no output."""
-    from granflow_dem import DEMEngine, simulate
+    """An engine that does not declare the 'contact_stress' capability (here the built-in one
+    with that capability taken away, which the driver reads, nothing else) is refused: a clear
+    error naming the key (exit 2), before any step and with no output."""
+    from granflow_dem import DEMEngine
     from granflow_dem.config import SceneConfig
 
+    from granflow.driver import simulate
     from granflow.errors import ConfigError
     from granflow.run import OnTheFlyProfile
 
-    assert "contact_stress" not in DEMEngine.capabilities
+    class WithoutContactStress(DEMEngine):
+        capabilities = DEMEngine.capabilities - {"contact_stress"}
+
+    assert "contact_stress" in DEMEngine.capabilities
     cfg = SceneConfig.model_validate({
         "effects": ["gravity", "normal_contact", "bumpy_base", "periodic_x"],
         "domain": {"length": 10.0}, "particles": {"count": 10},
@@ -64,6 +69,7 @@ def test_contact_stress_from_an_engine_without_the_capability_is_refused_before_
     profile = OnTheFlyProfile.from_section({"contact_stress": True}, source="test")
     path = tmp_path / "run.h5"
     with pytest.raises(ConfigError, match="profile.contact_stress") as err:
-        simulate(cfg, path, run=RunSettings(t_end=1.0, seed=1), profile=profile)
+        simulate(WithoutContactStress(), cfg, path, run=RunSettings(t_end=1.0, seed=1),
+                 profile=profile)  # fmt: skip
     assert err.value.exit_code == 2 and "'contact_stress' capability" in str(err.value)
     assert not path.exists() and not list(tmp_path.iterdir())

@@ -18,6 +18,7 @@ from granflow_dem._layout import BASE_SLOTS, OK, Tally
 from .contact import contact_law, law_of
 from .flags import (
     BASE,
+    CONTACT_STRESS,
     FRICTION,
     GRAVITY,
     LID,
@@ -29,6 +30,7 @@ from .flags import (
     WALL,
 )
 from .marks import mark
+from .stress import add_contact, add_flat_contact
 
 
 @njit(inline="always")
@@ -53,6 +55,8 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
     base_j, base_xi, wall_xi, lid_xi = arrays.base_j, arrays.base_xi, arrays.wall_xi, arrays.lid_xi
     f_old, tq_old, f_new, tq_new = forces.f_old, forces.tq_old, forces.f_new, forces.tq_new
     mark_new = forces.mark_new
+    sums, writer = forces.sums, forces.writer  # CONTACT_STRESS: writer >= 0 sums contacts
+    grid = (params.layer_y_lo, params.layer_width)
     law = law_of(params)
     dt = params.dt
     n_slots = base_j.shape[1]
@@ -152,7 +156,12 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
                             bad = i
                             continue
                         xi_old = base_xi[i, slot] if base_j[i, slot] == jb else 0.0
-                    acc, xi_new = _disk_contact(normal, kin, xi_old, law, dt, sample, acc)
+                    acc, xi_new, fc = _disk_contact(normal, kin, xi_old, law, dt, sample, acc)
+                    if CONTACT_STRESS:
+                        if writer >= 0:  # the partner b is the base disk
+                            branch = (-dx, params.base_y - yi)
+                            torques = (fc[2] * ri, fc[2] * params.base_radius)
+                            add_contact(sums, writer, yi, branch, (fc[0], fc[1]), torques, grid)
                     if FRICTION:
                         base_j[i, slot] = jb
                         base_xi[i, slot] = xi_new
@@ -174,16 +183,22 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
                     base_xi[i, held] = 0.0
         if WALL:
             xi_old = wall_xi[i] if FRICTION else 0.0
-            acc, xi_new = _flat_contact(
+            acc, xi_new, fc = _flat_contact(
                 xi_old, params.wall_y + ri - yi, 1.0, kin, law, dt, sample, acc
             )
+            if CONTACT_STRESS:
+                if writer >= 0 and fc[3]:  # the branch ends at the contact point
+                    add_flat_contact(sums, writer, yi, params.wall_y, fc, ri, grid)
             if FRICTION:
                 wall_xi[i] = xi_new
         if LID:
             xi_old = lid_xi[i] if FRICTION else 0.0
-            acc, xi_new = _flat_contact(
+            acc, xi_new, fc = _flat_contact(
                 xi_old, yi + ri - params.lid_y, -1.0, kin, law, dt, sample, acc
             )
+            if CONTACT_STRESS:
+                if writer >= 0 and fc[3]:
+                    add_flat_contact(sums, writer, yi, params.lid_y, fc, ri, grid)
             if FRICTION:
                 lid_xi[i] = xi_new
         f_new[i, 0] += acc[0]
@@ -268,7 +283,8 @@ def _disk_normal(dx, dy, reach, screen, kin, dt):
 def _disk_contact(normal, kin, xi_old, law, dt, sample, acc):
     """A particle against a base disk (``normal``: n, overlap and v_n, from _disk_normal)
     with the spring ``xi_old``: forces, torque and tallies into ``acc``. Returns (acc, the
-    new spring)."""
+    new spring, this contact's (f_x, f_y, -F_t: the torque on a partner is -F_t times its
+    radius; 0 without rotation))."""
     nx, ny, delta, vn = normal
     xi_, yi, ri, vhx, vhy, vpx, vpy, wh, wp, meff = kin
     fx, fy, torque, elastic, contacts, dissipated = acc
@@ -285,13 +301,16 @@ def _disk_contact(normal, kin, xi_old, law, dt, sample, acc):
     )
     if FRICTION:
         torque -= ri * ft
-    fx += fn * nx - ft * ny
-    fy += fn * ny + ft * nx
+    fcx = fn * nx - ft * ny
+    fcy = fn * ny + ft * nx
+    fx += fcx
+    fy += fcy
     elastic += e_el
     dissipated += diss
     if delta > 0.0:
         contacts += 1
-    return (fx, fy, torque, elastic, contacts, dissipated), xi_new
+    lever = -ft if ROTATION else 0.0
+    return (fx, fy, torque, elastic, contacts, dissipated), xi_new, (fcx, fcy, lever)
 
 
 @njit(inline="always")
@@ -320,13 +339,14 @@ def _base_disk(jj, nb):
 def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
     """A particle against a plane with normal (0, ny) (the wall: +1, the lid: -1) at overlap
     ``delta`` with the spring ``xi_old``: forces, torque and tallies into ``acc``. Returns
-    (acc, the new spring: 0 where the contact is over)."""
+    (acc, the new spring: 0 where the contact is over, this contact's (f_x, f_y, -F_t as
+    _disk_contact's, whether there is one))."""
     xi_, yi, ri, vhx, vhy, vpx, vpy, wh, wp, meff = kin
     fx, fy, torque, elastic, contacts, dissipated = acc
     # n = (0, ny), t = z x n = (-ny, 0)
     vn = vpy * ny
     if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
-        return acc, 0.0
+        return acc, 0.0, (0.0, 0.0, 0.0, False)
     vt_h = 0.0
     vt_p = 0.0
     if FRICTION:
@@ -346,7 +366,8 @@ def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
     dissipated += diss
     if delta > 0.0:
         contacts += 1
-    return (fx, fy, torque, elastic, contacts, dissipated), xi_new
+    lever = -ft if ROTATION else 0.0
+    return (fx, fy, torque, elastic, contacts, dissipated), xi_new, (-ft * ny, fn * ny, lever, True)
 
 
 @njit(**NUMBA_FLAGS)

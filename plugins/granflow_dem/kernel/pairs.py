@@ -9,8 +9,18 @@ from granflow_dem._flags import NUMBA_FLAGS
 from granflow_dem._layout import Tally
 
 from .contact import contact_law, law_of
-from .flags import FRICTION, GRAVITY, ONSET, PERIODIC, ROTATION, SPARSE_FORCES, THREADS
+from .flags import (
+    CONTACT_STRESS,
+    FRICTION,
+    GRAVITY,
+    ONSET,
+    PERIODIC,
+    ROTATION,
+    SPARSE_FORCES,
+    THREADS,
+)
 from .marks import mark
+from .stress import add_contact
 
 #: the end of a ``partners`` range that takes every pair
 NO_END = np.int64(2**62)
@@ -45,6 +55,8 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
         forces.tq_new,
         forces.mark_new,
     )
+    sums, writer = forces.sums, forces.writer  # CONTACT_STRESS: writer >= 0 sums contacts
+    grid = (params.layer_y_lo, params.layer_width)
     pred = sample.pred
     law = law_of(params)
     dt = params.dt
@@ -140,6 +152,11 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
                 tq_new[i] -= rad[i] * ft
                 if flow_j:
                     tq_new[j] -= rad[j] * ft
+        if CONTACT_STRESS:
+            if writer >= 0:  # i is a; the branch to j is -(dx, dy)
+                t_i = -rad[i] * ft if ROTATION else 0.0
+                t_j = -rad[j] * ft if ROTATION else 0.0
+                add_contact(sums, writer, x[i, 1], (-dx, -dy), (fx, fy), (t_i, t_j), grid)
         elastic += e_el
         dissipated += diss
         if delta > 0.0:

@@ -10,8 +10,10 @@ from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._kernels import build_pairs, transfer_history
 from granflow_dem._layout import (
     FAR_AWAY,
+    LAYERS_FAR,
     NOT_FINITE,
     OK,
+    STRESS_WRITERS,
     TOO_FAST,
     Forces,
     Pairs,
@@ -25,6 +27,7 @@ from .boundaries import external_forces
 from .flags import (
     BASE,
     CONTACT,
+    CONTACT_STRESS,
     FRICTION,
     FUSED_BLOCK,
     LID,
@@ -47,6 +50,7 @@ from .kick import (
 )
 from .marks import retire_marked, spin_marked
 from .pairs import NO_END, pair_forces
+from .stress import N_SUMS, for_part, new_sums
 
 
 @njit(**NUMBA_FLAGS)
@@ -107,9 +111,14 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
     kicked = False
     outside = False  # any x outside [0, L): only then look for particles to wrap
     top = np.int64(0)  # the max of |v_k|'s bits after the kick
+    # CONTACT_STRESS: the contact sums of the last step (kernel/stress.py), writer 0 and up
+    sums = np.zeros((STRESS_WRITERS, 0, N_SUMS))
+    writer = -1
     for step in range(n_steps):
         new = 1 - cur
-        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new])
+        forces = Forces(
+            fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new], sums, writer
+        )
         if not kicked:
             outside, top = kick_pass(work, arrays.w, bodies.inv_I, forces, n_flow, dt)
             dense[new] = not SPARSE_FORCES
@@ -144,7 +153,15 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
                     break
                 rebuilds += 1
                 moved = 0.0
-        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new])
+        if CONTACT_STRESS and step == n_steps - 1:  # the state a run samples: measured
+            sums = new_sums(arrays.x, bodies.radius, params)
+            writer = 0
+            if sums.shape[1] == 0:
+                status = LAYERS_FAR
+                break
+        forces = Forces(
+            fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new], sums, writer
+        )
         sample = Sample(0.5 * dt, dt, band)
         if THREADS:
             fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
@@ -171,7 +188,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
         arrays.f[:, :] = fc
         if FRICTION and ROTATION:
             arrays.tq[:] = tc
-    return StepResult(done, status, bad, pairs, Totals(dissipated, elastic, contacts, rebuilds))
+    totals = Totals(dissipated, elastic, contacts, rebuilds)
+    return StepResult(done, status, bad, pairs, totals, sums)
 
 
 @njit(**NUMBA_FLAGS)
@@ -299,6 +317,8 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, sample, work, fu
     block (when ``fuse``), while what the force passes read of it is still in L2. After the
     part's last block its spins are kicked and its old forces zeroed (nothing reads them
     again this step). Returns (Tally, status, bad particle, any x outside [0, L), max bits)."""
+    if CONTACT_STRESS:
+        forces = for_part(forces, t)  # the part's own contact sums
     i0 = 0 if t == 0 else half
     i1 = half if t == 0 else params.n_flow
     p = 0 if t == 0 else n_lo  # the part's rows are pairs.i[p:p_end]
@@ -382,7 +402,7 @@ def rebuild(arrays, bodies, pairs, params):
 @njit(**NUMBA_FLAGS)
 def prime_forces(arrays, bodies, pairs, params):
     """Forces and torques of the current state (before the first step), springs unchanged.
-    Returns (elastic energy, contacts)."""
+    Returns (elastic energy, contacts, the contact sums: CONTACT_STRESS, else empty)."""
     f = arrays.f
     tq = arrays.tq
     f[:, :] = 0.0
@@ -390,8 +410,14 @@ def prime_forces(arrays, bodies, pairs, params):
         tq[:] = 0.0
     n_flow = params.n_flow
     marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
-    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, True, True)
+    sums = np.zeros((STRESS_WRITERS, 0, N_SUMS))
+    if CONTACT_STRESS:
+        sums = new_sums(arrays.x, bodies.radius, params)
+    writer = 0 if CONTACT_STRESS and sums.shape[1] > 0 else -1
+    forces = Forces(
+        np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, True, True, sums, writer
+    )
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
     visit = np.empty(n_flow, np.int32)
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)
-    return tally.elastic, tally.contacts
+    return tally.elastic, tally.contacts, sums

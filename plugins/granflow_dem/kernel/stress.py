@@ -1,0 +1,100 @@
+"""The contact part of the stress and couple stress, per layer (CONTACT_STRESS).
+
+The sums are granflow.stress's (docs/profiles.md, "Stress and couple stress"): each contact's
+force f on particle a, branch b = r_b - r_a (the partner's centre; a flat wall's or the lid's
+contact point), torques tau_a and tau_b of the contact law, split along the branch line
+between the layers it crosses. A kernel with CONTACT_STRESS adds them at the last step of each
+time-loop call (the state a run samples at that step), into ``Forces.sums``: one (layers, 6)
+array per writer of the step (``Forces.writer``; the serial step and the pairs between a
+threaded step's parts write sums[0], part t sums[1 + t]), summed in that order afterwards.
+Other steps pass ``writer = -1`` and add nothing; a kernel without the flag has none of this.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from granflow_dem._layout import MAX_LAYERS, STRESS_WRITERS, Forces
+
+#: the six sums, in the order of granflow.stress.CONTACT_COLUMNS
+N_SUMS = 6
+
+
+@njit(inline="always")
+def new_sums(x, rad, params):
+    """Zeroed sums for the state ``x``: every layer of the grid, and as many more as reach
+    the highest particle's top (no contact reaches above it); None-like (no layers) when that
+    is more than MAX_LAYERS layers."""
+    top = -math.inf
+    for i in range(x.shape[0]):
+        yt = x[i, 1] + rad[i]
+        if yt > top:  # (a NaN is never the top; the speed check has stopped such a run)
+            top = yt
+    n = params.layer_count
+    if top > params.layer_y_lo:
+        reach = math.floor((top - params.layer_y_lo) / params.layer_width) + 1
+        n = 0 if reach > MAX_LAYERS else int(max(n, reach))
+    return np.zeros((STRESS_WRITERS, n, N_SUMS))
+
+
+@njit(inline="always")
+def add_contact(sums, writer, y_a, branch, force, torques, grid):
+    """Add one contact to ``sums[writer]``: ``y_a`` the y of particle a, ``branch`` (b_x,
+    b_y), ``force`` (f_x, f_y) on a, ``torques`` (tau_a, tau_b), ``grid`` the layers' (lower
+    edge, width). The branch line is cut at the
+    layer edges exactly as granflow.stress.split_branch cuts it (the same floor rule and
+    clipped parameters): piece s in [s1, s2] of layer k has length s2 - s1, moment
+    (s2^2 - s1^2) / 2 and ramp ((y_a - e_k)(s2 - s1) + b_y moment) / w."""
+    bx, by = branch
+    fx, fy = force
+    t_a, t_b = torques
+    y_lo, w = grid
+    n_layers = sums.shape[1]
+    k0 = math.floor((y_a - y_lo) / w)
+    k1 = math.floor((y_a + by - y_lo) / w)
+    lo = max(min(k0, k1), 0)
+    hi = min(max(k0, k1), n_layers - 1)
+    gamma = bx * fy - by * fx  # the contact's S_xy - S_yx moment
+    total = t_a + t_b
+    for k in range(lo, hi + 1):
+        if k0 == k1:
+            s1 = 0.0
+            s2 = 1.0
+        else:
+            e = y_lo + k * w
+            a = min(max((e - y_a) / by, 0.0), 1.0)
+            b = min(max((e + w - y_a) / by, 0.0), 1.0)
+            s1 = min(a, b)
+            s2 = max(a, b)
+        lam = s2 - s1
+        if lam <= 0.0:
+            continue
+        moment = 0.5 * (s2 * s2 - s1 * s1)
+        ramp = ((y_a - (y_lo + k * w)) * lam + by * moment) / w
+        sums[writer, k, 0] += bx * fx * lam
+        sums[writer, k, 1] += bx * fy * lam
+        sums[writer, k, 2] += by * fx * lam
+        sums[writer, k, 3] += by * fy * lam
+        sums[writer, k, 4] += by * (t_a * lam - total * moment)
+        sums[writer, k, 5] += gamma * ramp
+
+
+@njit(inline="always")
+def add_flat_contact(sums, writer, y_a, plane_y, contact, r_a, grid):
+    """Add a contact with the flat wall or the lid at height ``plane_y``: its branch ends at
+    the contact point on the plane, the plane takes no torque. ``contact`` is (f_x, f_y, -F_t,
+    any) from kernel/boundaries.py's _flat_contact."""
+    fx, fy, lever, _ = contact
+    add_contact(sums, writer, y_a, (0.0, plane_y - y_a), (fx, fy), (lever * r_a, 0.0), grid)
+
+
+@njit(inline="always")
+def for_part(forces, part):
+    """The force buffers as part ``part`` of a threaded step sees them: its own sums."""
+    writer = forces.writer + 1 + part if forces.writer >= 0 else -1
+    f = forces
+    return Forces(
+        f.f_old, f.tq_old, f.f_new, f.tq_new, f.mark_old, f.mark_new, f.dense_old,
+        f.dense_new, f.sums, writer,
+    )  # fmt: skip

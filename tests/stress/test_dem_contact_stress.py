@@ -1,0 +1,185 @@
+"""The built-in DEM engine measures the contact part of the stress and couple stress in its
+kernel (the CONTACT_STRESS flag, plugins/granflow_dem/kernel/stress.py), at the step the run
+samples:
+
+- its per-layer sums are the split of the contacts that the independent reference of
+  tests/stress/reference.py finds by brute force in the same state (positions, and the springs
+  of the state; an elastic scene, so the force is the documented law of the positions);
+- measuring never moves a particle: positions, spins and springs bit for bit as without it;
+- through the run driver (``[profile] contact_stress = true``) a pile at rest on a slope
+  carries its weight exactly, S_yx = sin θ W and S_yy = −cos θ W in every layer, and a run
+  resumed from a checkpoint ends with the profiles of an uninterrupted one, bit for bit.
+
+Two kernels are compiled here beyond the suite's (the elastic scene with and without the
+flag, and the MN01 flags with it); the steady flows are in test_dem_flow.py (slow)."""
+
+from __future__ import annotations
+
+import collections
+import warnings
+
+import numpy as np
+import pytest
+from granflow_dem import RunSettings, simulate
+from granflow_dem.config import SceneConfig
+from granflow_dem.engine import OnTheFlyProfile
+from granflow_dem.simulation import Simulation
+
+from granflow.constitutive import balances
+from granflow.profiling import ProfileSettings
+from granflow.schema import read_profiles
+from granflow.stress import CONTACT_COLUMNS, LayerGrid, contact_layer_sums
+
+from . import reference as ref
+
+#: frictional, rotating disks on a regular bumpy base under a lid, elastic (e_n = 1: no
+#: dashpots, so a state's forces are the law of its positions and springs alone) and without
+#: the onset quadrature (the reference writes the plain law)
+ELASTIC = {
+    "effects": ["gravity", "normal_contact", "tangential_friction", "rotation", "bumpy_base",
+                "periodic_x", "lid"],
+    "domain": {"length": 12.0},
+    "gravity": {"sin_theta": 0.3},
+    "particles": {"count": 60, "packing": 0.5, "polydispersity": 0.2, "velocity_std": 3.0},
+    "contact": {"e_n": 1.0, "k_n": 1e4, "mu": 0.3, "onset_quadrature": False},
+    "base": {"layout": "regular", "diameter": 1.0, "spacing": 1.0},
+    "lid": {"y": 11.5},
+}  # fmt: skip
+#: an odd grid: not aligned with the base, narrower than a disk, lower than the pile (the
+#: kernel measures as many more layers as reach the top particle)
+GRID = LayerGrid(y_lo=0.25, width=0.7, n_layers=4)
+
+
+def elastic(**contact) -> SceneConfig:
+    return SceneConfig.model_validate({**ELASTIC, "contact": {**ELASTIC["contact"], **contact}})
+
+
+def springs(sim: Simulation) -> dict:
+    """The springs of the state in the reference's keys (frame indices; the regular base's
+    disks follow every other particle in a frame)."""
+    s, n_total = sim.state, sim.n_total
+    out = {(int(i), int(j)): float(xi) for i, j, xi in zip(s.pair_i, s.pair_j, s.pair_xi,
+                                                         strict=True) if xi != 0.0}  # fmt: skip
+    for i, q in zip(*np.nonzero(s.base_j >= 0), strict=True):
+        out[(int(i), n_total + int(s.base_j[i, q]))] = float(s.base_xi[i, q])
+    out.update({(int(i), "lid"): float(xi) for i, xi in enumerate(s.lid_xi) if xi != 0.0})
+    return out
+
+
+def reference_sums(sim: Simulation, n_layers: int):
+    """(contacts found, their sums by granflow.stress, their sums by the reference's own
+    method of planes) for the simulation's current state."""
+    n = sim.numbers
+    law = ref.Law(k_n=n.k_n, e_n=1.0, k_t=n.k_t, mu=n.mu, springs=springs(sim))
+    frame = sim.frame()
+    found = ref.contacts(frame, law, lid_y=sim.config.lid.y)
+    grid = LayerGrid(GRID.y_lo, GRID.width, n_layers)
+    split = contact_layer_sums(ref.as_contacts(found), frame.position[:, 1], grid)
+    planes = ref.layer_stress(frame, found, grid.y_lo, grid.width, n_layers)
+    area = float(frame.box.length[0]) * grid.width
+    by_planes = np.column_stack([planes[c] * area for c in CONTACT_COLUMNS])
+    return found, split, by_planes
+
+
+def test_the_kernels_sums_are_the_split_of_the_contacts_found_independently():
+    sim = Simulation(elastic(), seed=3)
+    sim.measure_contacts(GRID)
+    kinds = collections.Counter()
+    for steps in (0, 1, 7, *[499] * 100):
+        sim.advance(steps)
+        got = sim.contact_sums()
+        assert got.duration == 0.0 and got.grid == GRID
+        sums = got.sums
+        assert sums.shape[0] > GRID.n_layers  # grown to the top of the pile
+        found, split, by_planes = reference_sums(sim, sums.shape[0])
+        kinds.update("pair" if 0 <= c.j < sim.n_total else "base" if c.j >= 0 else "lid"
+                     for c in found)  # fmt: skip
+        scale = np.abs(split).max() + 1e-300  # (the first state has no contact yet)
+        np.testing.assert_allclose(sums, split, rtol=0, atol=1e-12 * scale, err_msg=str(steps))
+        np.testing.assert_allclose(sums, by_planes, rtol=0, atol=1e-9 * scale)
+    assert kinds["pair"] > 100 and kinds["base"] > 20 and kinds["lid"] >= 1, kinds
+
+
+def test_measuring_never_moves_a_particle():
+    """A dissipative scene with and without the measurement, cut into calls alike."""
+    cfg = elastic(e_n=0.7)
+    off, on = Simulation(cfg, seed=5), Simulation(cfg, seed=5)
+    on.measure_contacts(GRID)
+    assert on.flags.contact_stress and not off.flags.contact_stress
+    measured = 0
+    for steps in (1, 13, 400, 3000, 3000, 9000, 9000):
+        for sim in (off, on):
+            sim.advance(steps)
+        measured += np.abs(on.contact_sums().sums).max() > 0
+    assert measured >= 3
+    for name, arr in off.state.arrays().items():
+        np.testing.assert_array_equal(on.state.arrays()[name], arr, err_msg=name)
+    assert on.state.totals == off.state.totals and on.contact_count > 0
+
+
+def _profile(interval: float, **window) -> OnTheFlyProfile:
+    return OnTheFlyProfile(
+        sample_interval=interval,
+        contact_stress=True,
+        settings=ProfileSettings(layer_width=1.0, **window),
+    )
+
+
+def test_a_dem_pile_at_rest_on_a_slope_carries_its_weight_exactly(tmp_path):
+    """80 polydisperse frictional disks (the MN01 effects) settled on a bumpy slope,
+    sin θ = 0.2, profiled with the contact stress over ten states at rest."""
+    cfg = SceneConfig.model_validate({
+        "domain": {"length": 12.0}, "gravity": {"sin_theta": 0.2},
+        "particles": {"count": 80, "packing": 0.5, "polydispersity": 0.2},
+        "contact": {"e_n": 0.2, "k_n": 1e4},
+        "base": {"layout": "regular", "diameter": 1.0, "spacing": 1.0},
+    })  # fmt: skip
+    out = tmp_path / "pile.h5"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a pile at rest: no fluctuations to block-average
+        simulate(cfg, out, run=RunSettings(t_end=160.0, frame_interval=0, seed=3),
+                 profile=_profile(1.0, t_start=150.0, t_end=160.0))  # fmt: skip
+    ps = read_profiles(out)
+    b = balances(ps)
+    loaded = ps.fields["weight_above"].mean > 0.05
+    assert loaded.sum() >= 6
+    assert np.max(b["yx"].relative[loaded]) < 1e-6
+    assert np.max(b["yy"].relative[loaded]) < 1e-6
+    # friction and the base carry the down-slope weight: the contacts are not central
+    assert np.max(np.abs(ps.fields["stress_antisymmetric"].mean)) > 1e-2
+    # spin: exact but for the lever arm of the torques (docs/profiles.md, δ/r ~ 1e-3)
+    couple = np.max(np.abs(ps.fields["couple_stress_yz"].mean))
+    assert np.max(np.abs(b["spin"].residual[loaded])) < 3e-3 * couple
+
+
+def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path):
+    """A run cut at a checkpoint and resumed: the same profiles, contact parts included, bit
+    for bit; and the same positions as a run that does not measure."""
+    cfg = SceneConfig.model_validate({"domain": {"length": 40.0}, "particles": {"count": 80},
+                                      "contact": {"k_n": 2e4}})  # fmt: skip
+    run = RunSettings(t_end=0.4, frame_interval=0.1, seed=4)
+    whole, part, plain = tmp_path / "whole.h5", tmp_path / "part.h5", tmp_path / "plain.h5"
+    profile = _profile(0.02)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a 0.4 τ run: too short for its error bars
+        simulate(cfg, whole, run=run, profile=profile)
+        simulate(cfg, part, run=run.model_copy(update={"t_end": 0.2}), profile=profile)
+        simulate(cfg, part, run=run, profile=profile, resume=part)
+        simulate(cfg, plain, run=run, profile=profile.model_copy(update={"contact_stress": False}))
+    a, b = read_profiles(whole), read_profiles(part)
+    assert a.n_frames == b.n_frames == 21
+    contact = [name for name in a.fields if name.endswith("_contact")]
+    assert len(contact) == 5 and np.nanmax(np.abs(a.fields["stress_yy_contact"].mean)) > 0
+    for name, field in a.fields.items():
+        np.testing.assert_array_equal(b.fields[name].mean, field.mean, err_msg=name)
+    import h5py
+
+    with h5py.File(whole) as f, h5py.File(plain) as g:
+        key = "particles/all/position/value"
+        np.testing.assert_array_equal(f[key][()], g[key][()])
+
+
+def test_a_state_without_measured_sums_is_refused():
+    sim = Simulation(elastic(), seed=3)
+    with pytest.raises(RuntimeError, match="before measure_contacts"):
+        sim.contact_sums()
