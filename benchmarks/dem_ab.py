@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/dem_ab.py --rev HEAD                 # MN01, N = 1000, per-pair
     .venv/bin/python benchmarks/dem_ab.py --rev 3eb8cf2 --convention lammps --warm 100000
     .venv/bin/python benchmarks/dem_ab.py --rev HEAD --n 100000 --warm 20000 --steps 256 --rounds 16
+    .venv/bin/python benchmarks/dem_ab.py --rev 763b326 --contact-stress    # the measurement's cost
 
 Each revision's whole engine, ``plugins/granflow_dem`` (its config, ``Simulation``, kernels),
 is imported beside the working tree's under a name of its own (benchmarks/dem_revision.py;
@@ -16,6 +17,11 @@ rounds of the ratio of the two neighbouring runs' times, with a bootstrap 90 % i
 shared machine whose speed moves by ±20 % from minute to minute this ratio is steady to about
 ±1 %, where two separate runs of a benchmark are not. Last, whether each version ends on the
 working tree's positions bit for bit: a change that should move no number must say "same".
+
+``--contact-stress`` adds the working tree once more with the contact stress measured
+(``profile.contact_stress``: Simulation.measure_contacts on a grid of one-diameter layers from
+the base, and its sums taken after every round, as the run driver takes them at each sample),
+so its row is the cost of the measurement, and its positions must be "same" too.
 """
 
 from __future__ import annotations
@@ -46,19 +52,34 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=1000, help="steps per round")
     parser.add_argument("--rounds", type=int, default=100)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--contact-stress",
+        action="store_true",
+        help="also the working tree measuring the contact stress (sums taken every round)",
+    )
     args = parser.parse_args(argv)
     if not args.rev:
         parser.error("give at least one --rev to compare the working tree against")
     if min(args.n, args.steps, args.rounds) < 1 or args.warm < 0:
         parser.error("--n, --steps and --rounds must be >= 1, --warm >= 0")
 
-    versions = [("working tree", None)] + [(rev, rev) for rev in args.rev]
+    versions = [("working tree", None)]
+    if args.contact_stress:
+        versions.append(("+contact stress", None))
+    versions += [(rev, rev) for rev in args.rev]
     data = scene(args.n, args.convention)
     sims = []
+    measuring = []
     for name, rev in versions:
         simulation, config = simulation_class(rev)
         t0 = time.perf_counter()
         sim = simulation(config.model_validate(data), seed=args.seed, source="dem_ab.py")
+        if name == "+contact stress":
+            from granflow.stress import LayerGrid
+
+            top = sim.regular_base.top if sim.regular_base is not None else 0.0
+            sim.measure_contacts(LayerGrid(top, 1.0, 40))
+            measuring.append(len(sims))
         sim.advance(args.warm)
         print(f"{name}: set up and {args.warm} warm-up steps in {time.perf_counter() - t0:.1f} s")
         sims.append(sim)
@@ -68,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         for k in order:
             t0 = time.perf_counter()
             sims[k].advance(args.steps)
+            if k in measuring:
+                sims[k].contact_sums()
             times[r, k] = time.perf_counter() - t0
     n = sims[0].n_flow
     rng = np.random.default_rng(0)

@@ -78,8 +78,9 @@ Sample = namedtuple("Sample", ["pred", "spring_dt", "band"], module=__name__)
 #: and the predicted velocities read them) and the ones the force passes write, each with its
 #: bit set of the particles whose force it holds and whether it must be treated as dense
 #: (SPARSE_FORCES; see kernel/step.py); and the contact sums the passes add to
-#: (CONTACT_STRESS, kernel/stress.py): ``sums`` (STRESS_WRITERS, layers, 6), ``writer`` the
-#: first of it this evaluation writes, -1 for none (an evaluation that is not measured)
+#: (CONTACT_STRESS, kernel/stress.py): ``sums`` (STRESS_WRITERS, layers, 6), or None for an
+#: evaluation that is not measured (every one without the flag), and ``writer``, the row of
+#: ``sums`` this evaluation writes
 Forces = namedtuple(
     "Forces",
     [
@@ -138,7 +139,7 @@ NO_TOTALS = Totals(0.0, 0.0, 0, 0)
 
 #: what the time loop returns: steps done, status (below), the particle behind a non-OK
 #: status, the neighbour list (rebuilt inside), the totals, and the contact sums of its last
-#: step (CONTACT_STRESS; else an empty array)
+#: step (CONTACT_STRESS; else None)
 StepResult = namedtuple(
     "StepResult", ["done", "status", "bad", "pairs", "totals", "sums"], module=__name__
 )

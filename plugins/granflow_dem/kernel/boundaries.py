@@ -55,7 +55,7 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
     base_j, base_xi, wall_xi, lid_xi = arrays.base_j, arrays.base_xi, arrays.wall_xi, arrays.lid_xi
     f_old, tq_old, f_new, tq_new = forces.f_old, forces.tq_old, forces.f_new, forces.tq_new
     mark_new = forces.mark_new
-    sums, writer = forces.sums, forces.writer  # CONTACT_STRESS: writer >= 0 sums contacts
+    sums, writer = forces.sums, forces.writer  # CONTACT_STRESS; None: not measured
     grid = (params.layer_y_lo, params.layer_width)
     law = law_of(params)
     dt = params.dt
@@ -157,11 +157,10 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
                             continue
                         xi_old = base_xi[i, slot] if base_j[i, slot] == jb else 0.0
                     acc, xi_new, fc = _disk_contact(normal, kin, xi_old, law, dt, sample, acc)
-                    if CONTACT_STRESS:
-                        if writer >= 0:  # the partner b is the base disk
-                            branch = (-dx, params.base_y - yi)
-                            torques = (fc[2] * ri, fc[2] * params.base_radius)
-                            add_contact(sums, writer, yi, branch, (fc[0], fc[1]), torques, grid)
+                    if CONTACT_STRESS:  # the partner b is the base disk
+                        branch = (-dx, params.base_y - yi)
+                        torques = (fc[2] * ri, fc[2] * params.base_radius)
+                        add_contact(sums, writer, yi, branch, (fc[0], fc[1]), torques, grid)
                     if FRICTION:
                         base_j[i, slot] = jb
                         base_xi[i, slot] = xi_new
@@ -187,7 +186,7 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
                 xi_old, params.wall_y + ri - yi, 1.0, kin, law, dt, sample, acc
             )
             if CONTACT_STRESS:
-                if writer >= 0 and fc[3]:  # the branch ends at the contact point
+                if fc[3]:  # the branch ends at the contact point
                     add_flat_contact(sums, writer, yi, params.wall_y, fc, ri, grid)
             if FRICTION:
                 wall_xi[i] = xi_new
@@ -197,7 +196,7 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
                 xi_old, yi + ri - params.lid_y, -1.0, kin, law, dt, sample, acc
             )
             if CONTACT_STRESS:
-                if writer >= 0 and fc[3]:
+                if fc[3]:
                     add_flat_contact(sums, writer, yi, params.lid_y, fc, ri, grid)
             if FRICTION:
                 lid_xi[i] = xi_new

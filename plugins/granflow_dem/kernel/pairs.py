@@ -55,7 +55,7 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
         forces.tq_new,
         forces.mark_new,
     )
-    sums, writer = forces.sums, forces.writer  # CONTACT_STRESS: writer >= 0 sums contacts
+    sums, writer = forces.sums, forces.writer  # CONTACT_STRESS; None: not measured
     grid = (params.layer_y_lo, params.layer_width)
     pred = sample.pred
     law = law_of(params)
@@ -152,11 +152,10 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
                 tq_new[i] -= rad[i] * ft
                 if flow_j:
                     tq_new[j] -= rad[j] * ft
-        if CONTACT_STRESS:
-            if writer >= 0:  # i is a; the branch to j is -(dx, dy)
-                t_i = -rad[i] * ft if ROTATION else 0.0
-                t_j = -rad[j] * ft if ROTATION else 0.0
-                add_contact(sums, writer, x[i, 1], (-dx, -dy), (fx, fy), (t_i, t_j), grid)
+        if CONTACT_STRESS:  # i is a, the branch to j is -(dx, dy)
+            t_i = -rad[i] * ft if ROTATION else 0.0
+            t_j = -rad[j] * ft if ROTATION else 0.0
+            add_contact(sums, writer, x[i, 1], (-dx, -dy), (fx, fy), (t_i, t_j), grid)
         elastic += e_el
         dissipated += diss
         if delta > 0.0:

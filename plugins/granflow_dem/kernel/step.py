@@ -50,7 +50,7 @@ from .kick import (
 )
 from .marks import retire_marked, spin_marked
 from .pairs import NO_END, pair_forces
-from .stress import N_SUMS, for_part, new_sums
+from .stress import N_SUMS, for_part, measuring, new_sums
 
 
 @njit(**NUMBA_FLAGS)
@@ -111,14 +111,11 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
     kicked = False
     outside = False  # any x outside [0, L): only then look for particles to wrap
     top = np.int64(0)  # the max of |v_k|'s bits after the kick
-    # CONTACT_STRESS: the contact sums of the last step (kernel/stress.py), writer 0 and up
-    sums = np.zeros((STRESS_WRITERS, 0, N_SUMS))
-    writer = -1
+    # CONTACT_STRESS: the contact sums of the last step (kernel/stress.py); None without it
+    sums = np.zeros((STRESS_WRITERS, 0, N_SUMS)) if CONTACT_STRESS else None
     for step in range(n_steps):
         new = 1 - cur
-        forces = Forces(
-            fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new], sums, writer
-        )
+        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new], None, 0)
         if not kicked:
             outside, top = kick_pass(work, arrays.w, bodies.inv_I, forces, n_flow, dt)
             dense[new] = not SPARSE_FORCES
@@ -153,28 +150,25 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
                     break
                 rebuilds += 1
                 moved = 0.0
+        forces = Forces(fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new], None, 0)
+        sample = Sample(0.5 * dt, dt, band)
+        fuse = THREADS and step + 1 < n_steps  # not in the last step: it hands back f(t)
         if CONTACT_STRESS and step == n_steps - 1:  # the state a run samples: measured
             sums = new_sums(arrays.x, bodies.radius, params)
-            writer = 0
             if sums.shape[1] == 0:
                 status = LAYERS_FAR
                 break
-        forces = Forces(
-            fc, tc, fn_, tn, marks[cur], marks[new], dense[cur], dense[new], sums, writer
-        )
-        sample = Sample(0.5 * dt, dt, band)
-        if THREADS:
-            fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
-            tally, status, bad, outside, top = threaded_step(
-                arrays, bodies, pairs, params, forces, sample, work, fuse
+            measured = measuring(forces, sums)  # (its own compiled copy of the passes)
+            tally, status, bad, outside, top = _force_passes(
+                arrays, bodies, pairs, params, measured, sample, work, fuse, (outside, top)
             )
-            if fuse and status == OK:
-                kicked = True
-                dense[cur] = not SPARSE_FORCES
         else:
-            tally, status, bad = serial_step(
-                arrays, bodies, pairs, params, forces, sample, work.visit
+            tally, status, bad, outside, top = _force_passes(
+                arrays, bodies, pairs, params, forces, sample, work, fuse, (outside, top)
             )
+        if fuse and status == OK:
+            kicked = True
+            dense[cur] = not SPARSE_FORCES
         fc, fn_ = fn_, fc
         tc, tn = tn, tc
         cur = new
@@ -190,6 +184,17 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
             arrays.tq[:] = tc
     totals = Totals(dissipated, elastic, contacts, rebuilds)
     return StepResult(done, status, bad, pairs, totals, sums)
+
+
+@njit(inline="always")
+def _force_passes(arrays, bodies, pairs, params, forces, sample, work, fuse, kicked):
+    """The force passes of a step, serial or threaded: (Tally, status, bad particle, any x
+    outside [0, L), max |v_k| bits), the last two from ``kicked`` (the kick pass's) unless a
+    threaded step kicked the next step (``fuse``)."""
+    if THREADS:
+        return threaded_step(arrays, bodies, pairs, params, forces, sample, work, fuse)
+    tally, status, bad = serial_step(arrays, bodies, pairs, params, forces, sample, work.visit)
+    return tally, status, bad, kicked[0], kicked[1]
 
 
 @njit(**NUMBA_FLAGS)
@@ -402,7 +407,7 @@ def rebuild(arrays, bodies, pairs, params):
 @njit(**NUMBA_FLAGS)
 def prime_forces(arrays, bodies, pairs, params):
     """Forces and torques of the current state (before the first step), springs unchanged.
-    Returns (elastic energy, contacts, the contact sums: CONTACT_STRESS, else empty)."""
+    Returns (elastic energy, contacts, the contact sums: CONTACT_STRESS, else None)."""
     f = arrays.f
     tq = arrays.tq
     f[:, :] = 0.0
@@ -410,13 +415,8 @@ def prime_forces(arrays, bodies, pairs, params):
         tq[:] = 0.0
     n_flow = params.n_flow
     marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
-    sums = np.zeros((STRESS_WRITERS, 0, N_SUMS))
-    if CONTACT_STRESS:
-        sums = new_sums(arrays.x, bodies.radius, params)
-    writer = 0 if CONTACT_STRESS and sums.shape[1] > 0 else -1
-    forces = Forces(
-        np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, True, True, sums, writer
-    )
+    sums = new_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
+    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, True, True, sums, 0)
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
     visit = np.empty(n_flow, np.int32)
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)

@@ -3,17 +3,20 @@
 The sums are granflow.stress's (docs/profiles.md, "Stress and couple stress"): each contact's
 force f on particle a, branch b = r_b - r_a (the partner's centre; a flat wall's or the lid's
 contact point), torques tau_a and tau_b of the contact law, split along the branch line
-between the layers it crosses. A kernel with CONTACT_STRESS adds them at the last step of each
-time-loop call (the state a run samples at that step), into ``Forces.sums``: one (layers, 6)
-array per writer of the step (``Forces.writer``; the serial step and the pairs between a
-threaded step's parts write sums[0], part t sums[1 + t]), summed in that order afterwards.
-Other steps pass ``writer = -1`` and add nothing; a kernel without the flag has none of this.
+between the layers it crosses. A kernel with CONTACT_STRESS measures them at the last step of
+each time-loop call (the state a run samples at that step): that step's force passes get
+``Forces.sums``, one (layers, 6) array per writer of the step (``Forces.writer``; the serial
+step and the pairs between a threaded step's parts write sums[0], part t sums[1 + t]), summed
+in that order afterwards. Every other force evaluation gets ``Forces.sums = None``, and for
+None ``add_contact`` is compiled to nothing: numba compiles the passes once for each type, so
+the steps that are not measured run the same machine code as a kernel without the flag.
 """
 
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from granflow_dem._layout import MAX_LAYERS, STRESS_WRITERS, Forces
 
@@ -38,14 +41,24 @@ def new_sums(x, rad, params):
     return np.zeros((STRESS_WRITERS, n, N_SUMS))
 
 
-@njit(inline="always")
 def add_contact(sums, writer, y_a, branch, force, torques, grid):
+    """Add one contact to ``sums[writer]`` (nothing when ``sums`` is None): _add_contact."""
+
+
+@overload(add_contact, inline="always")
+def _add_contact_for(sums, writer, y_a, branch, force, torques, grid):
+    if isinstance(sums, types.NoneType):
+        return lambda sums, writer, y_a, branch, force, torques, grid: None
+    return _add_contact
+
+
+def _add_contact(sums, writer, y_a, branch, force, torques, grid):
     """Add one contact to ``sums[writer]``: ``y_a`` the y of particle a, ``branch`` (b_x,
     b_y), ``force`` (f_x, f_y) on a, ``torques`` (tau_a, tau_b), ``grid`` the layers' (lower
-    edge, width). The branch line is cut at the
-    layer edges exactly as granflow.stress.split_branch cuts it (the same floor rule and
-    clipped parameters): piece s in [s1, s2] of layer k has length s2 - s1, moment
-    (s2^2 - s1^2) / 2 and ramp ((y_a - e_k)(s2 - s1) + b_y moment) / w."""
+    edge, width). The branch line is cut at the layer edges exactly as
+    granflow.stress.split_branch cuts it (the same floor rule and clipped parameters): piece
+    s in [s1, s2] of layer k has length s2 - s1, moment (s2^2 - s1^2) / 2 and ramp
+    ((y_a - e_k)(s2 - s1) + b_y moment) / w."""
     bx, by = branch
     fx, fy = force
     t_a, t_b = torques
@@ -90,11 +103,20 @@ def add_flat_contact(sums, writer, y_a, plane_y, contact, r_a, grid):
 
 
 @njit(inline="always")
-def for_part(forces, part):
-    """The force buffers as part ``part`` of a threaded step sees them: its own sums."""
-    writer = forces.writer + 1 + part if forces.writer >= 0 else -1
+def measuring(forces, sums):
+    """The force buffers of the measured evaluation: ``sums``, writer 0 first."""
     f = forces
     return Forces(
         f.f_old, f.tq_old, f.f_new, f.tq_new, f.mark_old, f.mark_new, f.dense_old,
-        f.dense_new, f.sums, writer,
+        f.dense_new, sums, 0,
+    )  # fmt: skip
+
+
+@njit(inline="always")
+def for_part(forces, part):
+    """The force buffers as part ``part`` of a threaded step sees them: its own sums."""
+    f = forces
+    return Forces(
+        f.f_old, f.tq_old, f.f_new, f.tq_new, f.mark_old, f.mark_new, f.dense_old,
+        f.dense_new, f.sums, f.writer + 1 + part,
     )  # fmt: skip
