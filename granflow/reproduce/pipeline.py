@@ -4,7 +4,8 @@ Stages, each cached by a hash of its inputs (:mod:`granflow.cache`; the simulati
 the core's :func:`granflow.pipeline.simulate_stage`, which a sweep's runs use too):
 
 1. ``simulate``: the embedded MN01 preset to its t_end with the built-in DEM, profiles
-   accumulated on the fly over the paper's window (resuming an unfinished run file);
+   accumulated on the fly over the paper's window (resuming an unfinished run file), with the
+   contact parts of the stress wherever the engine can measure them (:func:`with_stress`);
 2. ``profiles``: the run's profiles as a profile file (``profiles.h5`` and ``.csv``);
 3. ``compare``: density, Navier–Stokes and micropolar fits (and the paper's kinetic estimates),
    written with the profiles to ``fitted.h5``, and the figures;
@@ -68,10 +69,33 @@ def last_frame(run_file: Path):
 
 
 def resolve_preset(preset: str, overrides: tuple[str, ...] = ()):
-    """Both validation stages for the preset's scene (same path as ``granflow simulate``)."""
+    """Both validation stages for the preset's scene (same path as ``granflow simulate``),
+    with the contact stress measured where the engine can (:func:`with_stress`)."""
     from granflow.scene import resolve_scene
 
-    return resolve_scene(preset_path(preset), overrides)
+    path = preset_path(preset)
+    scene = resolve_scene(path, overrides)
+    measured = with_stress(overrides, scene)
+    return scene if measured == overrides else resolve_scene(path, measured)
+
+
+#: the override that asks the engine for the contact parts of the stress
+CONTACT_STRESS = "profile.contact_stress"
+
+
+def with_stress(overrides: tuple[str, ...], scene) -> tuple[str, ...]:
+    """``overrides`` with ``profile.contact_stress=true`` added where the scene's engine can
+    measure contact stresses in this process (capability ``contact_stress``, not run in one
+    piece): the report's "constitutive law, measured" needs them. An explicit setting of the
+    key on the command line is kept as it is."""
+    if scene.profile is None or scene.profile.contact_stress:
+        return overrides
+    if any(o.partition("=")[0].strip() == CONTACT_STRESS for o in overrides):
+        return overrides
+    engine = scene.engine_cls()
+    if "contact_stress" not in engine.capabilities or engine.whole_run(scene.engine_cfg):
+        return overrides
+    return (*overrides, f"{CONTACT_STRESS}=true")
 
 
 def run_pipeline(

@@ -23,7 +23,9 @@ from ..core.real_signals import (
 from .test_pipeline import TINY  # the tiny preset of the pipeline's own tests
 
 # published copies every 0.3 s show how far the simulation is
-OVERRIDES = (*TINY, "run.checkpoint_wall_interval=0.3")
+# (profile.contact_stress: as reproduce runs the preset with the built-in engine, so that the
+# reference run by `granflow simulate` is the same run)
+OVERRIDES = (*TINY, "run.checkpoint_wall_interval=0.3", "profile.contact_stress=true")
 SETS = [word for override in OVERRIDES for word in ("--set", override)]
 T_END = float(next(o for o in TINY if o.startswith("run.t_end=")).split("=")[1])
 

@@ -78,7 +78,7 @@ def test_report_has_the_measured_constitutive_law_section_and_the_picture(outcom
     assert "## The constitutive law, measured" in md
     assert "figures/flow.png" in md and (outcome.out_dir / "figures" / "flow.png").exists()
     record = json.loads((outcome.out_dir / "comparison.json").read_text())["constitutive"]
-    assert "available" in record
+    assert record["available"]  # the built-in engine measured the contact stress
 
 
 def test_second_run_reuses_every_stage_and_force_redoes_them(outcome):

@@ -183,3 +183,18 @@ def test_a_state_without_measured_sums_is_refused():
     sim = Simulation(elastic(), seed=3)
     with pytest.raises(RuntimeError, match="before measure_contacts"):
         sim.contact_sums()
+
+
+def test_reproduce_measures_the_contact_stress_wherever_the_engine_can():
+    """`granflow reproduce` runs its preset with `profile.contact_stress = true` when the engine
+    can measure it in this process (the report's "constitutive law, measured"), keeps an
+    explicit setting, and leaves it off for an engine that runs the scene in one piece."""
+    from granflow.reproduce.pipeline import resolve_preset
+
+    assert resolve_preset("quick").profile.contact_stress  # the built-in engine
+    assert resolve_preset("paper").profile.contact_stress
+    assert not resolve_preset("quick", ("profile.contact_stress=false",)).profile.contact_stress
+    lammps = ('engine.kind="lammps"',)
+    assert resolve_preset("quick", lammps).profile.contact_stress  # one rank, in this process
+    ranks = resolve_preset("quick", (*lammps, "engine.mpi_ranks=2"))  # replayed from dumps
+    assert not ranks.profile.contact_stress

@@ -16,21 +16,13 @@ from __future__ import annotations
 
 import warnings
 
-import numpy as np
 import pytest
 
-from granflow.constitutive import balances, dense_layers
 from granflow.data import SceneMeta
 from granflow.profiling import ProfileSettings, profile_frames
 
+from .balance import SCENES, assert_dense_flow_balanced
 from .lammps_pile import flowing_slope
-
-SCENES = {
-    "sin0.38-base1-e0.7": dict(sin_theta=0.38, count=240, base_diameter=1.0, e_n=0.7, seed=7),
-    "sin0.42-base2-e0.8": dict(sin_theta=0.42, count=300, base_diameter=2.0, e_n=0.8, seed=5),
-}
-#: the dense part: layers with at least this fraction of the densest layer's number density
-DENSE = 0.8
 
 
 def _profiles(folder, sin_theta, **scene):
@@ -47,14 +39,4 @@ def _profiles(folder, sin_theta, **scene):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_a_dense_lammps_flow_carries_its_weight_in_every_layer(name, tmp_path):
-    ps = _profiles(tmp_path, **SCENES[name])
-    dense = dense_layers(ps, DENSE)
-    assert dense.sum() >= 10  # a dense flow over ten diameters deep
-    for side, b in balances(ps).items():
-        assert np.all(np.abs(b.pull[dense]) < 3.5), (side, b.pull[dense])  # balanced
-        if side == "spin":  # C_yz changes sign in the flow: no relative measure
-            continue
-        rel_err = b.stderr[dense] / np.abs(b.predicted[dense])
-        assert np.all(rel_err < 0.07), (side, rel_err)  # resolved to a few per cent
-        assert np.all(b.relative[dense] < 0.08), (side, b.relative[dense])
-        assert np.mean(b.relative[dense]) < 0.035, (side, b.relative[dense])
+    assert_dense_flow_balanced(_profiles(tmp_path, **SCENES[name]))

@@ -1,0 +1,32 @@
+"""The steady dense flows that the stress tests run with LAMMPS and with the built-in DEM, and
+their checks: S_yx = sin θ W, S_yy = −cos θ W and the spin balance in every dense layer."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granflow.constitutive import balances, dense_layers
+
+#: two inclinations, two base geometries (touching base disks of diameter 1 and 2), two
+#: restitutions; nothing in granflow was tuned to them
+SCENES = {
+    "sin0.38-base1-e0.7": dict(sin_theta=0.38, count=240, base_diameter=1.0, e_n=0.7, seed=7),
+    "sin0.42-base2-e0.8": dict(sin_theta=0.42, count=300, base_diameter=2.0, e_n=0.8, seed=5),
+}
+#: the dense part: layers with at least this fraction of the densest layer's number density
+DENSE = 0.8
+
+
+def assert_dense_flow_balanced(ps) -> None:
+    """Every dense layer (ten at least) within 3.5 of its standard errors, those a few per cent
+    of the weight, and the momentum balances within 8 % (3.5 % on average over the layers)."""
+    dense = dense_layers(ps, DENSE)
+    assert dense.sum() >= 10  # a dense flow over ten diameters deep
+    for side, b in balances(ps).items():
+        assert np.all(np.abs(b.pull[dense]) < 3.5), (side, b.pull[dense])  # balanced
+        if side == "spin":  # C_yz changes sign in the flow: no relative measure
+            continue
+        rel_err = b.stderr[dense] / np.abs(b.predicted[dense])
+        assert np.all(rel_err < 0.07), (side, rel_err)  # resolved to a few per cent
+        assert np.all(b.relative[dense] < 0.08), (side, b.relative[dense])
+        assert np.mean(b.relative[dense]) < 0.035, (side, b.relative[dense])
