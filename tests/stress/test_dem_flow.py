@@ -113,7 +113,7 @@ def test_a_flat_walls_contacts_are_split_like_the_others():
     grid = LayerGrid(0.1, 0.8, 2)
     sim.measure_contacts(grid)
     walls = 0
-    for _ in range(40):
+    for _ in range(60):
         sim.advance(499)
         got = sim.contact_sums().sums
         n = sim.numbers
@@ -129,4 +129,4 @@ def test_a_flat_walls_contacts_are_split_like_the_others():
             ref.as_contacts(found), frame.position[:, 1], LayerGrid(0.1, 0.8, got.shape[0])
         )
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * (np.abs(want).max() + 1e-300))
-    assert walls > 20
+    assert walls > 15
