@@ -179,10 +179,21 @@ def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path):
         np.testing.assert_array_equal(f[key][()], g[key][()])
 
 
-def test_a_state_without_measured_sums_is_refused():
+def test_a_state_without_measured_sums_or_too_high_for_them_is_refused():
+    from granflow.errors import NumericalError
+
     sim = Simulation(elastic(), seed=3)
     with pytest.raises(RuntimeError, match="before measure_contacts"):
         sim.contact_sums()
+    sim.advance(10)
+    sim.measure_contacts(GRID)
+    with pytest.raises(RuntimeError, match="no contact sums measured at step 10"):
+        sim.contact_sums()  # (measured at the end of each advance: none since)
+    # a grid so fine that the pile's top lies more than 2^16 layers up: a clear error, not an
+    # allocation of that size
+    sim = Simulation(elastic(), seed=3)
+    with pytest.raises(NumericalError, match="layers above the profile's lowest layer"):
+        sim.measure_contacts(LayerGrid(0.0, 1e-4, 4))
 
 
 def test_reproduce_measures_the_contact_stress_wherever_the_engine_can():
