@@ -10,8 +10,10 @@ from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._kernels import build_pairs, transfer_history
 from granflow_dem._layout import (
     FAR_AWAY,
+    LAYERS_FAR,
     NOT_FINITE,
     OK,
+    STRESS_WRITERS,
     TOO_FAST,
     Forces,
     Pairs,
@@ -25,6 +27,7 @@ from .boundaries import external_forces
 from .flags import (
     BASE,
     CONTACT,
+    CONTACT_STRESS,
     FRICTION,
     FUSED_BLOCK,
     LID,
@@ -47,6 +50,7 @@ from .kick import (
 )
 from .marks import retire_marked, spin_marked
 from .pairs import NO_END, pair_forces
+from .stress import N_SUMS, for_part, measuring, new_sums
 
 
 @njit(**NUMBA_FLAGS)
@@ -84,8 +88,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
     # The buffers of the two parities of a step, made once, and each kernel called with one
     # of them by name: a tuple of arrays made, or chosen, in the loop costs numba two atomic
     # reference counts per array per step (docs/dem.md, "The kernel's parts").
-    even = Forces(arrays.f, arrays.tq, f2, tq2, marks[0], marks[1])
-    odd = Forces(f2, tq2, arrays.f, arrays.tq, marks[1], marks[0])
+    even = Forces(arrays.f, arrays.tq, f2, tq2, marks[0], marks[1], None, 0)
+    odd = Forces(f2, tq2, arrays.f, arrays.tq, marks[1], marks[0], None, 0)
     cur = 0
     bits = work.bits
     visit = work.visit
@@ -112,6 +116,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
     kicked = False
     outside = False  # any x outside [0, L): only then look for particles to wrap
     top = np.int64(0)  # the max of |v_k|'s bits after the kick
+    # CONTACT_STRESS: the contact sums of the last step (kernel/stress.py); None without it
+    sums = np.zeros((STRESS_WRITERS, 0, N_SUMS)) if CONTACT_STRESS else None
     for step in range(n_steps):
         new = 1 - cur
         if not kicked:
@@ -152,9 +158,23 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
                 rebuilds += 1
                 moved = 0.0
         sample = Sample(0.5 * dt, dt, band)
+        # the state a run samples, the last step of the call: measured (CONTACT_STRESS), with
+        # its own compiled copy of the passes
+        measure = step == n_steps - 1
+        if CONTACT_STRESS and measure:
+            sums = new_sums(arrays.x, bodies.radius, params)
+            if sums.shape[1] == 0:
+                status = LAYERS_FAR
+                break
+        # (each kernel is called with `even` or `odd` by name: see above)
         if THREADS:
             fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
-            if cur == 0:
+            if CONTACT_STRESS and measure:
+                measured = measuring(even, sums) if cur == 0 else measuring(odd, sums)
+                tally, status, bad, outside, top = threaded_step(
+                    arrays, bodies, pairs, params, measured, dense[cur], sample, work, fuse
+                )
+            elif cur == 0:
                 tally, status, bad, outside, top = threaded_step(
                     arrays, bodies, pairs, params, even, dense[0], sample, work, fuse
                 )
@@ -165,11 +185,13 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
             if fuse and status == OK:
                 kicked = True
                 dense[cur] = not SPARSE_FORCES
+        elif CONTACT_STRESS and measure:
+            measured = measuring(even, sums) if cur == 0 else measuring(odd, sums)
+            tally, status, bad = serial_step(arrays, bodies, pairs, params, measured, sample, visit)
+        elif cur == 0:
+            tally, status, bad = serial_step(arrays, bodies, pairs, params, even, sample, visit)
         else:
-            if cur == 0:
-                tally, status, bad = serial_step(arrays, bodies, pairs, params, even, sample, visit)
-            else:
-                tally, status, bad = serial_step(arrays, bodies, pairs, params, odd, sample, visit)
+            tally, status, bad = serial_step(arrays, bodies, pairs, params, odd, sample, visit)
         cur = new
         dissipated += tally.dissipated
         elastic = tally.elastic
@@ -181,7 +203,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
         arrays.f[:, :] = f2
         if FRICTION and ROTATION:
             arrays.tq[:] = tq2
-    return StepResult(done, status, bad, pairs, Totals(dissipated, elastic, contacts, rebuilds))
+    totals = Totals(dissipated, elastic, contacts, rebuilds)
+    return StepResult(done, status, bad, pairs, totals, sums)
 
 
 @njit(**NUMBA_FLAGS)
@@ -310,6 +333,8 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
     block (when ``fuse``), while what the force passes read of it is still in L2. After the
     part's last block its spins are kicked and its old forces zeroed (nothing reads them
     again this step). Returns (Tally, status, bad particle, any x outside [0, L), max bits)."""
+    if CONTACT_STRESS:
+        forces = for_part(forces, t)  # the part's own contact sums
     i0 = 0 if t == 0 else half
     i1 = half if t == 0 else params.n_flow
     p = 0 if t == 0 else n_lo  # the part's rows are pairs.i[p:p_end]
@@ -393,7 +418,7 @@ def rebuild(arrays, bodies, pairs, params):
 @njit(**NUMBA_FLAGS)
 def prime_forces(arrays, bodies, pairs, params):
     """Forces and torques of the current state (before the first step), springs unchanged.
-    Returns (elastic energy, contacts)."""
+    Returns (elastic energy, contacts, the contact sums: CONTACT_STRESS, else None)."""
     f = arrays.f
     tq = arrays.tq
     f[:, :] = 0.0
@@ -401,8 +426,9 @@ def prime_forces(arrays, bodies, pairs, params):
         tq[:] = 0.0
     n_flow = params.n_flow
     marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
-    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks)
+    sums = new_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
+    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, sums, 0)
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
     visit = np.empty(n_flow, np.int32)
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)
-    return tally.elastic, tally.contacts
+    return tally.elastic, tally.contacts, sums
