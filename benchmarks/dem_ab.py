@@ -22,6 +22,11 @@ working tree's positions bit for bit: a change that should move no number must s
 (``profile.contact_stress``: Simulation.measure_contacts on a grid of one-diameter layers from
 the base, and its sums taken after every round, as the run driver takes them at each sample),
 so its row is the cost of the measurement, and its positions must be "same" too.
+
+Caveat, measured (docs/performance.md, "The kernel in parts"): with the split kernel the
+working tree's engine ran 6-9 % faster than a revision's copy of the same code (``--rev HEAD``:
+1.067). Compare both placements (each version as the tree and as a revision) before trusting
+a ratio nearer 1 than that.
 """
 
 from __future__ import annotations
