@@ -89,9 +89,9 @@ class OnTheFlyProfile(StrictModel):
     sample_interval: float = Field(0.5, gt=0, description="time between profiled states, tau")
     contact_stress: bool = Field(
         False,
-        description="also profile the contact parts of the stress and couple stress: the engine "
-        "splits every contact's force along its branch line between the layers at every step "
-        "(engines with the 'contact_stress' capability; docs/profiles.md)",
+        description="also profile the contact parts of the stress and couple stress: at each "
+        "sampled state the engine splits every contact's force along its branch line between "
+        "the layers (engines with the 'contact_stress' capability; docs/profiles.md)",
     )
     settings: ProfileSettings = Field(
         default_factory=ProfileSettings, description="how the sampled states become profiles"
