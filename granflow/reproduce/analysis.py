@@ -143,6 +143,46 @@ def _free_ratio(cmp: Comparison) -> dict[str, tuple[float, float]]:
     return {k: p[k] for k in ("alpha", "beta", "alpha_over_beta") if k in p}
 
 
+def _fitted_limits(cmp: Comparison, name: str) -> tuple[float, float] | None:
+    """The micropolar fit's profile-likelihood 95 % range of ``name`` (a missing side is
+    infinite), where the fit computed one (a parameter it did not determine), else None."""
+    mp = cmp.fit("micropolar")
+    detail = mp.result.info.get("parameter_details", {}).get(name, {}) if mp else {}
+    if "lower_95" not in detail and "upper_95" not in detail:
+        return None
+    lo, hi = detail.get("lower_95"), detail.get("upper_95")
+    return (-math.inf if lo is None else float(lo), math.inf if hi is None else float(hi))
+
+
+def ratio_verdict(
+    measured: tuple[float, float],
+    fitted: tuple[float, float],
+    limits: tuple[float, float] | None = None,
+) -> dict[str, Any]:
+    """Does the measured α/β (value, stderr) agree with the fit's? With a fitted stderr: the
+    difference in combined standard errors, agreement within AGREE_SIGMA. Without one (the
+    fit did not determine the ratio) but with its profile-likelihood 95 % range ``limits``:
+    how many of the measurement's standard errors it lies outside that range (0 inside),
+    agreement within AGREE_SIGMA. Otherwise no verdict (``agree`` None)."""
+    r_m, e_m = measured
+    r_f, e_f = fitted
+    out: dict[str, Any] = {
+        "measured_alpha_over_beta": [r_m, e_m], "fitted_alpha_over_beta": [r_f, e_f],
+        "agree_within_sigma": AGREE_SIGMA, "difference_sigma": math.nan, "agree": None,
+    }  # fmt: skip
+    if np.isfinite(r_m * r_f * e_m * e_f):
+        z = (r_m - r_f) / math.hypot(e_m, e_f)
+        out.update(difference_sigma=z, agree=bool(abs(z) < AGREE_SIGMA))
+    elif limits is not None and np.isfinite(r_m) and e_m > 0 and np.isfinite(e_m):
+        lo, hi = limits
+        gap = (lo - r_m) / e_m if r_m < lo else (r_m - hi) / e_m if r_m > hi else 0.0
+        side = "below" if r_m < lo else "above" if r_m > hi else "inside"
+        out.update(
+            fitted_limits_95=[lo, hi], outside_sigma=gap, side=side, agree=bool(gap < AGREE_SIGMA)
+        )
+    return out
+
+
 def _measured_fit(ps, cmp: Comparison) -> dict[str, Any]:
     """The micropolar model with α, β held at the measured values: how well it describes u, ω."""
     from granflow.comparison import fit_with_density
@@ -209,14 +249,10 @@ def constitutive(
     record["coefficients"] = coef.to_json()
     record["fitted"] = {k: list(v) for k, v in fitted.items()}
     record["paper"] = {**paper_values, "alpha_over_beta": paper.ALPHA_OVER_BETA}
-    r_m, e_m = coef.summary["alpha_over_beta"]
-    r_f, e_f = fitted.get("alpha_over_beta", (math.nan, math.nan))
-    z = (r_m - r_f) / math.hypot(e_m, e_f) if np.isfinite(r_m * r_f * e_m * e_f) else math.nan
-    record["verdict"] = finite({
-        "measured_alpha_over_beta": [r_m, e_m], "fitted_alpha_over_beta": [r_f, e_f],
-        "difference_sigma": z, "agree": bool(abs(z) < AGREE_SIGMA) if np.isfinite(z) else None,
-        "agree_within_sigma": AGREE_SIGMA,
-    })  # fmt: skip
+    record["verdict"] = finite(ratio_verdict(
+        coef.summary["alpha_over_beta"], fitted.get("alpha_over_beta", (math.nan, math.nan)),
+        _fitted_limits(cmp, "alpha_over_beta"),
+    ))  # fmt: skip
     record["measured_fit"] = _measured_fit(ps, cmp)
     mp = cmp.fit("micropolar")
     if mp is not None:

@@ -246,13 +246,28 @@ def constitutive_blocks(record: dict | None) -> list[Block]:
     agree = v.get("agree")
     words = ("**agrees** with" if agree else "does **not** agree with") if agree is not None else (
         "cannot be compared with")  # fmt: skip
-    out.append(Block("p", (
-        f"Verdict: the measured α/β = {_pm(v.get('measured_alpha_over_beta'))} {words} the "
-        f"fitted {_pm(v.get('fitted_alpha_over_beta'))} "
-        f"(difference {_num(v.get('difference_sigma'), 2)} σ, agreement meaning within "
-        f"{_num(v.get('agree_within_sigma'))} σ; the two come from the same run, so their "
-        "errors are not independent and the σ is indicative)."
-    )))  # fmt: skip
+    if "fitted_limits_95" in v:  # the fit did not determine α/β: its profile range decides
+        lo, hi = v["fitted_limits_95"]
+        where = (
+            "inside it"
+            if v.get("side") == "inside"
+            else f"{_num(v.get('outside_sigma'), 2)} of its standard errors {v.get('side')} it"
+        )
+        out.append(Block("p", (
+            f"Verdict: the measured α/β = {_pm(v.get('measured_alpha_over_beta'))} {words} the "
+            f"fit, which does not determine α/β: its profile-likelihood 95 % range is "
+            f"{_limit_text({'lower_95': lo, 'upper_95': hi})}, and the measurement lies {where} "
+            f"(agreement meaning within {_num(v.get('agree_within_sigma'))} σ of the range; "
+            "the two come from the same run, so the σ is indicative)."
+        )))  # fmt: skip
+    else:
+        out.append(Block("p", (
+            f"Verdict: the measured α/β = {_pm(v.get('measured_alpha_over_beta'))} {words} the "
+            f"fitted {_pm(v.get('fitted_alpha_over_beta'))} "
+            f"(difference {_num(v.get('difference_sigma'), 2)} σ, agreement meaning within "
+            f"{_num(v.get('agree_within_sigma'))} σ; the two come from the same run, so their "
+            "errors are not independent and the σ is indicative)."
+        )))  # fmt: skip
     mf = record.get("measured_fit", {})
     if "error" in mf:
         out.append(Block("p", f"The micropolar model with the measured α, β: {mf['error']}"))
