@@ -166,11 +166,11 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
             if sums.shape[1] == 0:
                 status = LAYERS_FAR
                 break
+            measured = measuring(even, sums) if cur == 0 else measuring(odd, sums)
         # (each kernel is called with `even` or `odd` by name: see above)
         if THREADS:
             fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
             if CONTACT_STRESS and measure:
-                measured = measuring(even, sums) if cur == 0 else measuring(odd, sums)
                 tally, status, bad, outside, top = threaded_step(
                     arrays, bodies, pairs, params, measured, dense[cur], sample, work, fuse
                 )
@@ -186,7 +186,6 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
                 kicked = True
                 dense[cur] = not SPARSE_FORCES
         elif CONTACT_STRESS and measure:
-            measured = measuring(even, sums) if cur == 0 else measuring(odd, sums)
             tally, status, bad = serial_step(arrays, bodies, pairs, params, measured, sample, visit)
         elif cur == 0:
             tally, status, bad = serial_step(arrays, bodies, pairs, params, even, sample, visit)
