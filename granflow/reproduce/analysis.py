@@ -175,8 +175,12 @@ def ratio_verdict(
         out.update(difference_sigma=z, agree=bool(abs(z) < AGREE_SIGMA))
     elif limits is not None and np.isfinite(r_m) and e_m > 0 and np.isfinite(e_m):
         lo, hi = limits
-        gap = (lo - r_m) / e_m if r_m < lo else (r_m - hi) / e_m if r_m > hi else 0.0
-        side = "below" if r_m < lo else "above" if r_m > hi else "inside"
+        if r_m < lo:
+            side, gap = "below", (lo - r_m) / e_m
+        elif r_m > hi:
+            side, gap = "above", (r_m - hi) / e_m
+        else:
+            side, gap = "inside", 0.0
         out.update(
             fitted_limits_95=[lo, hi], outside_sigma=gap, side=side, agree=bool(gap < AGREE_SIGMA)
         )

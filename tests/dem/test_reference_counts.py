@@ -72,5 +72,5 @@ def counts_per_step(convention: str, tmp_path) -> float:
 
 @pytest.mark.parametrize("convention", ["per_pair", "lammps"])
 def test_a_serial_step_counts_fewer_references_than_the_hand_inlined_loop(convention, tmp_path):
-    # measured 14 a step (2026-12-17); the hand-inlined loop of before the split counted 44
+    # per-pair measured 14 a step (2026-12-17); the hand-inlined loop before the split: 44
     assert counts_per_step(convention, tmp_path) <= 30
