@@ -30,3 +30,17 @@ def assert_dense_flow_balanced(ps) -> None:
         assert np.all(rel_err < 0.07), (side, rel_err)  # resolved to a few per cent
         assert np.all(b.relative[dense] < 0.08), (side, b.relative[dense])
         assert np.mean(b.relative[dense]) < 0.035, (side, b.relative[dense])
+
+
+def assert_pile_carries_its_weight(ps, *, rel: float, layers: int):
+    """A static pile: S_yx = sin θ W and S_yy = −cos θ W within ``rel`` in every loaded layer
+    (at least ``layers`` of them), and a stress that is not symmetric (friction and the bumpy
+    base carry the down-slope weight, so the contacts are not central). Returns the balances
+    and the loaded layers, for the spin balance, whose tolerance depends on the engine."""
+    b = balances(ps)
+    loaded = ps.fields["weight_above"].mean > 0.05
+    assert loaded.sum() >= layers
+    assert np.max(b["yx"].relative[loaded]) < rel
+    assert np.max(b["yy"].relative[loaded]) < rel
+    assert np.max(np.abs(ps.fields["stress_antisymmetric"].mean)) > 1e-2
+    return b, loaded

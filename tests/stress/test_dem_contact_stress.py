@@ -25,12 +25,12 @@ from granflow_dem.config import SceneConfig
 from granflow_dem.engine import OnTheFlyProfile
 from granflow_dem.simulation import Simulation
 
-from granflow.constitutive import balances
 from granflow.profiling import ProfileSettings
 from granflow.schema import read_profiles
 from granflow.stress import CONTACT_COLUMNS, LayerGrid, contact_layer_sums
 
 from . import reference as ref
+from .balance import assert_pile_carries_its_weight
 
 #: frictional, rotating disks on a regular bumpy base under a lid, elastic (e_n = 1: no
 #: dashpots, so a state's forces are the law of its positions and springs alone) and without
@@ -140,13 +140,7 @@ def test_a_dem_pile_at_rest_on_a_slope_carries_its_weight_exactly(tmp_path):
         simulate(cfg, out, run=RunSettings(t_end=160.0, frame_interval=0, seed=3),
                  profile=_profile(1.0, t_start=150.0, t_end=160.0))  # fmt: skip
     ps = read_profiles(out)
-    b = balances(ps)
-    loaded = ps.fields["weight_above"].mean > 0.05
-    assert loaded.sum() >= 6
-    assert np.max(b["yx"].relative[loaded]) < 1e-6
-    assert np.max(b["yy"].relative[loaded]) < 1e-6
-    # friction and the base carry the down-slope weight: the contacts are not central
-    assert np.max(np.abs(ps.fields["stress_antisymmetric"].mean)) > 1e-2
+    b, loaded = assert_pile_carries_its_weight(ps, rel=1e-6, layers=6)
     # spin: exact but for the lever arm of the torques (docs/profiles.md, δ/r ~ 1e-3)
     couple = np.max(np.abs(ps.fields["couple_stress_yz"].mean))
     assert np.max(np.abs(b["spin"].residual[loaded])) < 3e-3 * couple

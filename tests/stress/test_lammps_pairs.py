@@ -17,6 +17,7 @@ from granflow.data import SceneMeta
 from granflow.errors import InputFileError
 from granflow.profiling import ProfileSettings, profile_frames
 
+from .balance import assert_pile_carries_its_weight
 from .lammps_pile import settled_pile
 
 
@@ -40,14 +41,8 @@ def test_a_lammps_pile_on_a_slope_carries_its_weight_exactly(pile):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # one frame: no error bars
         ps = profile_frames([frame], ProfileSettings(), SceneMeta(sin_theta=0.2))
-    b = balances(ps)
-    loaded = ps.fields["weight_above"].mean > 0.05
-    assert loaded.sum() >= 5
-    # friction and the bumpy base carry the down-slope weight; every layer, to round-off
-    assert np.max(b["yx"].relative[loaded]) < 1e-9
-    assert np.max(b["yy"].relative[loaded]) < 1e-9
-    # the stress is not symmetric contact by contact (tangential forces), only on average
-    assert np.max(np.abs(ps.fields["stress_antisymmetric"].mean)) > 1e-2
+    # every layer, to round-off
+    b, loaded = assert_pile_carries_its_weight(ps, rel=1e-9, layers=5)
     # spin: exact but for LAMMPS's lever arm, Σ |R_i + R_j - r| |n x f_t| per area at most
     c = frame.contacts
     r = np.hypot(*c.branch.T)
