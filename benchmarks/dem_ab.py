@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/dem_ab.py --rev 3eb8cf2 --convention lammps --warm 100000
     .venv/bin/python benchmarks/dem_ab.py --rev HEAD --n 100000 --warm 20000 --steps 256 --rounds 16
     .venv/bin/python benchmarks/dem_ab.py --rev 763b326 --contact-stress    # the measurement's cost
+    .venv/bin/python benchmarks/dem_ab.py --rev HEAD --stress-every 10 --stress-every 100
 
 Each revision's whole engine, ``plugins/granflow_dem`` (its config, ``Simulation``, kernels),
 is imported beside the working tree's under a name of its own (benchmarks/dem_revision.py;
@@ -22,6 +23,8 @@ working tree's positions bit for bit: a change that should move no number must s
 (``profile.contact_stress``: Simulation.measure_contacts on a grid of one-diameter layers from
 the base, and its sums taken after every round, as the run driver takes them at each sample),
 so its row is the cost of the measurement, and its positions must be "same" too.
+``--stress-every K`` (repeatable) adds the tree integrating the sums over every K-th step
+(``profile.contact_stress_interval``), taken after every round likewise.
 
 Caveat, measured (docs/performance.md, "The kernel in parts"): with the split kernel the
 working tree's engine ran 6-9 % faster than a revision's copy of the same code (``--rev HEAD``:
@@ -62,15 +65,27 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also the working tree measuring the contact stress (sums taken every round)",
     )
+    parser.add_argument(
+        "--stress-every",
+        type=int,
+        action="append",
+        default=[],
+        help="also the working tree integrating the contact stress over every K-th step",
+    )
     args = parser.parse_args(argv)
     if not args.rev:
         parser.error("give at least one --rev to compare the working tree against")
-    if min(args.n, args.steps, args.rounds) < 1 or args.warm < 0:
-        parser.error("--n, --steps and --rounds must be >= 1, --warm >= 0")
+    if min(args.n, args.steps, args.rounds, *args.stress_every) < 1 or args.warm < 0:
+        parser.error("--n, --steps, --rounds and --stress-every must be >= 1, --warm >= 0")
 
     versions = [("working tree", None)]
+    every = {}  # the rows that measure: how (0: a snapshot after each round)
     if args.contact_stress:
         versions.append(("+contact stress", None))
+        every["+contact stress"] = 0
+    for k in args.stress_every:
+        versions.append((f"+stress every {k}", None))
+        every[f"+stress every {k}"] = k
     versions += [(rev, rev) for rev in args.rev]
     data = scene(args.n, args.convention)
     sims = []
@@ -79,11 +94,11 @@ def main(argv: list[str] | None = None) -> int:
         simulation, config = simulation_class(rev)
         t0 = time.perf_counter()
         sim = simulation(config.model_validate(data), seed=args.seed, source="dem_ab.py")
-        if name == "+contact stress":
+        if name in every:
             from granflow.stress import LayerGrid
 
             top = sim.regular_base.top if sim.regular_base is not None else 0.0
-            sim.measure_contacts(LayerGrid(top, 1.0, 40))
+            sim.measure_contacts(LayerGrid(top, 1.0, 40), every[name])
             measuring.append(len(sims))
         sim.advance(args.warm)
         print(f"{name}: set up and {args.warm} warm-up steps in {time.perf_counter() - t0:.1f} s")

@@ -44,11 +44,14 @@ from granflow.compile_notice import compile_notice
 from granflow.errors import ConfigError, GranflowError
 from granflow.progress import ProgressCallback, report
 from granflow.run import (
+    DEFAULT_CONTACT_STRESS_INTERVAL,
+    DEFAULT_STRESS_MIN_STEPS,
     OnTheFlyProfile,
     RunSettings,
     Schedule,
     check_profile_window,
     end_step,
+    steps_every,
 )
 from granflow.signals import EXIT_STATUS, StopFlag, deferred_signals
 
@@ -193,6 +196,13 @@ class RunDriver:
         check_profile_window(self.settings, profile, source=source)
         if profile is not None and profile.contact_stress:
             _require(engine, "contact_stress", "profile.contact_stress", source)
+            if profile.contact_stress_interval is not None:
+                _require(
+                    engine,
+                    "integrated_contact_stress",
+                    "profile.contact_stress_interval",
+                    source,
+                )
             if engine.whole_run(config):  # replayed from dumps: no contact sums to ask for
                 raise ConfigError(
                     f"the {engine.name} engine runs this scene in one piece (replayed from its "
@@ -460,7 +470,25 @@ class RunDriver:
         else:
             self.accumulator = LayerAccumulator(self.profile.settings, meta)
         if self.profile.contact_stress:  # the engine splits contacts on the profile's grid
-            self.stepper.measure_contacts(self.accumulator.layer_grid(frame))
+            grid = self.accumulator.layer_grid(frame)
+            every = self._contact_stress_every()
+            if every is None:
+                self.stepper.measure_contacts(grid)
+            else:
+                self.stepper.measure_contacts(grid, every)
+
+    def _contact_stress_every(self) -> int | None:
+        """Steps between the states whose contact sums the engine integrates, or None for the
+        sampled states alone (an engine that cannot integrate, profile.contact_stress_interval
+        unset)."""
+        interval = self.profile.contact_stress_interval
+        dt = self.stepper.dt
+        if interval is not None:  # (<= sample_interval: checked with the section)
+            return steps_every(interval, dt)
+        if "integrated_contact_stress" not in self.engine.capabilities:
+            return None
+        every = max(DEFAULT_STRESS_MIN_STEPS, steps_every(DEFAULT_CONTACT_STRESS_INTERVAL, dt))
+        return min(every, self.schedule.sample_every)
 
     def _write_provenance(self, f, seed: int) -> None:
         from granflow.schema import write_provenance

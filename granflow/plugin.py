@@ -103,11 +103,13 @@ class Stepper:
         """A few numbers for the progress display (``{"contacts": 311}``)."""
         return {}
 
-    def measure_contacts(self, grid: LayerGrid) -> None:
-        """Start integrating the per-layer contact sums of :mod:`granflow.stress` on ``grid``
-        over every step (engines with the ``contact_stress`` capability; the driver calls it
-        once, before the first :meth:`advance`, and after :meth:`restore` the sums restored
-        from a checkpoint go on)."""
+    def measure_contacts(self, grid: LayerGrid, every: int = 0) -> None:
+        """Start measuring the per-layer contact sums of :mod:`granflow.stress` on ``grid``
+        (engines with the ``contact_stress`` capability; the driver calls it once, before the
+        first :meth:`advance`, and after :meth:`restore` the sums restored from a checkpoint go
+        on). ``every`` > 0 (engines with ``integrated_contact_stress``; the driver passes it
+        only then): integrate them over every step whose number is a multiple of ``every``;
+        else the sums of the sampled state alone."""
         raise NotImplementedError
 
     def contact_sums(self) -> LayerContactSums:
@@ -124,7 +126,8 @@ class Engine(Plugin):
     """A simulation engine: starts a scene as a :class:`Stepper`. Capabilities name the effects
     it can simulate and what its steppers can do: ``resume`` (:meth:`Stepper.state` and
     :meth:`Stepper.restore`), ``on_the_fly_profiles``, ``whole_run`` (some scenes run in one
-    piece: :meth:`whole_run`), ``contact_stress`` (:meth:`Stepper.measure_contacts`)."""
+    piece: :meth:`whole_run`), ``contact_stress`` (:meth:`Stepper.measure_contacts`),
+    ``integrated_contact_stress`` (its ``every``)."""
 
     #: the stepper writes files of its own (input decks, logs): the driver gives it a folder,
     #: kept as ``<output>.<engine name>`` beside the output when the stepper leaves files in it

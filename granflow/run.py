@@ -23,6 +23,15 @@ def end_step(t_end: float, dt: float) -> int:
     return int(math.ceil(t_end / dt - 1e-9))
 
 
+#: ``[profile] contact_stress_interval`` unset, for an engine that can integrate the contact
+#: sums: every this much time (tau), about one contact duration of MN01's disks, the knee of
+#: the `granflow bench contact_stress_interval` curve (docs/profiles.md, "Integrated contact
+#: sums"), but never more often than every DEFAULT_STRESS_MIN_STEPS steps (each measured
+#: step costs a fifth of a step) nor less often than the samples
+DEFAULT_CONTACT_STRESS_INTERVAL = 0.005
+DEFAULT_STRESS_MIN_STEPS = 4
+
+
 def steps_every(interval: float, dt: float) -> int:
     """Whole steps between two outputs ``interval`` apart (at least one)."""
     return max(1, int(round(interval / dt)))
@@ -93,6 +102,16 @@ class OnTheFlyProfile(StrictModel):
         "sampled state the engine splits every contact's force along its branch line between "
         "the layers (engines with the 'contact_stress' capability; docs/profiles.md)",
     )
+    contact_stress_interval: float | None = Field(
+        None,
+        gt=0,
+        description="with contact_stress: measure the contact sums every this much time, tau "
+        "(at least one step, at most sample_interval), and give each sample their average "
+        "over the sample interval before it: more states for the same run, at the cost of a "
+        "measured force pass each (engines with the 'integrated_contact_stress' capability). "
+        "Unset: every 0.005 tau (at least 4 steps) where the engine can, else the sampled "
+        "state alone; = sample_interval: the sampled state alone (docs/profiles.md)",
+    )
     settings: ProfileSettings = Field(
         default_factory=ProfileSettings, description="how the sampled states become profiles"
     )
@@ -100,7 +119,7 @@ class OnTheFlyProfile(StrictModel):
     @classmethod
     def from_section(cls, section: dict[str, Any], *, source: str) -> OnTheFlyProfile:
         body = dict(section)
-        head_keys = ("sample_interval", "contact_stress")
+        head_keys = ("sample_interval", "contact_stress", "contact_stress_interval")
         head = {k: body.pop(k) for k in head_keys if k in body}
         settings = validate(ProfileSettings, body, source=source, prefix="profile")
         head = validate(cls, head, source=source, prefix="profile")
@@ -111,9 +130,27 @@ class OnTheFlyProfile(StrictModel):
                 source=source,
                 key="profile.contact_stress",
             )
+        if head.contact_stress_interval is not None:
+            key = "profile.contact_stress_interval"
+            if not head.contact_stress:
+                raise ConfigError(
+                    "contact_stress_interval is the interval of the contact stress "
+                    "measurement; set profile.contact_stress = true or unset it",
+                    source=source,
+                    key=key,
+                )
+            if head.contact_stress_interval > head.sample_interval:
+                raise ConfigError(
+                    f"contact_stress_interval = {head.contact_stress_interval:g} is longer "
+                    f"than sample_interval = {head.sample_interval:g}: a sample would find "
+                    "no measured state; give a value <= sample_interval",
+                    source=source,
+                    key=key,
+                )
         return cls(
             sample_interval=head.sample_interval,
             contact_stress=head.contact_stress,
+            contact_stress_interval=head.contact_stress_interval,
             settings=settings,
         )
 
@@ -121,6 +158,8 @@ class OnTheFlyProfile(StrictModel):
         out: dict[str, Any] = {"sample_interval": self.sample_interval}
         if self.contact_stress:
             out["contact_stress"] = True
+        if self.contact_stress_interval is not None:
+            out["contact_stress_interval"] = self.contact_stress_interval
         return {**out, **self.settings.model_dump(mode="json", exclude_none=True)}
 
 

@@ -65,6 +65,12 @@ Params = namedtuple(
         "layer_y_lo",  # CONTACT_STRESS: the profile's layer grid (granflow.stress.LayerGrid)
         "layer_width",
         "layer_count",  # its layers (more are measured where a contact reaches higher)
+        # CONTACT_STRESS, integrated (Simulation.measure_contacts): the sums are added up at
+        # every step whose count is a multiple of stress_every, the call's first step being
+        # step stress_phase + 1 of that count; stress_every = 0 measures the last step of
+        # each call alone, a snapshot
+        "stress_every",
+        "stress_phase",
     ],
     module=__name__,
 )
@@ -128,8 +134,9 @@ Totals = namedtuple("Totals", ["dissipated", "elastic", "contacts", "rebuilds"],
 NO_TOTALS = Totals(0.0, 0.0, 0, 0)
 
 #: what the time loop returns: steps done, status (below), the particle behind a non-OK
-#: status, the neighbour list (rebuilt inside), the totals, and the contact sums of its last
-#: step (CONTACT_STRESS; else None)
+#: status, the neighbour list (rebuilt inside), the totals, and the contact sums
+#: (CONTACT_STRESS; else None): of its last step, or, integrated, the sums it was given with
+#: every measured step of the call added
 StepResult = namedtuple(
     "StepResult", ["done", "status", "bad", "pairs", "totals", "sums"], module=__name__
 )

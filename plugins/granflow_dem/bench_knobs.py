@@ -32,6 +32,7 @@ from granflow.bench.flow import (
 from granflow.bench.framework import Knob, Measurement
 from granflow.bench.knobs_timing import relative_rms
 from granflow.plugin import BenchKnobs
+from granflow.run import DEFAULT_CONTACT_STRESS_INTERVAL
 from granflow_dem.config import SceneConfig
 from granflow_dem.scene import Particles
 
@@ -257,6 +258,65 @@ def measure_skin(settings: Sequence[float], quick: bool) -> list[Measurement]:
     return rows
 
 
+# ---------------------------------------------------------------------- contact stress interval
+#: the time between the profiled states of the interval knob's runs, tau (MN01's); an interval
+#: this long integrates over the sampled states alone, as ``contact_stress_interval`` unset does
+STRESS_SAMPLE = 0.5
+
+
+def near_base_stress(quick: bool, interval: float) -> tuple[np.ndarray, float]:
+    """The contact sums' antisymmetric stress S_xy - S_yx and S_yx of the lowest layer above
+    the base, one row per state profiled every STRESS_SAMPLE over the bench duration, from the
+    steady bench flow measuring them every ``interval`` (integrated); and the median wall
+    seconds per tau of those pieces of flow, measuring included."""
+    from granflow.stress import C_XY, C_YX, LayerGrid
+
+    duration = 20.0 if quick else 100.0
+    with flow_stepper(quick) as sim:
+        base_top = float(sim.describe()["base_top"])
+        sim.measure_contacts(LayerGrid(base_top, 1.0, 8), max(1, round(interval / sim.dt)))
+        sample = max(1, round(STRESS_SAMPLE / sim.dt))
+        sim.advance(sample)
+        sim.contact_sums()  # (the integration starts at a profiled state)
+        rows, seconds = [], []
+        for _ in range(int(round(duration / STRESS_SAMPLE))):
+            t0 = time.perf_counter()
+            sim.advance(sample)
+            sums = sim.contact_sums()
+            seconds.append((time.perf_counter() - t0) / (sample * sim.dt))
+            layer = sums.mean()[0]
+            rows.append((layer[C_XY] - layer[C_YX], layer[C_YX]))
+    return np.array(rows), float(np.median(seconds))
+
+
+def measure_stress_interval(settings: Sequence[float], quick: bool) -> list[Measurement]:
+    from granflow.blocking import ratio_estimate
+    from granflow.profiling import ProfileSettings
+
+    block_factor = ProfileSettings().block_factor
+    rows = []
+    for interval in settings:
+        series, seconds = near_base_stress(quick, interval)
+        stats = ratio_estimate(series, np.ones((series.shape[0], 1)), block_factor)
+        antisym, shear = stats.mean
+        rows.append(
+            Measurement(
+                setting=float(interval),
+                error=float(stats.stderr[0] / abs(shear)),
+                seconds=seconds,
+                extra={
+                    "antisymmetric": float(antisym),
+                    "antisymmetric_stderr": float(stats.stderr[0]),
+                    "shear_stress": float(shear),
+                    "shear_stress_stderr": float(stats.stderr[1]),
+                    "samples": int(series.shape[0]),
+                    "sample_interval": STRESS_SAMPLE,
+                },
+            )
+        )
+    return rows
+
+
 NC_RESTITUTION = Knob(
     name="nc_restitution",
     description="DEM steps per collision: collision error (head-on e_n, oblique rebound "
@@ -312,11 +372,35 @@ SKIN = Knob(
 )
 
 
+STRESS_INTERVAL = Knob(
+    name="contact_stress_interval",
+    description="DEM contact stress integrated every so much time: the near-base "
+    "antisymmetric stress's standard error",
+    setting_label="contact_stress_interval (tau)",
+    error_label="block stderr of S_xy - S_yx (contact) over |S_yx|, lowest layer, 100 tau",
+    time_label="wall s per tau (steady MN01 box, measuring)",
+    default=DEFAULT_CONTACT_STRESS_INTERVAL,
+    quick_settings=(0.5, 0.05, 0.005),
+    full_settings=(0.5, 0.2, 0.05, 0.02, 0.01, 0.005, 0.002, 0.0005),
+    measure=measure_stress_interval,
+    monotone=None,
+    notes=(
+        "0.5 tau = the profiled states alone (contact_stress_interval unset); shorter "
+        "intervals add more states to each sample at one measured force pass each. The "
+        "error is statistical (a 20 tau run for --quick), so the curve is not required to be "
+        "monotone",
+    ),
+)
+
+
 class DEMKnobs(BenchKnobs):
-    """The ``dem`` engine's knobs: steps per collision (collisions, profiles) and the skin."""
+    """The ``dem`` engine's knobs: steps per collision (collisions, profiles), the skin and
+    the contact stress interval."""
 
     name: ClassVar[str] = "dem"
-    description: ClassVar[str] = "DEM engine: steps per collision n_c, Verlet skin"
+    description: ClassVar[str] = (
+        "DEM engine: steps per collision n_c, Verlet skin, contact stress interval"
+    )
 
     def knobs(self) -> tuple[Knob, ...]:
-        return (NC_RESTITUTION, NC_PROFILES, SKIN)
+        return (NC_RESTITUTION, NC_PROFILES, SKIN, STRESS_INTERVAL)

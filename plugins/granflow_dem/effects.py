@@ -185,8 +185,9 @@ TABLE: tuple[Row, ...] = (
     # profile.contact_stress (Simulation.measure_contacts), and it never changes a number
     Row(
         "CONTACT_STRESS",
-        "per-layer contact sums of granflow.stress at the last step of each time-loop call "
-        "(kernel/stress.py; one (layers, 6) array per writer of the step)",
+        "per-layer contact sums of granflow.stress at the last step of each time-loop call, "
+        "or integrated over every stress_every-th step (kernel/stress.py; one (layers, 6) "
+        "array per writer of the step)",
         rule=lambda config, n_flow: False,
     ),
 )

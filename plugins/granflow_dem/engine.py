@@ -41,6 +41,7 @@ class DEMEngine(Engine):
         "on_the_fly_profiles",
         "resume",
         "contact_stress",
+        "integrated_contact_stress",
     }
     description: ClassVar[str] = "built-in numba DEM (2D disks, spring-dashpot, Cundall-Strack)"
 
@@ -124,6 +125,7 @@ class DEMStepper(Stepper):
             **totals,
             "step": s.step,
             "rng_state": json.dumps(s.rng_state, default=int),
+            **self.sim.contact_sums_state(),
         }
 
     def restore(self, state: Mapping[str, Any]) -> None:
@@ -138,6 +140,7 @@ class DEMStepper(Stepper):
                 **arrays,
             )
         )
+        self.sim.restore_contact_sums(state)
 
     def describe(self) -> dict[str, Any]:
         b = self.sim.regular_base
@@ -146,13 +149,15 @@ class DEMStepper(Stepper):
     def progress_info(self) -> dict[str, Any]:
         return {"contacts": self.sim.contact_count}
 
-    def measure_contacts(self, grid) -> None:
+    def measure_contacts(self, grid, every: int = 0) -> None:
         """The CONTACT_STRESS kernel from now on (Simulation.measure_contacts): it measures
-        the sums at the last step of every advance, the step the driver samples."""
-        self.sim.measure_contacts(grid)
+        the sums at the last step of every advance, the step the driver samples, or, for
+        ``every`` > 0, integrates them over every ``every``-th step."""
+        self.sim.measure_contacts(grid, every)
 
     def contact_sums(self):
-        """A snapshot of the current state's sums (``duration = 0``), as the LAMMPS engine's."""
+        """The sums integrated since the last call, else a snapshot of the current state's
+        (``duration = 0``), as the LAMMPS engine's."""
         return self.sim.contact_sums()
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +36,39 @@ from granflow_dem.config import SceneConfig
 from granflow_dem.effects import OWNER, STATE, KernelFlags, kernel_flags
 from granflow_dem.specialise import kernels_for
 from granflow_dem.state import Start, State, allocate, compact_base_slots, names_for
+
+#: the time loop's ``carried`` when the contact sums are not integrated (it reads none)
+_NO_SUMS = np.zeros((L.STRESS_WRITERS, 0, 6))
+
+
+@dataclass(frozen=True)
+class IntegratedSums:
+    """Contact sums added up over ``steps`` measured states (kernel/stress.py), one (layers,
+    6) array per writer of the step: ``sums`` (STRESS_WRITERS, layers, 6)."""
+
+    sums: np.ndarray
+    steps: int
+
+    @classmethod
+    def empty(cls, n_layers: int) -> IntegratedSums:
+        return cls(np.zeros((L.STRESS_WRITERS, n_layers, 6)), 0)
+
+    def added(self, sums: np.ndarray, steps: int) -> IntegratedSums:
+        """These with a time loop call's: ``sums`` (the loop added to this array, or to a
+        copy with more layers) holding ``steps`` more measured states."""
+        return IntegratedSums(sums, self.steps + steps)
+
+    def total(self) -> np.ndarray:
+        """(layers, 6): the writers summed in their fixed order."""
+        return _writers_total(self.sums)
+
+
+def _writers_total(per_writer: np.ndarray) -> np.ndarray:
+    total = per_writer[0].copy()
+    for k in range(1, per_writer.shape[0]):
+        total += per_writer[k]
+    return total
+
 
 #: the step loop reads neighbour-list indices as unsigned 32-bit integers (kernel/pairs.py)
 MAX_PARTICLES = 2**32 - 1
@@ -199,6 +233,9 @@ class Simulation:
         # CONTACT_STRESS (measure_contacts): the grid, and the last sums measured with their step
         self._grid: LayerGrid | None = None
         self._sums: tuple[int, np.ndarray] | None = None
+        # ... integrated (every > 0): the sums added up since the last contact_sums(), and the
+        # measured steps they hold
+        self._carried: IntegratedSums | None = None
         self._primed: tuple[np.ndarray, np.ndarray | None] | None = None  # v, w the prime saw
         if state is None:
             if (
@@ -234,6 +271,8 @@ class Simulation:
             self._permute_bodies(np.argsort(self.state.order))
         self._adopt(state)
         self._sums = self._primed = None
+        if self._carried is not None:  # (restore_contact_sums brings a checkpoint's back)
+            self._carried = IntegratedSums.empty(self._carried.sums.shape[1])
 
     def _adopt(self, state: State) -> None:
         missing = [n for n in names_for(self.flags) if getattr(state, n) is None]
@@ -310,6 +349,8 @@ class Simulation:
             layer_y_lo=0.0,
             layer_width=1.0,
             layer_count=0,
+            stress_every=0,
+            stress_phase=0,
         )
 
     def _base_slots(self) -> int:
@@ -450,48 +491,96 @@ class Simulation:
 
             numba.set_num_threads(self.threads)
         s = self.state
+        params, carried = self.params, self._carried
+        if carried is not None:  # the first measured step of the call, counted from s.step
+            params = params._replace(stress_phase=s.step % params.stress_every)
         result = self.kernels.run_steps(
-            n_steps, s.kernel_arrays(), self.bodies, s.pairs(), self.params, s.totals
+            n_steps,
+            s.kernel_arrays(),
+            self.bodies,
+            s.pairs(),
+            params,
+            s.totals,
+            carried.sums if carried is not None else _NO_SUMS,
         )
         s.set_pairs(result.pairs)
         s.totals = result.totals
+        first = s.step
         s.step += int(result.done)
         self._primed = None
         if result.status != L.OK:
             raise NumericalError(_status_message(int(result.status), int(result.bad), self))
-        self._keep_sums(result.sums)
+        if carried is not None:
+            every = params.stress_every
+            self._carried = carried.added(result.sums, s.step // every - first // every)
+        else:
+            self._keep_sums(result.sums)
 
     # ------------------------------------------------------------------ contact stress
-    def measure_contacts(self, grid: LayerGrid) -> None:
-        """From now on measure the per-layer contact sums of granflow.stress on ``grid`` at
-        the last step of every kernel call (the CONTACT_STRESS kernel; it never changes a
-        number of the run). At step 0 of a fresh simulation the initial state's sums are
-        measured at once (from the velocities its forces were computed from)."""
+    def measure_contacts(self, grid: LayerGrid, every: int = 0) -> None:
+        """From now on measure the per-layer contact sums of granflow.stress on ``grid`` (the
+        CONTACT_STRESS kernel; it never changes a number of the run): at the last step of
+        every kernel call, or, for ``every`` > 0, integrated over every step whose count is a
+        multiple of ``every`` (contact_sums() hands back their time average). At step 0 of a
+        fresh simulation the initial state's sums are measured at once (from the velocities
+        its forces were computed from). Sums restored with restore_contact_sums() go on."""
+        if every < 0:
+            raise ValueError(f"measure_contacts: every must be >= 0 (got {every})")
         self.flags = dataclasses.replace(self.flags, contact_stress=True)
         self.kernels = kernels_for(self.flags)
         self.params = self.params._replace(
-            layer_y_lo=float(grid.y_lo), layer_width=float(grid.width), layer_count=grid.n_layers
+            layer_y_lo=float(grid.y_lo),
+            layer_width=float(grid.width),
+            layer_count=grid.n_layers,
+            stress_every=int(every),
         )
         self._grid = grid
         self._sums = None
+        if every == 0:
+            self._carried = None
+        elif self._carried is None:
+            self._carried = IntegratedSums.empty(grid.n_layers)
         if self._primed is not None:
             self._measure_primed()
 
     def contact_sums(self) -> LayerContactSums:
-        """The contact sums of the current state (a snapshot, ``duration = 0``): the writers'
-        arrays summed in their fixed order, so the numbers never depend on the thread count."""
+        """The contact sums the driver samples, the writers' arrays summed in their fixed
+        order (so the numbers never depend on the thread count): integrated, their time
+        average since the previous call (and the count starts again); else, or when no step
+        was measured since, the current state's (a snapshot, ``duration = 0``)."""
         if self._grid is None:
             raise RuntimeError("contact_sums before measure_contacts")
+        carried = self._carried
+        if carried is not None and carried.steps > 0:
+            self._carried = IntegratedSums.empty(carried.sums.shape[1])
+            held = self.params.stress_every * self.dt  # the time each measured state stands for
+            return LayerContactSums(self._grid, carried.total() * held, carried.steps * held)
+        if carried is not None and (self._sums is None or self._sums[0] != self.state.step):
+            raise RuntimeError(
+                f"no contact sums measured since the last contact_sums(), at step "
+                f"{self.state.step}: they are integrated over every "
+                f"{self.params.stress_every}th step, so ask at most that often"
+            )
         if self._sums is None or self._sums[0] != self.state.step:
             raise RuntimeError(
                 f"no contact sums measured at step {self.state.step}: they are measured at the "
                 "last step of each advance (and at step 0 of a fresh simulation)"
             )
-        per_writer = self._sums[1]
-        total = per_writer[0].copy()
-        for k in range(1, per_writer.shape[0]):
-            total += per_writer[k]
-        return LayerContactSums(self._grid, total, 0.0)
+        return LayerContactSums(self._grid, _writers_total(self._sums[1]), 0.0)
+
+    def contact_sums_state(self) -> dict[str, Any]:
+        """The integrated sums not yet handed out, for a checkpoint (empty when not
+        integrating): a resumed run adds to them exactly as this one would."""
+        if self._carried is None:
+            return {}
+        carried = self._carried
+        return {"contact_sums": carried.sums.copy(), "contact_sums_steps": carried.steps}
+
+    def restore_contact_sums(self, state: Mapping[str, Any]) -> None:
+        """Continue the integrated sums of a checkpoint (contact_sums_state)."""
+        if "contact_sums" in state:
+            sums = np.array(state["contact_sums"], dtype=float, order="C")
+            self._carried = IntegratedSums(sums, int(state["contact_sums_steps"]))
 
     def _keep_sums(self, sums: np.ndarray) -> None:
         if self.flags.contact_stress:

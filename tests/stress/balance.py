@@ -17,9 +17,18 @@ SCENES = {
 DENSE = 0.8
 
 
-def assert_dense_flow_balanced(ps) -> None:
-    """Every dense layer (ten at least) within 3.5 of its standard errors, those a few per cent
-    of the weight, and the momentum balances within 8 % (3.5 % on average over the layers)."""
+#: the momentum balances of a dense flow whose contact sums are one snapshot per sample (the
+#: LAMMPS engine): each layer within 8 %, 3.5 % on average, resolved to 7 % (``stderr``)
+SNAPSHOTS = dict(worst=0.08, mean=0.035, stderr=0.07)
+#: ... and integrated over every few steps (the built-in engine's default): within 3 % in
+#: every dense layer (the issue's bar), 1.5 % on average, resolved to 3 %
+INTEGRATED = dict(worst=0.03, mean=0.015, stderr=0.03)
+
+
+def assert_dense_flow_balanced(ps, *, worst: float, mean: float, stderr: float) -> np.ndarray:
+    """Every dense layer (ten at least) within 3.5 of its standard errors, those at most
+    ``stderr`` of the weight, and the momentum balances within ``worst`` (``mean`` on average
+    over the layers; SNAPSHOTS, INTEGRATED). Returns the dense layers."""
     dense = dense_layers(ps, DENSE)
     assert dense.sum() >= 10  # a dense flow over ten diameters deep
     for side, b in balances(ps).items():
@@ -27,9 +36,18 @@ def assert_dense_flow_balanced(ps) -> None:
         if side == "spin":  # C_yz changes sign in the flow: no relative measure
             continue
         rel_err = b.stderr[dense] / np.abs(b.predicted[dense])
-        assert np.all(rel_err < 0.07), (side, rel_err)  # resolved to a few per cent
-        assert np.all(b.relative[dense] < 0.08), (side, b.relative[dense])
-        assert np.mean(b.relative[dense]) < 0.035, (side, b.relative[dense])
+        assert np.all(rel_err < stderr), (side, rel_err)  # resolved to a few per cent
+        assert np.all(b.relative[dense] < worst), (side, b.relative[dense])
+        assert np.mean(b.relative[dense]) < mean, (side, b.relative[dense])
+    return dense
+
+
+def assert_antisymmetry_resolved_at_the_base(ps, dense: np.ndarray, sigmas: float) -> None:
+    """S_xy − S_yx in the lowest dense layer, where the base's torques act, differs from zero
+    by more than ``sigmas`` of its standard errors (the micropolar signal of the issue)."""
+    a = ps.fields["stress_antisymmetric"]
+    k = int(np.flatnonzero(dense)[0])
+    assert abs(a.mean[k]) > sigmas * a.stderr[k], (ps.y[k], a.mean[k], a.stderr[k])
 
 
 def assert_pile_carries_its_weight(ps, *, rel: float, layers: int):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import collections
 import warnings
 
+import h5py
 import numpy as np
 import pytest
 from granflow_dem import RunSettings, simulate
@@ -100,27 +101,67 @@ def test_the_kernels_sums_are_the_split_of_the_contacts_found_independently():
     assert kinds["pair"] > 100 and kinds["base"] > 20 and kinds["lid"] >= 1, kinds
 
 
+def test_integrated_sums_are_the_contacts_of_every_measured_state_added_up():
+    """Integrated over every third step (profile.contact_stress_interval), in calls of any
+    length: the time average is the mean of the independent reference's split over exactly
+    those states, and the call boundaries change no bit."""
+    every, start, span = 3, 2000, 60
+    calls, whole, plain = (Simulation(elastic(), seed=3) for _ in range(3))
+    for sim in (calls, whole):
+        sim.measure_contacts(GRID, every)
+    for sim in (calls, whole, plain):
+        sim.advance(start)
+    calls.contact_sums(), whole.contact_sums()  # (the integration starts again here)
+    found = []
+    for step in range(start + 1, start + span + 1):
+        plain.advance(1)  # the same states (measuring never moves a particle)
+        if step % every == 0:
+            found.append(reference_sums(plain, 24)[1])
+    for steps in (5, 7, 11, 1, 36):
+        calls.advance(steps)
+    whole.advance(span)
+    got, once = calls.contact_sums(), whole.contact_sums()
+    assert len(found) == span // every
+    np.testing.assert_array_equal(got.sums, once.sums)  # the call boundaries: no bit
+    assert got.duration == pytest.approx(span * calls.dt, rel=1e-12)
+    mean, expected = got.mean(), np.mean(found, axis=0)
+    layers = mean.shape[0]
+    assert GRID.n_layers < layers < expected.shape[0] and not expected[layers:].any()
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(mean, expected[:layers], rtol=0, atol=1e-12 * scale)
+    # the next call starts again from zero: an average over the next 60 steps alone
+    calls.advance(span)
+    later = calls.contact_sums()
+    assert later.duration == pytest.approx(span * calls.dt, rel=1e-12)
+    assert not np.allclose(later.mean()[:layers], mean)
+
+
 def test_measuring_never_moves_a_particle():
     """A dissipative scene with and without the measurement, cut into calls alike."""
     cfg = elastic(e_n=0.7)
-    off, on = Simulation(cfg, seed=5), Simulation(cfg, seed=5)
+    off, on, integrated = (Simulation(cfg, seed=5) for _ in range(3))
     on.measure_contacts(GRID)
+    integrated.measure_contacts(GRID, 7)
     assert on.flags.contact_stress and not off.flags.contact_stress
     measured = 0
     for steps in (1, 13, 400, 3000, 3000, 9000, 9000):
-        for sim in (off, on):
+        for sim in (off, on, integrated):
             sim.advance(steps)
         measured += np.abs(on.contact_sums().sums).max() > 0
-    assert measured >= 3
-    for name, arr in off.state.arrays().items():
-        np.testing.assert_array_equal(on.state.arrays()[name], arr, err_msg=name)
-    assert on.state.totals == off.state.totals and on.contact_count > 0
+        if steps >= 7:
+            measured += np.abs(integrated.contact_sums().sums).max() > 0
+    assert measured >= 6
+    for sim in (on, integrated):
+        for name, arr in off.state.arrays().items():
+            np.testing.assert_array_equal(sim.state.arrays()[name], arr, err_msg=name)
+        assert sim.state.totals == off.state.totals and sim.contact_count > 0
 
 
-def _profile(interval: float, **window) -> OnTheFlyProfile:
+def _profile(interval: float, every: float | None = None, **window) -> OnTheFlyProfile:
     return OnTheFlyProfile(
         sample_interval=interval,
         contact_stress=True,
+        contact_stress_interval=every,
         settings=ProfileSettings(layer_width=1.0, **window),
     )
 
@@ -146,18 +187,25 @@ def test_a_dem_pile_at_rest_on_a_slope_carries_its_weight_exactly(tmp_path):
     assert np.max(np.abs(b["spin"].residual[loaded])) < 3e-3 * couple
 
 
-def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path):
+@pytest.mark.parametrize(
+    ("every", "cut"), [(0.02, 0.2), (None, 0.21)], ids=["sampled states", "integrated"]
+)
+def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path, every, cut):
     """A run cut at a checkpoint and resumed: the same profiles, contact parts included, bit
-    for bit; and the same positions as a run that does not measure."""
+    for bit; and the same positions as a run that does not measure. Measured at the sampled
+    states alone (an interval of one sample), or integrated (the engine's default), with the
+    cut inside a sample interval, so that the checkpoint carries half an interval's sums."""
     cfg = SceneConfig.model_validate({"domain": {"length": 40.0}, "particles": {"count": 80},
                                       "contact": {"k_n": 2e4}})  # fmt: skip
     run = RunSettings(t_end=0.4, frame_interval=0.1, seed=4)
     whole, part, plain = tmp_path / "whole.h5", tmp_path / "part.h5", tmp_path / "plain.h5"
-    profile = _profile(0.02)
+    profile = _profile(0.02, every)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a 0.4 τ run: too short for its error bars
         simulate(cfg, whole, run=run, profile=profile)
-        simulate(cfg, part, run=run.model_copy(update={"t_end": 0.2}), profile=profile)
+        simulate(cfg, part, run=run.model_copy(update={"t_end": cut}), profile=profile)
+        with h5py.File(part) as f:
+            assert (f["checkpoint/state"].attrs["contact_sums_steps"] > 0) == (every is None)
         simulate(cfg, part, run=run, profile=profile, resume=part)
         simulate(cfg, plain, run=run, profile=profile.model_copy(update={"contact_stress": False}))
     a, b = read_profiles(whole), read_profiles(part)
@@ -166,8 +214,6 @@ def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path):
     assert len(contact) == 5 and np.nanmax(np.abs(a.fields["stress_yy_contact"].mean)) > 0
     for name, field in a.fields.items():
         np.testing.assert_array_equal(b.fields[name].mean, field.mean, err_msg=name)
-    import h5py
-
     with h5py.File(whole) as f, h5py.File(plain) as g:
         key = "particles/all/position/value"
         np.testing.assert_array_equal(f[key][()], g[key][()])
@@ -183,11 +229,47 @@ def test_a_state_without_measured_sums_or_too_high_for_them_is_refused():
     sim.measure_contacts(GRID)
     with pytest.raises(RuntimeError, match="no contact sums measured at step 10"):
         sim.contact_sums()  # (measured at the end of each advance: none since)
+    sim.measure_contacts(GRID, 7)
+    sim.advance(3)
+    with pytest.raises(RuntimeError, match="integrated over every 7th step"):
+        sim.contact_sums()  # (steps 11-13: none of them is measured)
     # a grid so fine that the pile's top lies more than 2^16 layers up: a clear error, not an
     # allocation of that size
     sim = Simulation(elastic(), seed=3)
     with pytest.raises(NumericalError, match="layers above the profile's lowest layer"):
         sim.measure_contacts(LayerGrid(0.0, 1e-4, 4))
+
+
+@pytest.mark.parametrize(
+    ("section", "message"),
+    [
+        ({"contact_stress_interval": 0.1}, "set profile.contact_stress = true or unset it"),
+        ({"contact_stress": True, "contact_stress_interval": 0.6}, "give a value <= sample_i"),
+        ({"contact_stress": True, "contact_stress_interval": 0}, "greater than 0"),
+    ],
+)
+def test_a_contact_stress_interval_that_cannot_be_measured_is_refused(section, message):
+    from granflow.errors import ConfigError
+    from granflow.run import OnTheFlyProfile as Profile
+
+    with pytest.raises(ConfigError, match=message) as err:
+        Profile.from_section({"sample_interval": 0.5, **section}, source="scene.toml")
+    assert "profile.contact_stress_interval" in str(err.value)
+
+
+def test_an_engine_that_cannot_integrate_the_contact_stress_says_so():
+    """The LAMMPS engine measures the sampled state only: asked to integrate, a clear error
+    before anything runs, naming the field and the capability."""
+    from granflow_engine_lammps import LammpsConfig, LammpsEngine
+
+    from granflow.driver import RunDriver
+    from granflow.errors import ConfigError
+
+    engine = LammpsEngine()
+    assert "integrated_contact_stress" not in engine.capabilities
+    with pytest.raises(ConfigError, match="'integrated_contact_stress' capability") as err:
+        RunDriver(engine, LammpsConfig(), profile=_profile(0.5, 0.1))
+    assert "profile.contact_stress_interval" in str(err.value)
 
 
 def test_reproduce_measures_the_contact_stress_wherever_the_engine_can():

@@ -5,9 +5,12 @@ base geometries (touching base disks of diameter 1, and of diameter 2), two rest
 
     S_yx = sin θ W,    S_yy = −cos θ W,    C̄_yz = ∫ (S_xy − S_yx) φ dy    in every dense layer,
 
-within the profiles' own block-averaged errors (3.5 standard errors), those errors a few per
-cent. And the threaded kernel (two parts, each writing its own sums) measures what the serial
-one measures, whatever the thread count; a flat wall's contacts are split like any other.
+within the profiles' own block-averaged errors (3.5 standard errors), those errors at most
+3 %, and within 3 % (the contact sums integrated over every few steps, the engine's default);
+and the antisymmetric stress S_xy − S_yx in the layer on the base differs from zero by more
+than 5 of its standard errors. And the threaded kernel (two parts, each writing its own
+sums) measures what the serial one measures, whatever the thread count; a flat wall's
+contacts are split like any other.
 
 Slow: 1300 τ of a dense flow for each scene, and two more compiled kernels."""
 
@@ -29,7 +32,12 @@ from granflow.schema import read_profiles
 from granflow.stress import LayerGrid, contact_layer_sums
 
 from . import reference as ref
-from .balance import SCENES, assert_dense_flow_balanced
+from .balance import (
+    INTEGRATED,
+    SCENES,
+    assert_antisymmetry_resolved_at_the_base,
+    assert_dense_flow_balanced,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -59,7 +67,9 @@ def test_a_dense_dem_flow_carries_its_weight_in_every_layer(name, tmp_path):
         warnings.simplefilter("ignore")  # a steadiness warning is checked below, not here
         simulate(cfg, out, run=RunSettings(t_end=1300.0, frame_interval=0, seed=seed),
                  profile=profile)  # fmt: skip
-    assert_dense_flow_balanced(read_profiles(out))
+    ps = read_profiles(out)
+    dense = assert_dense_flow_balanced(ps, **INTEGRATED)
+    assert_antisymmetry_resolved_at_the_base(ps, dense, sigmas=5.0)
 
 
 PILE = {

@@ -21,7 +21,7 @@ import pytest
 from granflow.data import SceneMeta
 from granflow.profiling import ProfileSettings, profile_frames
 
-from .balance import SCENES, assert_dense_flow_balanced
+from .balance import SCENES, SNAPSHOTS, assert_dense_flow_balanced
 from .lammps_pile import flowing_slope
 
 
@@ -39,4 +39,4 @@ def _profiles(folder, sin_theta, **scene):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_a_dense_lammps_flow_carries_its_weight_in_every_layer(name, tmp_path):
-    assert_dense_flow_balanced(_profiles(tmp_path, **SCENES[name]))
+    assert_dense_flow_balanced(_profiles(tmp_path, **SCENES[name]), **SNAPSHOTS)

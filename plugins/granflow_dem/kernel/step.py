@@ -50,12 +50,17 @@ from .kick import (
 )
 from .marks import retire_marked, spin_marked
 from .pairs import NO_END, pair_forces
-from .stress import N_SUMS, for_part, measuring, new_sums
+from .stress import N_SUMS, for_part, grown_sums, measuring, new_sums
 
 
 @njit(**NUMBA_FLAGS)
-def run_steps(n_steps, arrays, bodies, pairs, params, totals):
+def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     """Advance ``n_steps`` steps, all inside this call. Returns a StepResult.
+
+    ``carried``: CONTACT_STRESS with ``params.stress_every`` > 0, the contact sums integrated
+    so far (STRESS_WRITERS, layers, 6), to which each measured step of the call adds its own
+    (kernel/stress.py); they come back in StepResult.sums (a larger copy when a contact
+    reached above their layers). Unused otherwise.
 
     Velocity Verlet in its leapfrog form: the state holds x(t), the half-step velocity
     v(t - dt/2) and the forces f(t); the two half kicks between steps are one kick, so a step
@@ -116,8 +121,15 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
     kicked = False
     outside = False  # any x outside [0, L): only then look for particles to wrap
     top = np.int64(0)  # the max of |v_k|'s bits after the kick
-    # CONTACT_STRESS: the contact sums of the last step (kernel/stress.py); None without it
-    sums = np.zeros((STRESS_WRITERS, 0, N_SUMS)) if CONTACT_STRESS else None
+    # CONTACT_STRESS: the contact sums (kernel/stress.py), a snapshot of the call's last step,
+    # or, integrated (stress_every > 0), ``carried`` and each measured step's added to them;
+    # None without the flag
+    integrated = CONTACT_STRESS and params.stress_every > 0
+    if CONTACT_STRESS:
+        sums = carried if integrated else np.zeros((STRESS_WRITERS, 0, N_SUMS))
+    else:
+        sums = None
+    countdown = params.stress_every - params.stress_phase  # steps to the next measured one
     for step in range(n_steps):
         new = 1 - cur
         if not kicked:
@@ -158,11 +170,20 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals):
                 rebuilds += 1
                 moved = 0.0
         sample = Sample(0.5 * dt, dt, band)
-        # the state a run samples, the last step of the call: measured (CONTACT_STRESS), with
-        # its own compiled copy of the passes
-        measure = step == n_steps - 1
+        # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
+        # samples, the last step of the call, or every stress_every-th step (integrated)
+        if integrated:
+            countdown -= 1
+            measure = countdown == 0
+            if measure:
+                countdown = params.stress_every
+        else:
+            measure = step == n_steps - 1
         if CONTACT_STRESS and measure:
-            sums = new_sums(arrays.x, bodies.radius, params)
+            if integrated:
+                sums = grown_sums(sums, arrays.x, bodies.radius, params)
+            else:
+                sums = new_sums(arrays.x, bodies.radius, params)
             if sums.shape[1] == 0:
                 status = LAYERS_FAR
                 break

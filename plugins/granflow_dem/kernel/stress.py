@@ -4,7 +4,8 @@ The sums are granflow.stress's (docs/profiles.md, "Stress and couple stress"): e
 force f on particle a, branch b = r_b - r_a (the partner's centre; a flat wall's or the lid's
 contact point), torques tau_a and tau_b of the contact law, split along the branch line
 between the layers it crosses. A kernel with CONTACT_STRESS measures them at the last step of
-each time-loop call (the state a run samples at that step): that step's force passes get
+each time-loop call (the state a run samples at that step), or, integrated, at every
+``params.stress_every``-th step, adding to the sums it was given: a measured step's passes get
 ``Forces.sums``, one (layers, 6) array per writer of the step (``Forces.writer``; the serial
 step and the pairs between a threaded step's parts write sums[0], part t sums[1 + t]), summed
 in that order afterwards. Every other force evaluation gets ``Forces.sums = None``, and for
@@ -39,6 +40,19 @@ def new_sums(x, rad, params):
         reach = math.floor((top - params.layer_y_lo) / params.layer_width) + 1
         n = 0 if reach > MAX_LAYERS else int(max(n, reach))
     return np.zeros((STRESS_WRITERS, n, N_SUMS))
+
+
+@njit(inline="always")
+def grown_sums(sums, x, rad, params):
+    """``sums`` to add the state ``x`` to: the same array when its layers reach the highest
+    particle's top, else a copy with as many more (zero) layers as that needs; no layers when
+    that is more than MAX_LAYERS (as new_sums)."""
+    fresh = new_sums(x, rad, params)
+    n = fresh.shape[1]
+    if n == 0 or n <= sums.shape[1]:
+        return sums if n > 0 else fresh
+    fresh[:, : sums.shape[1], :] = sums
+    return fresh
 
 
 def add_contact(sums, writer, y_a, branch, force, torques, grid):
