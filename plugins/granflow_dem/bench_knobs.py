@@ -267,8 +267,9 @@ STRESS_SAMPLE = 0.5
 def near_base_stress(quick: bool, interval: float) -> tuple[np.ndarray, float]:
     """The contact sums' antisymmetric stress S_xy - S_yx and S_yx of the lowest layer above
     the base, one row per state profiled every STRESS_SAMPLE over the bench duration, from the
-    steady bench flow measuring them every ``interval`` (integrated); and the median wall
-    seconds per tau of those pieces of flow, measuring included."""
+    steady bench flow measuring them every ``interval`` (integrated); and the wall seconds
+    per tau of the fastest of those pieces of flow, measuring included (the machine is shared:
+    other load only ever adds time)."""
     from granflow.stress import C_XY, C_YX, LayerGrid
 
     duration = 20.0 if quick else 100.0
@@ -286,7 +287,7 @@ def near_base_stress(quick: bool, interval: float) -> tuple[np.ndarray, float]:
             seconds.append((time.perf_counter() - t0) / (sample * sim.dt))
             layer = sums.mean()[0]
             rows.append((layer[C_XY] - layer[C_YX], layer[C_YX]))
-    return np.array(rows), float(np.median(seconds))
+    return np.array(rows), float(np.min(seconds))
 
 
 def measure_stress_interval(settings: Sequence[float], quick: bool) -> list[Measurement]:
@@ -385,8 +386,9 @@ STRESS_INTERVAL = Knob(
     measure=measure_stress_interval,
     monotone=None,
     notes=(
-        "0.5 tau = the profiled states alone (contact_stress_interval unset); shorter "
-        "intervals add more states to each sample at one measured force pass each. The "
+        "0.5 tau = the profiled states alone (as contact_stress_interval = "
+        "sample_interval); shorter intervals add more states to each sample at one measured "
+        "force pass each (a fifth of a step: benchmarks/dem_ab.py --stress-every). The "
         "error is statistical (a 20 tau run for --quick), so the curve is not required to be "
         "monotone",
     ),
