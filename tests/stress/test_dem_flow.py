@@ -81,11 +81,14 @@ PILE = {
 GRID = LayerGrid(y_lo=0.5, width=1.0, n_layers=3)
 
 
-def test_the_threaded_kernel_measures_what_the_serial_one_does(monkeypatch):
+@pytest.mark.parametrize("every", [0, 9], ids=["last step", "integrated"])
+def test_the_threaded_kernel_measures_what_the_serial_one_does(monkeypatch, every):
     """A 160-disk pile stepped by the THREADS kernel (renumbered, two parts) on one and on
     two threads, and by the serial kernel: the same sums, bit for bit between thread counts
     (each part writes its own array, summed in a fixed order) and to round-off against the
-    serial loop (which sums the forces in another order)."""
+    serial loop (which sums the forces in another order); measured at the last step of each
+    call, or integrated over every 9th step (measured steps inside a call, where the threaded
+    step also kicks the next one)."""
     two = min(2, numba.config.NUMBA_NUM_THREADS)
     monkeypatch.setattr(R, "REORDER_MIN_FLOW", 1)
     runs = [Simulation(SceneConfig.model_validate({**PILE, "numerics": {"threads": t}}), seed=8)
@@ -95,7 +98,7 @@ def test_the_threaded_kernel_measures_what_the_serial_one_does(monkeypatch):
     serial.state.order = np.arange(serial.n_total)  # the same renumbering: only the loop differs
     assert runs[0].flags.threads and not serial.flags.threads
     for sim in (*runs, serial):
-        sim.measure_contacts(GRID)
+        sim.measure_contacts(GRID, every)
     for steps in (4000, 4000, 4000, 4000, 997):
         sums = []
         for sim in (*runs, serial):
