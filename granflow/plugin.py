@@ -18,10 +18,11 @@ stage of config validation, a section whose ``kind`` picks a plugin, is
 from __future__ import annotations
 
 import functools
+import sys
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from importlib.metadata import EntryPoint, entry_points
+from importlib.metadata import EntryPoint, EntryPoints, entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -237,8 +238,31 @@ class PluginInfo:
     error: str | None = None  # set when the plugin failed to load
 
 
+@functools.cache
+def _installed_entry_points() -> EntryPoints:
+    """Every installed entry point, read once (each ``entry_points(group=...)`` reads every
+    installed distribution's list again)."""
+    return entry_points()
+
+
 def _entry_points(group: str) -> tuple[EntryPoint, ...]:
-    return tuple(entry_points(group=group))
+    return tuple(_installed_entry_points().select(group=group))
+
+
+_packages: dict[int, tuple[Any, tuple[str, str]]] = {}
+
+
+def _package(ep: EntryPoint) -> tuple[str, str]:
+    """(name, version) of the distribution that installed ``ep``: its metadata file is parsed
+    once per distribution, not once per entry point (granflow's own 12 share one)."""
+    dist = ep.dist
+    if dist is None:
+        return "?", "?"
+    held = _packages.get(id(dist))
+    if held is None or held[0] is not dist:
+        metadata = dist.metadata
+        held = _packages[id(dist)] = (dist, (metadata["Name"], metadata["Version"]))
+    return held[1]
 
 
 @functools.cache
@@ -249,9 +273,7 @@ def _load_group(kind: str) -> tuple[dict[str, type[Plugin]], tuple[PluginInfo, .
     loaded: dict[str, type[Plugin]] = {}
     infos: list[PluginInfo] = []
     for ep in _entry_points(group):
-        dist = ep.dist
-        package = dist.metadata["Name"] if dist is not None else "?"
-        version = dist.version if dist is not None else "?"
+        package, version = _package(ep)
         try:
             obj = ep.load()
             if not (isinstance(obj, type) and issubclass(obj, base)):
@@ -335,8 +357,34 @@ def get(kind: str, name: str) -> type[Plugin]:
         ) from None
 
 
+def installed_as(plugin: type[Plugin]) -> tuple[str, str, str] | None:
+    """``(kind, package, version)`` of the entry point ``plugin`` was loaded through, or None
+    for a class no entry point gave. Loads nothing: only entry points whose module is imported
+    already can have given it (provenance records the plugins a run used without importing
+    every installed one)."""
+    for kind, (group, base) in KINDS.items():
+        if not (isinstance(plugin, type) and issubclass(plugin, base)):
+            continue
+        for ep in _entry_points(group):
+            if ep.name == plugin.name and _imported_value(ep) is plugin:
+                return (kind, *_package(ep))
+    return None
+
+
+def _imported_value(ep: EntryPoint) -> Any:
+    """What ``ep.load()`` would give, if its module is imported already; else None."""
+    value = sys.modules.get(ep.module)
+    if value is None:
+        return None
+    for attr in filter(None, (ep.attr or "").split(".")):
+        value = getattr(value, attr, None)
+    return value
+
+
 def clear_cache() -> None:
     """Forget discovered plugins (tests that install fake entry points call this)."""
+    _installed_entry_points.cache_clear()
+    _packages.clear()
     _load_group.cache_clear()
     _load_one.cache_clear()
 

@@ -21,15 +21,16 @@ def _version(dist: str) -> str:
 
 
 def plugin_versions(plugins: Iterable[type]) -> dict[str, str]:
-    """``{"model:micropolar": "granflow 0.1.0", ...}`` for the plugin classes used."""
-    from granflow.plugin import plugin_infos
+    """``{"model:micropolar": "granflow 0.1.0", ...}`` for the plugin classes used (those an
+    entry point gave; no other installed plugin is imported to find them)."""
+    from granflow.plugin import installed_as
 
-    wanted = {getattr(p, "name", "") for p in plugins}
-    return {
-        f"{i.kind}:{i.name}": f"{i.package} {i.version}"
-        for i in plugin_infos()
-        if i.name in wanted and i.error is None
-    }
+    versions = {}
+    for plugin in plugins:
+        if (found := installed_as(plugin)) is not None:
+            kind, package, version = found
+            versions[f"{kind}:{plugin.name}"] = f"{package} {version}"
+    return versions
 
 
 def collect(config_toml: str = "", seed: int | None = None, plugins: Iterable[type] = ()) -> dict:

@@ -105,3 +105,23 @@ def test_builtins_are_registered_through_entry_points(kind):
     for name in BUILTINS[kind]:
         assert infos[name].package == "granflow"
         assert infos[name].error is None, infos[name].error
+
+
+def test_provenance_versions_come_from_the_entry_points_that_gave_the_classes():
+    """A run records the version of each plugin it used, found without importing the others:
+    the entry point (of the class's own kind) whose imported value is that class."""
+    from importlib.metadata import version
+
+    from granflow.plugin import Engine
+    from granflow.provenance import plugin_versions
+
+    registry.clear_cache()
+    dem, micropolar = registry.get("engine", "dem"), registry.get("model", "micropolar")
+    ours = f"granflow {version('granflow')}"
+    # "dem" also names a set of bench knobs: a different class, so not recorded for the engine
+    assert plugin_versions([dem, micropolar]) == {"engine:dem": ours, "model:micropolar": ours}
+
+    class SameName(Engine):  # no entry point gave this class
+        name = "dem"
+
+    assert plugin_versions([SameName]) == {}
