@@ -2,30 +2,52 @@
 
 from __future__ import annotations
 
+import importlib
 import logging
 import sys
+from collections.abc import Mapping
 
 import click
 
-from granflow.commands import (
-    bench,
-    compare,
-    compile_cmd,
-    fit,
-    plugins_cmd,
-    profile,
-    reproduce,
-    simulate,
-    sweep,
-)
 from granflow.errors import EXIT_SIGINT, GranflowError
+
+#: every command by name, and its module in granflow.commands: a command's module is imported
+#: only when the command runs (or ``--help`` lists them all), so ``granflow simulate`` does not
+#: pay for the imports of ``bench`` or ``sweep``
+COMMANDS = {
+    "simulate": "simulate",
+    "profile": "profile",
+    "fit": "fit",
+    "compare-models": "compare",
+    "reproduce": "reproduce",
+    "bench": "bench",
+    "sweep": "sweep",
+    "compile": "compile_cmd",
+    "plugins": "plugins_cmd",
+}
 
 #: the commands that hold SIGINT / SIGTERM as a flag for their whole work (granflow.signals)
 RUN_COMMANDS = frozenset({"simulate", "reproduce", "sweep"})
 
 
 class GranflowGroup(click.Group):
-    """Turns every :class:`GranflowError` into a one-line message and its exit code."""
+    """Turns every :class:`GranflowError` into a one-line message and its exit code.
+
+    ``lazy_commands``: command name -> module of :mod:`granflow.commands` (its ``command``),
+    imported the first time the command is looked up."""
+
+    def __init__(self, *args, lazy_commands: Mapping[str, str] | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.lazy_commands = dict(lazy_commands or {})
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*self.commands, *self.lazy_commands})
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in self.commands and cmd_name in self.lazy_commands:
+            module = importlib.import_module(f"granflow.commands.{self.lazy_commands[cmd_name]}")
+            self.add_command(module.command, cmd_name)
+        return self.commands.get(cmd_name)
 
     def invoke(self, ctx: click.Context):
         try:
@@ -70,7 +92,11 @@ def _print_version(ctx: click.Context, param: click.Parameter, value: bool) -> N
     ctx.exit()
 
 
-@click.group(cls=GranflowGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(
+    cls=GranflowGroup,
+    lazy_commands=COMMANDS,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
 @click.option(
     "--version",
     is_flag=True,
@@ -102,10 +128,6 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
-
-
-for _module in (simulate, profile, fit, compare, reproduce, bench, sweep, compile_cmd, plugins_cmd):
-    main.add_command(_module.command)
 
 
 if __name__ == "__main__":  # pragma: no cover

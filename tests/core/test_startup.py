@@ -7,24 +7,39 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 #: large libraries, each a tenth of a second or more of start-up
 HEAVY = ("numpy", "rich", "pydantic", "numba", "h5py", "scipy", "matplotlib", "dask", "lammps")
+#: the installed plugins' packages other than the DEM engine's
+OTHER_PLUGINS = (
+    "granflow_engine_lammps",
+    "granflow_reader_h5md",
+    "granflow_reader_lammps",
+    "granflow_reader_mercury",
+    "granflow_model_density",
+    "granflow_model_ns",
+    "granflow_model_micropolar",
+)
+#: command modules (granflow.commands.*) that only their own command needs
+OTHER_COMMANDS = tuple(
+    f"granflow.commands.{m}" for m in ("bench", "compare", "fit", "profile", "reproduce", "sweep")
+)
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "mn01.toml"
 
 
-def imported_after(*args: str) -> set[str]:
-    """The HEAVY modules (and importlib.metadata) a fresh interpreter holds after
-    ``granflow ARGS``."""
+def imported_after(*args: str, names=(*HEAVY, "importlib.metadata")) -> set[str]:
+    """The modules of ``names`` a fresh interpreter holds after ``granflow ARGS``."""
     code = (
         "import json, sys\n"
         "from granflow.cli import main\n"
         "try:\n"
         f"    main({list(args)!r})\n"
-        "except SystemExit:\n"
-        "    pass\n"
-        f"names = {[*HEAVY, 'importlib.metadata']!r}\n"
+        "except SystemExit as exc:\n"
+        "    assert exc.code in (0, None), exc.code\n"
+        f"names = {list(names)!r}\n"
         "print(json.dumps([m for m in names if m in sys.modules]), file=sys.stderr)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -43,3 +58,16 @@ def test_plugins_loads_plugin_classes_but_no_engine_kernels_or_file_libraries():
     # the plugin classes' configs are pydantic models and the table is rich's; numba, h5py and
     # scipy come only when a kernel runs or a file is read
     assert imported_after("plugins").isdisjoint({"numba", "h5py", "scipy", "matplotlib", "dask"})
+
+
+def test_simulate_imports_its_engine_alone(tmp_path):
+    """A run imports its own engine plugin and command, not every installed plugin (the
+    provenance record names the engine's version from its entry point) nor the other
+    commands. MN01 for 101 steps without profiles: its kernels are compiled at install."""
+    text = EXAMPLE.read_text().split("\n[profile]")[0].replace("t_end = 1500.0", "t_end = 0.01")
+    scene = tmp_path / "short.toml"
+    scene.write_text(text)
+    args = ["-q", "simulate", str(scene), "-o", str(tmp_path / "run.h5")]
+    loaded = imported_after(*args, names=(*OTHER_PLUGINS, *OTHER_COMMANDS, "granflow_dem"))
+    assert loaded == {"granflow_dem"}
+    assert (tmp_path / "run.h5").is_file()
