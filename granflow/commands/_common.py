@@ -31,6 +31,15 @@ class LazyConsole:
             self._console = Console(**self._options)
         return self._console
 
+    def plain(self, text: str) -> None:
+        """One line of plain text, as ``print(text, markup=False, highlight=False)`` gives it;
+        written without rich while nothing has made the console yet (``-q simulate`` prints
+        only this line: importing rich for it was a tenth of its start-up)."""
+        if self._console is None:
+            click.echo(text, err=self._options.get("stderr", False))
+        else:
+            self._console.print(text, markup=False, highlight=False)
+
     def __getattr__(self, name: str) -> Any:
         return getattr(self.rich, name)
 
@@ -111,7 +120,7 @@ def held_signals() -> Iterator[StopFlag]:
 def exit_if_signalled(stop: StopFlag, what: str) -> None:
     """One line and status 130 / 143 if a signal came; ``what`` says what is done."""
     if stop:
-        console.print(f"interrupted by {stop.name}: {what}", highlight=False, markup=False)
+        console.plain(f"interrupted by {stop.name}: {what}")
         raise SystemExit(stop.exit_status)
 
 

@@ -85,24 +85,20 @@ def command(
                     f"{exc.summary['time']:.6g}: {output} "
                     f"holds the run up to there and a checkpoint; continue with: {hint}"
                 )
-            console.print(message, highlight=False, markup=False)
+            console.plain(message)
             raise SystemExit(exc.exit_code) from None
         finished = f"the run had finished; {output} is complete"
         exit_if_signalled(stop, finished)  # (then this line instead of the usual one)
         if summary.get("already_complete"):
-            console.print(
+            console.plain(
                 f"{resume} is complete to t = {summary['time']:.6g} (run.t_end): nothing to "
-                "do, nothing written; raise run.t_end to continue it",
-                highlight=False,
-                markup=False,
+                "do, nothing written; raise run.t_end to continue it"
             )
         else:
-            console.print(
+            console.plain(
                 f"wrote {output}: {summary['steps']} steps to t = {summary['time']:.6g} in "
                 f"{summary['wall_s']:.3g} s ({summary['steps_per_s']:.4g} steps/s), seed "
-                f"{summary['seed']}",
-                highlight=False,
-                markup=False,
+                f"{summary['seed']}"
             )
         exit_if_signalled(stop, finished)
 

@@ -63,11 +63,12 @@ def test_plugins_loads_plugin_classes_but_no_engine_kernels_or_file_libraries():
 def test_simulate_imports_its_engine_alone(tmp_path):
     """A run imports its own engine plugin and command, not every installed plugin (the
     provenance record names the engine's version from its entry point) nor the other
-    commands. MN01 for 101 steps without profiles: its kernels are compiled at install."""
+    commands, and with -q not rich (its one line is plain text). MN01 for 101 steps without
+    profiles: its kernels are compiled at install."""
     text = EXAMPLE.read_text().split("\n[profile]")[0].replace("t_end = 1500.0", "t_end = 0.01")
     scene = tmp_path / "short.toml"
     scene.write_text(text)
     args = ["-q", "simulate", str(scene), "-o", str(tmp_path / "run.h5")]
-    loaded = imported_after(*args, names=(*OTHER_PLUGINS, *OTHER_COMMANDS, "granflow_dem"))
-    assert loaded == {"granflow_dem"}
+    others = (*OTHER_PLUGINS, *OTHER_COMMANDS, "rich", "matplotlib", "dask", "lammps")
+    assert imported_after(*args, names=(*others, "granflow_dem")) == {"granflow_dem"}
     assert (tmp_path / "run.h5").is_file()
