@@ -20,6 +20,7 @@ import ast
 import hashlib
 import importlib
 import importlib.util
+import json
 import os
 import sys
 from pathlib import Path
@@ -53,7 +54,28 @@ def specialised_sources(flags, template: Path = TEMPLATE) -> dict[str, str]:
 
 
 def imported_modules(sources: dict[str, str]) -> list[Path]:
-    """The files of this package that ``sources`` import, directly or through one another."""
+    """The files of this package that ``sources`` import, directly or through one another.
+
+    Remembered in the kernel cache under a hash of ``sources`` and of every file of this
+    package (so an edit anywhere finds them again): parsing the kernel's sources took a tenth
+    of a second of every run's start-up (docs/performance.md, "Start-up")."""
+    digest = hashlib.sha256(f"{_PACKAGE}\0".encode())
+    for name, text in sorted(sources.items()):
+        digest.update(f"{name}\0{text}\0".encode())
+    for path in sorted(_HERE.rglob("*.py")):
+        digest.update(f"{path.relative_to(_HERE).as_posix()}\0".encode() + path.read_bytes())
+    memo = cache_dir() / f"imports-{digest.hexdigest()[:16]}.json"
+    try:
+        return [_HERE / name for name in json.loads(memo.read_text())]
+    except (OSError, ValueError):
+        pass
+    found = _imported_modules(sources)
+    memo.parent.mkdir(parents=True, exist_ok=True)
+    _write_if_changed(memo, json.dumps([p.relative_to(_HERE).as_posix() for p in found]))
+    return found
+
+
+def _imported_modules(sources: dict[str, str]) -> list[Path]:
     found: dict[Path, None] = {}
     todo = list(sources.values())
     while todo:

@@ -42,6 +42,24 @@ def test_the_hash_covers_every_module_the_template_imports():
     assert {"_kernels.py", "_layout.py", "_flags.py", "effects.py", "reorder.py"} <= reached
 
 
+def test_the_imports_found_are_remembered_by_the_content_they_come_from(tmp_path, monkeypatch):
+    """The parse is remembered in the kernel cache under a hash of the sources and of every
+    file of the package: read back the same, and found again for other sources."""
+    monkeypatch.setenv("GRANFLOW_KERNEL_CACHE", str(tmp_path))
+    sources = specialise.specialised_sources(mn01_flags())
+    parsed = specialise._imported_modules(sources)
+    assert specialise.imported_modules(sources) == parsed  # parsed, and written
+    (memo,) = tmp_path.glob("imports-*.json")
+    assert specialise.imported_modules(sources) == parsed  # read back
+    # sources that import one more module of the package: another key, parsed again
+    more = {**sources, "extra.py": "from granflow_dem import physics\n"}
+    assert {p.name for p in specialise.imported_modules(more)} == {
+        *(p.name for p in parsed),
+        "physics.py",
+    }
+    assert len(list(tmp_path.glob("imports-*.json"))) == 2
+
+
 def test_a_scene_without_an_effect_compiles_without_its_row():
     """Each effect row's flag follows the scene's effects list: dropping the effect (and what
     depends on it) turns its flag off, and the engine declares every row's effect."""
