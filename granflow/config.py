@@ -26,9 +26,13 @@ M = TypeVar("M", bound=BaseModel)
 class StrictModel(BaseModel):
     """The project-wide base of every config model (command files, scene sections, plugin
     ``Config`` s): unknown keys are errors, never silently ignored, and defaults are
-    validated too. Plugins know it as :class:`granflow.plugin.PluginConfig`."""
+    validated too. Plugins know it as :class:`granflow.plugin.PluginConfig`.
 
-    model_config = ConfigDict(extra="forbid", validate_default=True)
+    ``defer_build``: a model's validator is built when it first validates, not when its class
+    is made, so a command pays only for the models it uses (``granflow plugins`` imports every
+    plugin's ``Config`` and validates none; docs/performance.md, "Start-up")."""
+
+    model_config = ConfigDict(extra="forbid", validate_default=True, defer_build=True)
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
