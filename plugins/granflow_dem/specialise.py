@@ -116,6 +116,9 @@ def kernels_for(flags, template: Path = TEMPLATE) -> ModuleType:
     key = (flags, Path(template).resolve())
     if key in _loaded:
         return _loaded[key]
+    from granflow.numba_loading import install
+
+    install()  # the cached machine code loads without numba's registry refresh
     sources = specialised_sources(flags, Path(template))
     digest = hashlib.sha256()
     for name, text in sorted(sources.items()):
