@@ -10,6 +10,7 @@ after a run command has finished, while the process ends, still gives its status
 
 from __future__ import annotations
 
+import gc
 import sys
 
 
@@ -34,4 +35,9 @@ def main() -> None:
     # its default action again) changes nothing
     for sig in EXIT_STATUS:
         signal.signal(sig, signal.SIG_IGN)
+    # the process ends: its garbage collections while the interpreter tears its modules down
+    # need not look at the objects it holds (numba's alone are ~10^5; that took 0.3-0.5 s of
+    # a run's end, docs/performance.md "Start-up"). atexit handlers still run, and objects
+    # freed by reference counting are freed as before.
+    gc.freeze()
     raise SystemExit(code)
