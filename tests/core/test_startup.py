@@ -13,21 +13,16 @@ import pytest
 
 #: large libraries, each a tenth of a second or more of start-up
 HEAVY = ("numpy", "rich", "pydantic", "numba", "h5py", "scipy", "matplotlib", "dask", "lammps")
-#: the installed plugins' packages other than the DEM engine's
-OTHER_PLUGINS = (
-    "granflow_engine_lammps",
-    "granflow_reader_h5md",
-    "granflow_reader_lammps",
-    "granflow_reader_mercury",
-    "granflow_model_density",
-    "granflow_model_ns",
-    "granflow_model_micropolar",
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "mn01.toml"
+#: the built-in plugins' packages (the DEM engine's among them)
+PLUGIN_PACKAGES = tuple(
+    sorted(p.name for p in (ROOT / "plugins").iterdir() if (p / "__init__.py").is_file())
 )
 #: command modules (granflow.commands.*) that only their own command needs
 OTHER_COMMANDS = tuple(
     f"granflow.commands.{m}" for m in ("bench", "compare", "fit", "profile", "reproduce", "sweep")
 )
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "mn01.toml"
 
 
 def imported_after(*args: str, names=(*HEAVY, "importlib.metadata")) -> set[str]:
@@ -69,6 +64,6 @@ def test_simulate_imports_its_engine_alone(tmp_path):
     scene = tmp_path / "short.toml"
     scene.write_text(text)
     args = ["-q", "simulate", str(scene), "-o", str(tmp_path / "run.h5")]
-    others = (*OTHER_PLUGINS, *OTHER_COMMANDS, "rich", "matplotlib", "dask", "lammps")
-    assert imported_after(*args, names=(*others, "granflow_dem")) == {"granflow_dem"}
+    others = (*PLUGIN_PACKAGES, *OTHER_COMMANDS, "rich", "matplotlib", "dask", "lammps")
+    assert imported_after(*args, names=others) == {"granflow_dem"}
     assert (tmp_path / "run.h5").is_file()
