@@ -62,10 +62,11 @@ def datasets(path: Path) -> dict[str, np.ndarray]:
 
 
 def test_cached_kernels_load_without_the_refresh_and_give_the_same_run(tmp_path):
-    shortcut, registry_loaded = run(tmp_path, "shortcut", refresh=False)
-    assert not registry_loaded
+    # numba's own load first: it compiles the kernels if an edit made them new
     numba_own, registry_loaded = run(tmp_path, "numba", refresh=True)
     assert registry_loaded
+    shortcut, registry_loaded = run(tmp_path, "shortcut", refresh=False)
+    assert not registry_loaded
     a, b = datasets(shortcut), datasets(numba_own)
     assert a.keys() == b.keys() and any("position" in k for k in a)
     for name in a:
