@@ -69,7 +69,10 @@ class Case:
         return np.array([50.0, LID_Y - 0.5]), None
 
     def effects(self) -> list[str]:
-        extra = {"base": ["bumpy_base"], "wall": ["flat_wall"], "lid": ["lid"]}
+        # the wall and the lid cases run one kernel variant with both planes (a compile fewer):
+        # the disk stays far from the other plane (y <= 2 against LID_Y, y >= 18 against WALL_Y)
+        planes = ["flat_wall", "lid"]
+        extra = {"base": ["bumpy_base"], "wall": planes, "lid": planes}
         return [
             "normal_contact",
             "tangential_friction",

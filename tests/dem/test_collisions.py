@@ -21,11 +21,18 @@ E_N = 0.7
 K_N = 1e5
 
 
+#: every collision here runs the frictional kernel: head on (no tangential velocity, no spin)
+#: its spring and torque stay exactly zero, so the rebound is the normal law's alone (the same
+#: numbers, bit for bit, as the frictionless kernel's), and the kernel variants are the ones
+#: the oblique tests compile anyway (docs/performance.md, "The test suite's compiles")
+FRICTIONAL = ["tangential_friction", "rotation"]
+
+
 def head_on(n_c, phase, *, e_n=E_N, clip=False, convention="per_pair", onset=True, v0=1.0):
     """Two unit disks approaching at 2 v0; the contact starts at `phase` of a step after two
     full steps. Returns the measured restitution."""
     cfg = scene(
-        ["normal_contact", "periodic_x"],
+        ["normal_contact", *FRICTIONAL, "periodic_x"],
         contact={
             "e_n": e_n,
             "k_n": K_N,
@@ -47,7 +54,7 @@ def head_on(n_c, phase, *, e_n=E_N, clip=False, convention="per_pair", onset=Tru
 def on_base(n_c, phase, *, e_n=E_N, convention="per_pair", v0=1.0):
     """A unit disk falling straight onto a base disk (no gravity). Returns v_out / v_in."""
     cfg = scene(
-        ["normal_contact", "bumpy_base", "periodic_x"],
+        ["normal_contact", *FRICTIONAL, "bumpy_base", "periodic_x"],
         contact={"e_n": e_n, "k_n": K_N, "damping_convention": convention},
         numerics={"steps_per_contact": n_c},
     )

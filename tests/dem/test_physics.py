@@ -96,14 +96,16 @@ def test_disk_slides_with_g_sin_minus_mu_g_cos_below_threshold():
     assert a == pytest.approx(sin - mu * cos, rel=2e-3)
 
 
-def random_pile(seed=0, friction=True):
+def random_pile(seed=0, friction=True, rotation=True):
     """60 disks on jittered lattice sites (not overlapping) falling onto a bumpy base."""
     rng = np.random.default_rng(seed)
     n = 60
     sites = np.stack(np.meshgrid(np.arange(20), np.arange(3)), -1).reshape(-1, 2)
     x = sites * 1.5 + [0.75, 1.6] + rng.uniform(-0.2, 0.2, (n, 2))
     v = rng.normal(0, 2, (n, 2))
-    effects = ["gravity", "normal_contact", "rotation", "bumpy_base", "periodic_x"]
+    effects = ["gravity", "normal_contact", "bumpy_base", "periodic_x"]
+    if rotation:
+        effects.insert(2, "rotation")
     if friction:
         effects.insert(2, "tangential_friction")
     cfg = scene(
@@ -263,7 +265,9 @@ def test_runaway_speed_stops_with_a_clear_error():
 def test_frictional_kernel_with_mu_zero_equals_the_frictionless_kernel():
     a = random_pile(seed=4, friction=True)
     a.params = a.params._replace(mu=0.0)
-    b = random_pile(seed=4, friction=False)
+    # without friction nothing turns a disk, so the frictionless kernel's rotation is idle:
+    # the one without it (the frictionless variant other tests compile) moves the same
+    b = random_pile(seed=4, friction=False, rotation=False)
     for sim in (a, b):
         sim.advance(500)
     np.testing.assert_array_equal(a.state.x, b.state.x)
