@@ -1,16 +1,20 @@
 """`granflow reproduce` end to end on a tiny version of the quick preset (seconds, not minutes)."""
 
 import json
+import signal
 import tomllib
 
 import pytest
 from click.testing import CliRunner
 
+from granflow.cache import StageCache
 from granflow.cli import main
+from granflow.driver import RunInterrupted
 from granflow.paper import PAPER
 from granflow.reproduce.pipeline import run_pipeline
 from granflow.reproduce.report import _explain, summary_record
 from granflow.schema import read_profiles
+from granflow.signals import StopFlag
 
 TINY = (
     "engine.particles.count=60",
@@ -89,13 +93,26 @@ def test_second_run_reuses_every_stage_and_force_redoes_them(outcome):
 
 
 def test_a_changed_setting_reruns_from_the_simulation(outcome):
-    changed = run_pipeline(outcome.out_dir, preset="quick", overrides=(*TINY, "run.t_end=61"))
-    assert not changed.stages["simulate"]["reused"]
-    assert changed.stages["simulate"]["resumed"]  # continued from the t = 60 checkpoint
-    assert (
-        changed.stages["simulate"]["steps"]
-        < 0.1 * changed.stages["simulate"]["time"] / (changed.stages["simulate"]["dt"])
-    )
+    """A longer run.t_end continues the simulation from its checkpoint. Stopped (as by a
+    signal) before the fits, which a rerun would repeat for a minute: the stages after a
+    continued simulation are test_interrupt.py's, the fits' rerun the forced run's above."""
+    stop = StopFlag()
+
+    def stop_after_the_profiles(event):
+        if event.info.get("stage") == "profiles":
+            stop.set(signal.SIGINT)
+
+    with pytest.raises(RunInterrupted, match=r"compare stage \(stages done: simulate, profiles\)"):
+        run_pipeline(
+            outcome.out_dir,
+            preset="quick",
+            overrides=(*TINY, "run.t_end=61"),
+            progress=stop_after_the_profiles,
+            stop=stop,
+        )
+    simulated = StageCache(outcome.out_dir).summary("simulate")  # the stage's record
+    assert simulated["resumed"]  # run again (a reused stage keeps the forced whole run's record)
+    assert simulated["steps"] < 0.1 * simulated["time"] / simulated["dt"]  # from t = 60
 
 
 def test_dry_run_prints_the_preset_and_plan(tmp_path):
