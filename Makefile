@@ -29,16 +29,18 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce -o results
 
-# The fast tier on every core (pytest-xdist, a test file per worker at a time: a file's tests
-# share kernel variants); the kernel cache is safe to share between workers (docs/performance.md).
+# The fast tier on every core (pytest-xdist): a scope per worker at a time, a test file or the
+# files that share kernel variants (tests/conftest.py), costliest first; the kernel cache is
+# safe to share between workers (docs/performance.md, "The test suite's compiles").
 TEST_WORKERS ?= auto
+XDIST := -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest $(XDIST)
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m slow
+	$(PY) -m pytest $(XDIST) -m slow
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples
