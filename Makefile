@@ -11,7 +11,8 @@ PLUGIN_PACKAGES := $(wildcard plugins/*/__init__.py)
 
 # The scenes whose kernels an install compiles ahead of time (`granflow compile`), so that the
 # first `granflow reproduce` or `granflow simulate examples/mn01.toml` does not wait for numba:
-# the embedded preset's effect set and the benchmark scene's (docs/performance.md).
+# the embedded preset's effect set, with the contact stress measured as the reproduction runs it,
+# and the benchmark scene's (docs/performance.md).
 COMPILE_SCENES := granflow/presets/mn01_paper.toml examples/mn01.toml
 
 $(STAMP): pyproject.toml $(PLUGIN_PACKAGES)

@@ -63,15 +63,26 @@ def compile_notice(
 
 
 def warm_kernels(
-    engine: Engine, config: StrictModel, seed: int, progress: ProgressCallback | None
+    engine: Engine,
+    config: StrictModel,
+    seed: int,
+    progress: ProgressCallback | None,
+    *,
+    contact_stress: bool = False,
 ) -> _CompileSpans | None:
     """Start ``config`` in ``engine`` and take one step, so that every kernel its runs need is
-    compiled into the cache (or loaded from it) before a first run: ``granflow compile``."""
+    compiled into the cache (or loaded from it) before a first run: ``granflow compile``.
+    ``contact_stress``: the runs measure the contact stress (``[profile] contact_stress``),
+    so the step measures it too (an engine compiles other kernels for that)."""
     if engine.whole_run(config) or engine.compiles(config) is None:
         return None
     with compile_notice(progress or (lambda event: None), engine, config) as spans:
         stepper = engine.start(config, seed)
         try:
+            if contact_stress:
+                from granflow.stress import LayerGrid
+
+                stepper.measure_contacts(LayerGrid(0.0, 1.0, 1))  # (any grid: the same code)
             stepper.advance(1)
             stepper.frame()
             stepper.observables()

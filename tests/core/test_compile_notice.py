@@ -112,3 +112,19 @@ def test_the_cli_prints_the_whole_message_once(capsys):
             progress(ProgressEvent(task, done, known, unit=UNIT))
     lines = capsys.readouterr().err.splitlines()
     assert lines.count(task) == 1
+
+
+def test_granflow_compile_warms_a_preset_as_the_reproduction_runs_it():
+    """`make install` compiles the paper preset with `granflow compile`; `granflow reproduce`
+    runs it with the contact stress measured (another kernel), so that is what is warmed;
+    other scenes are warmed as they are."""
+    from pathlib import Path
+
+    from granflow.commands.compile_cmd import scene_as_run
+    from granflow.reproduce.pipeline import preset_path
+
+    root = Path(__file__).resolve().parents[2]
+    assert scene_as_run(preset_path("paper")).profile.contact_stress
+    assert scene_as_run(root / "granflow" / "presets" / "mn01_quick.toml").profile.contact_stress
+    example = scene_as_run(root / "examples" / "mn01.toml")
+    assert example.profile is None or not example.profile.contact_stress
