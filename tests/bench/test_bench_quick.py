@@ -19,7 +19,7 @@ from granflow.cli import main as cli
 
 ALL_KNOBS = {
     "nc_restitution", "nc_profiles", "skin", "window", "layer_width", "series_order",
-    "stable_rtol", "profile_frame",
+    "stable_rtol", "profile_frame", "contact_stress_interval",
 }  # fmt: skip
 FAST_KNOBS = ["series_order", "stable_rtol", "profile_frame"]
 ROW_KEYS = {"setting", "error", "seconds", "extra", "relative_cost"}
