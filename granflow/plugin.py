@@ -252,20 +252,17 @@ def _entry_points(group: str) -> tuple[EntryPoint, ...]:
     return tuple(_installed_entry_points().select(group=group))
 
 
-_packages: dict[int, tuple[Any, tuple[str, str]]] = {}
-
-
 def _package(ep: EntryPoint) -> tuple[str, str]:
-    """(name, version) of the distribution that installed ``ep``: its metadata file is parsed
-    once per distribution, not once per entry point (granflow's own 12 share one)."""
-    dist = ep.dist
-    if dist is None:
-        return "?", "?"
-    held = _packages.get(id(dist))
-    if held is None or held[0] is not dist:
-        metadata = dist.metadata
-        held = _packages[id(dist)] = (dist, (metadata["Name"], metadata["Version"]))
-    return held[1]
+    """(name, version) of the distribution that installed ``ep``."""
+    return _distribution_package(ep.dist) if ep.dist is not None else ("?", "?")
+
+
+@functools.cache
+def _distribution_package(dist) -> tuple[str, str]:
+    """(name, version) of ``dist``: its metadata file is parsed once per distribution, not once
+    per entry point (granflow's own 12 share one)."""
+    metadata = dist.metadata
+    return metadata["Name"], metadata["Version"]
 
 
 @functools.cache
@@ -387,7 +384,7 @@ def _imported_value(ep: EntryPoint) -> Any:
 def clear_cache() -> None:
     """Forget discovered plugins (tests that install fake entry points call this)."""
     _installed_entry_points.cache_clear()
-    _packages.clear()
+    _distribution_package.cache_clear()
     _load_group.cache_clear()
     _load_one.cache_clear()
 

@@ -28,7 +28,7 @@ from granflow.placement import (
     regular_base,
 )
 from granflow.scene import disk_mass
-from granflow.stress import LayerContactSums, LayerGrid
+from granflow.stress import N_CONTACT, LayerContactSums, LayerGrid
 from granflow_dem import _layout as L
 from granflow_dem import reorder
 from granflow_dem._layout import MAX_LAYERS, Bodies, Pairs, Params
@@ -38,20 +38,20 @@ from granflow_dem.specialise import kernels_for
 from granflow_dem.state import Start, State, allocate, compact_base_slots, names_for
 
 #: the time loop's ``carried`` when the contact sums are not integrated (it reads none)
-_NO_SUMS = np.zeros((L.STRESS_WRITERS, 0, 6))
+_NO_SUMS = np.zeros((L.STRESS_WRITERS, 0, N_CONTACT))
 
 
 @dataclass(frozen=True)
 class IntegratedSums:
     """Contact sums added up over ``steps`` measured states (kernel/stress.py), one (layers,
-    6) array per writer of the step: ``sums`` (STRESS_WRITERS, layers, 6)."""
+    N_CONTACT) array per writer of the step: ``sums`` (STRESS_WRITERS, layers, N_CONTACT)."""
 
     sums: np.ndarray
     steps: int
 
     @classmethod
     def empty(cls, n_layers: int) -> IntegratedSums:
-        return cls(np.zeros((L.STRESS_WRITERS, n_layers, 6)), 0)
+        return cls(np.zeros((L.STRESS_WRITERS, n_layers, N_CONTACT)), 0)
 
     def added(self, sums: np.ndarray, steps: int) -> IntegratedSums:
         """These with a time loop call's: ``sums`` (the loop added to this array, or to a
@@ -555,13 +555,13 @@ class Simulation:
             self._carried = IntegratedSums.empty(carried.sums.shape[1])
             held = self.params.stress_every * self.dt  # the time each measured state stands for
             return LayerContactSums(self._grid, carried.total() * held, carried.steps * held)
-        if carried is not None and (self._sums is None or self._sums[0] != self.state.step):
-            raise RuntimeError(
-                f"no contact sums measured since the last contact_sums(), at step "
-                f"{self.state.step}: they are integrated over every "
-                f"{self.params.stress_every}th step, so ask at most that often"
-            )
         if self._sums is None or self._sums[0] != self.state.step:
+            if carried is not None:
+                raise RuntimeError(
+                    f"no contact sums measured since the last contact_sums(), at step "
+                    f"{self.state.step}: they are integrated over every "
+                    f"{self.params.stress_every}th step, so ask at most that often"
+                )
             raise RuntimeError(
                 f"no contact sums measured at step {self.state.step}: they are measured at the "
                 "last step of each advance (and at step 0 of a fresh simulation)"

@@ -26,10 +26,10 @@ N_SUMS = 6
 
 
 @njit(inline="always")
-def new_sums(x, rad, params):
-    """Zeroed sums for the state ``x``: every layer of the grid, and as many more as reach
-    the highest particle's top (no contact reaches above it); None-like (no layers) when that
-    is more than MAX_LAYERS layers."""
+def layers_for(x, rad, params):
+    """The layers the sums of the state ``x`` need: every layer of the grid, and as many more
+    as reach the highest particle's top (no contact reaches above it); 0 when that is more than
+    MAX_LAYERS layers."""
     top = -math.inf
     for i in range(x.shape[0]):
         yt = x[i, 1] + rad[i]
@@ -39,7 +39,13 @@ def new_sums(x, rad, params):
     if top > params.layer_y_lo:
         reach = math.floor((top - params.layer_y_lo) / params.layer_width) + 1
         n = 0 if reach > MAX_LAYERS else int(max(n, reach))
-    return np.zeros((STRESS_WRITERS, n, N_SUMS))
+    return n
+
+
+@njit(inline="always")
+def new_sums(x, rad, params):
+    """Zeroed sums for the state ``x`` (layers_for; None-like, no layers, when too high)."""
+    return np.zeros((STRESS_WRITERS, layers_for(x, rad, params), N_SUMS))
 
 
 @njit(inline="always")
@@ -47,12 +53,12 @@ def grown_sums(sums, x, rad, params):
     """``sums`` to add the state ``x`` to: the same array when its layers reach the highest
     particle's top, else a copy with as many more (zero) layers as that needs; no layers when
     that is more than MAX_LAYERS (as new_sums)."""
-    fresh = new_sums(x, rad, params)
-    n = fresh.shape[1]
+    n = layers_for(x, rad, params)
     if n == 0 or n <= sums.shape[1]:
-        return sums if n > 0 else fresh
-    fresh[:, : sums.shape[1], :] = sums
-    return fresh
+        return sums if n > 0 else np.zeros((STRESS_WRITERS, 0, N_SUMS))
+    grown = np.zeros((STRESS_WRITERS, n, N_SUMS))
+    grown[:, : sums.shape[1], :] = sums
+    return grown
 
 
 def add_contact(sums, writer, y_a, branch, force, torques, grid):
