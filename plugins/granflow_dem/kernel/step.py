@@ -1,5 +1,6 @@
-"""The time loop: ``run_steps`` (a kick pass, then a serial or a threaded step), and the two
-kernels around it, ``prime_forces`` (the forces of the initial state) and ``rebuild``."""
+"""The time loop: ``run_steps`` (a kick pass, then a serial or a threaded step), the kernel
+``rebuild`` and ``prime_forces`` (the forces of the initial state, a Python function around the
+loop's own compiled ``serial_step``)."""
 
 import math
 
@@ -435,10 +436,15 @@ def rebuild(arrays, bodies, pairs, params):
     return Pairs(new_i, new_j, new_xi), ok
 
 
-@njit(**NUMBA_FLAGS)
 def prime_forces(arrays, bodies, pairs, params):
     """Forces and torques of the current state (before the first step), springs unchanged.
-    Returns (elastic energy, contacts, the contact sums: CONTACT_STRESS, else None)."""
+    Returns (elastic energy, contacts, the contact sums: CONTACT_STRESS, else None).
+
+    A Python function around the step loop's own ``serial_step``, handed buffers of the types
+    ``run_steps`` hands it (the sums array with CONTACT_STRESS, else None), so it runs the
+    machine code the loop compiles or loads anyway: a compiled prime of its own would compile
+    the force passes once more for every effect set (docs/performance.md, "The test suite's
+    compiles"). Its cost is one call, once per run."""
     f = arrays.f
     tq = arrays.tq
     f[:, :] = 0.0
@@ -449,6 +455,6 @@ def prime_forces(arrays, bodies, pairs, params):
     sums = new_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
     forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, sums, 0)
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
-    visit = np.empty(n_flow, np.int32)
+    visit = np.empty(n_flow if THREADS else 0, np.int32)  # (the workspace's, run_steps)
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)
     return tally.elastic, tally.contacts, sums
