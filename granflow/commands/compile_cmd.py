@@ -20,29 +20,84 @@ from granflow.commands._common import console, progress_bar
 @click.argument("scenes", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
 def command(scenes: tuple[Path, ...]) -> None:
     """Compile the kernels SCENES need (default: the presets of `granflow reproduce`), so that
-    their first run does not wait; kernels already in the cache are only loaded."""
-    from granflow.compile_notice import warm_kernels
+    their first run does not wait; kernels already in the cache are only loaded. Several
+    scenes compile side by side, one process per core."""
     from granflow.reproduce.pipeline import PRESETS, preset_path
 
     paths = list(scenes) or [preset_path(name) for name in PRESETS]
-    resolved = [scene_as_run(path) for path in paths]  # every file valid before any compile
+    for path in paths:  # every file valid before any compile
+        scene_as_run(path)
+    workers = min(len(paths), _cores())
     with progress_bar("compile") as progress:
-        for path, scene in zip(paths, resolved, strict=True):
-            measured = scene.profile is not None and scene.profile.contact_stress
-            spans = warm_kernels(
-                scene.engine_cls(),
-                scene.engine_cfg,
-                scene.run.seed,
-                progress,
-                contact_stress=measured,
-            )
-            if spans is None:
-                state = f"the {scene.engine_cls.name} engine compiles nothing"
-            elif spans.compiled:
-                state = f"compiled in {spans.seconds:.3g} s"
-            else:
-                state = "kernels already in the cache"
-            console.print(f"{path.name}: {state}")
+        if workers == 1:
+            for path in paths:
+                console.print(f"{path.name}: {warm_scene(path, progress)}")
+        else:
+            for path, state in _warm_side_by_side(paths, workers, progress):
+                console.print(f"{path.name}: {state}")
+
+
+def warm_scene(path: Path, progress) -> str:
+    """Compile (or load) the kernels of the scene at ``path`` as its runs will use them; what
+    happened, as the command prints it."""
+    from granflow.compile_notice import warm_kernels
+
+    scene = scene_as_run(path)
+    measured = scene.profile is not None and scene.profile.contact_stress
+    spans = warm_kernels(
+        scene.engine_cls(), scene.engine_cfg, scene.run.seed, progress, contact_stress=measured
+    )
+    if spans is None:
+        return f"the {scene.engine_cls.name} engine compiles nothing"
+    if spans.compiled:
+        return f"compiled in {spans.seconds:.3g} s"
+    return "kernels already in the cache"
+
+
+def _cores() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def _warm_side_by_side(paths: list[Path], workers: int, progress):
+    """``warm_scene`` of each path in a process of its own, ``workers`` at a time: numba
+    compiles a kernel on one core, and the kernels of different scenes are independent (the
+    kernel cache is safe to share between processes, docs/performance.md). The workers'
+    progress events come back through a queue and drive ``progress`` here, so the compile
+    notice reads as it does in one process. Yields (path, what happened) in the order given."""
+    import multiprocessing
+    import queue as queues
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("spawn")  # (a fork would copy rich's threads)
+    events = context.Queue()
+    with ProcessPoolExecutor(workers, context, initializer=_set_events, initargs=(events,)) as pool:
+        futures = [pool.submit(_warm_in_worker, path) for path in paths]
+        for path, future in zip(paths, futures, strict=True):
+            while not future.done():
+                try:
+                    progress(events.get(timeout=0.1))
+                except queues.Empty:
+                    pass
+            yield path, future.result()
+    while True:  # the workers have exited, so their last events are in the queue
+        try:
+            progress(events.get_nowait())
+        except queues.Empty:
+            break
+
+
+_events = None  # a worker's queue back to the command's process
+
+
+def _set_events(events) -> None:
+    global _events
+    _events = events
+
+
+def _warm_in_worker(path: Path) -> str:
+    return warm_scene(path, _events.put)
 
 
 def scene_as_run(path: Path):

@@ -452,9 +452,16 @@ def prime_forces(arrays, bodies, pairs, params):
         tq[:] = 0.0
     n_flow = params.n_flow
     marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
-    sums = new_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
+    sums = zeroed_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
     forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, sums, 0)
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
     visit = np.empty(n_flow if THREADS else 0, np.int32)  # (the workspace's, run_steps)
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)
     return tally.elastic, tally.contacts, sums
+
+
+@njit(**NUMBA_FLAGS)
+def zeroed_sums(x, rad, params):
+    """``new_sums`` for Python callers (prime_forces): a cached kernel, where ``new_sums``,
+    inlined into the loop, would compile afresh in every process that calls it from Python."""
+    return new_sums(x, rad, params)
