@@ -13,11 +13,17 @@ Built-in plugins live in ``plugins/`` and are registered in ``pyproject.toml`` t
 same entry-point groups a third-party package uses; nothing here knows their names. The second
 stage of config validation, a section whose ``kind`` picks a plugin, is
 :func:`resolve_plugin_section`.
+
+Listing plugins is cheap (``granflow plugins`` imports no numpy, pydantic, numba or h5py): an
+entry point's class may live in a light module and name its heavy parts by ``"module:attr"``,
+imported on first use: its ``Config`` through :class:`lazy_import` and its methods through
+:attr:`Plugin.implementation` (docs/plugins.md, "Keeping discovery light").
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -26,26 +32,98 @@ from importlib.metadata import EntryPoint, EntryPoints, entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from granflow.config import StrictModel, validate
 from granflow.errors import ConfigError, PluginNotFoundError
 
 if TYPE_CHECKING:
+    from granflow.config import StrictModel
     from granflow.data import FitResult, Frame, ProfileSet, SceneMeta
     from granflow.progress import ProgressCallback
     from granflow.run import Schedule
     from granflow.stress import LayerContactSums, LayerGrid
 
-#: the base of every plugin's ``Config``: granflow's strict model (unknown keys are errors)
-PluginConfig = StrictModel
+
+def _import(target: str) -> Any:
+    """The object ``"module:attr"`` names (``attr`` may be dotted), its module imported."""
+    module, _, attr = target.partition(":")
+    value = importlib.import_module(module)
+    for part in filter(None, attr.split(".")):
+        value = getattr(value, part)
+    return value
+
+
+def __getattr__(name: str) -> Any:
+    if name == "PluginConfig":
+        # the base of every plugin's ``Config``: granflow's strict model (unknown keys are
+        # errors); looked up on first use, as importing pydantic is a tenth of a second
+        from granflow.config import StrictModel
+
+        return StrictModel
+    raise AttributeError(f"module 'granflow.plugin' has no attribute {name!r}")
+
+
+def lazy_exports(exports: Mapping[str, str]) -> Callable[[str], Any]:
+    """A module's ``__getattr__`` that gives each name of ``exports`` (name -> the module that
+    defines it) from that module, imported on first use: a plugin package keeps its public
+    names (``from granflow_dem import RunSettings``) without importing them when an entry point
+    loads only its class."""
+
+    def __getattr__(name: str) -> Any:
+        try:
+            module = exports[name]
+        except KeyError:
+            raise AttributeError(name) from None
+        return getattr(importlib.import_module(module), name)
+
+    return __getattr__
+
+
+class lazy_import:  # noqa: N801 (used as a class attribute, like functools.cached_property)
+    """A class attribute that is the object ``"module:attr"`` names, imported on first access:
+    ``Config = lazy_import("my_plugin.config:MyConfig")`` keeps pydantic (and whatever the
+    config module imports) out of plugin discovery. ``cls.Config`` gives the class itself."""
+
+    def __init__(self, target: str):
+        self.target = target
+
+    def __get__(self, instance: object, owner: type | None = None) -> Any:
+        return _import(self.target)
+
+    def __repr__(self) -> str:
+        return f"lazy_import({self.target!r})"
 
 
 class Plugin:
-    """What every plugin declares: a name, a pydantic ``Config``, capabilities, a description."""
+    """What every plugin declares: a name, a pydantic ``Config``, capabilities, a description.
+
+    ``implementation``: ``"module:Class"`` of a subclass that holds the methods and their heavy
+    imports, or empty (the default) when this class holds them. When set, instantiating the
+    plugin class gives an instance of that subclass (as ``pathlib.Path()`` gives a
+    ``PosixPath``), so the entry point's class can live in a light module: listing plugins reads
+    its name, capabilities and description and imports nothing more. A plugin's own subclass
+    of such a class should subclass the implementation instead."""
 
     name: ClassVar[str] = ""
-    Config: ClassVar[type[StrictModel]] = StrictModel
+    Config: ClassVar[type[StrictModel]] = lazy_import("granflow.config:StrictModel")
     capabilities: ClassVar[frozenset[str]] = frozenset()
     description: ClassVar[str] = ""
+    implementation: ClassVar[str] = ""
+
+    def __new__(cls, *args: Any, **kwargs: Any):
+        if cls.__dict__.get("implementation"):  # the declaring class, not its implementation
+            cls = cls.implementation_class()
+        return super().__new__(cls)
+
+    @classmethod
+    def implementation_class(cls) -> type[Plugin]:
+        """The class whose instances do the work: ``implementation`` imported, else ``cls``."""
+        if not cls.implementation:
+            return cls
+        impl = _import(cls.implementation)
+        if not (isinstance(impl, type) and issubclass(impl, cls)):
+            raise TypeError(
+                f"{cls.__name__}.implementation {cls.implementation!r} is not a subclass"
+            )
+        return impl
 
 
 class Stepper:
@@ -181,8 +259,10 @@ class Reader(Plugin):
 
     @classmethod
     def can_read(cls, path: Path) -> bool:
-        """Cheap sniff of ``path`` (extension, first bytes). Must never raise."""
-        return False
+        """Cheap sniff of ``path`` (extension, first bytes). Must never raise. A class with an
+        ``implementation`` asks that class."""
+        impl = cls.implementation_class()
+        return impl.can_read(path) if impl is not cls else False
 
     def frames(self, paths: Sequence[Path], config: StrictModel) -> Iterator[Frame]:
         """Yield frames in time order, one at a time, so memory stays bounded."""
@@ -366,9 +446,23 @@ def installed_as(plugin: type[Plugin]) -> tuple[str, str, str] | None:
         if not (isinstance(plugin, type) and issubclass(plugin, base)):
             continue
         for ep in _entry_points(group):
-            if ep.name == plugin.name and _imported_value(ep) is plugin:
+            if ep.name == plugin.name and _gave(_imported_value(ep), plugin):
                 return (kind, *_package(ep))
     return None
+
+
+def _gave(value: Any, plugin: type[Plugin]) -> bool:
+    """``plugin`` is the entry point's class ``value`` or (the type of an instance of a class
+    with an ``implementation``) that class's implementation, imported already."""
+    if value is plugin:
+        return True
+    return (
+        isinstance(value, type)
+        and issubclass(value, Plugin)
+        and bool(value.implementation)
+        and value.implementation.partition(":")[0] in sys.modules
+        and value.implementation_class() is plugin
+    )
 
 
 def _imported_value(ep: EntryPoint) -> Any:
@@ -409,5 +503,7 @@ def resolve_plugin_section(
         cls = get(kind, name)
     except PluginNotFoundError as exc:
         raise ConfigError(str(exc), source=source, key=f"{prefix}.kind") from None
+    from granflow.config import validate
+
     body = {k: v for k, v in section.items() if k != "kind"}
     return cls, validate(cls.Config, body, source=source, prefix=prefix)
