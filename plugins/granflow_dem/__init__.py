@@ -13,18 +13,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from granflow_dem.engine import DEMEngine, RunSettings, simulate
+from granflow.plugin import lazy_exports
+from granflow_dem.engine import DEMEngine, simulate
 
-if TYPE_CHECKING:  # heavy: numba kernels are imported on first use
+if TYPE_CHECKING:  # heavy: numba kernels (and numpy, the run settings) are imported on first use
+    from granflow.run import RunSettings
     from granflow_dem.simulation import Simulation
 
-
-def __getattr__(name: str):
-    if name == "Simulation":
-        from granflow_dem.simulation import Simulation
-
-        return Simulation
-    raise AttributeError(name)
+__getattr__ = lazy_exports({"Simulation": "granflow_dem.simulation", "RunSettings": "granflow.run"})
 
 
 __all__ = ["DEMEngine", "RunSettings", "Simulation", "simulate"]

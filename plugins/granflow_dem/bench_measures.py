@@ -16,7 +16,6 @@ import functools
 import time
 import warnings
 from collections.abc import Sequence
-from typing import ClassVar
 
 import numpy as np
 
@@ -31,7 +30,6 @@ from granflow.bench.flow import (
 )
 from granflow.bench.framework import Knob, Measurement
 from granflow.bench.knobs_timing import relative_rms
-from granflow.plugin import BenchKnobs
 from granflow.run import DEFAULT_CONTACT_STRESS_INTERVAL
 from granflow_dem.config import SceneConfig
 from granflow_dem.scene import Particles
@@ -393,16 +391,3 @@ STRESS_INTERVAL = Knob(
         "monotone",
     ),
 )
-
-
-class DEMKnobs(BenchKnobs):
-    """The ``dem`` engine's knobs: steps per collision (collisions, profiles), the skin and
-    the contact stress interval."""
-
-    name: ClassVar[str] = "dem"
-    description: ClassVar[str] = (
-        "DEM engine: steps per collision n_c, Verlet skin, contact stress interval"
-    )
-
-    def knobs(self) -> tuple[Knob, ...]:
-        return (NC_RESTITUTION, NC_PROFILES, SKIN, STRESS_INTERVAL)

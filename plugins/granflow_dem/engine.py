@@ -15,28 +15,36 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import numpy as np
-
-from granflow.driver import simulate as drive
-from granflow.plugin import Engine, PluginConfig, Stepper
-from granflow.run import OnTheFlyProfile, RunSettings
-from granflow_dem import reorder
-from granflow_dem.config import SceneConfig
-from granflow_dem.effects import CAPABILITIES
+from granflow.plugin import Engine, Stepper, lazy_exports, lazy_import
 
 if TYPE_CHECKING:
+    from granflow.config import StrictModel
     from granflow.data import Frame, SceneMeta
+    from granflow.run import OnTheFlyProfile, RunSettings
+    from granflow_dem.config import SceneConfig
     from granflow_dem.simulation import Simulation
 
 __all__ = ["DEMEngine", "DEMStepper", "OnTheFlyProfile", "RunSettings", "simulate"]
+
+#: imported on first use: listing the installed plugins imports this module, and numpy, pydantic
+#: and the run settings' modules would be most of its time (docs/performance.md, "Start-up")
+__getattr__ = lazy_exports({"OnTheFlyProfile": "granflow.run", "RunSettings": "granflow.run"})
+
+#: the scene effects the engine simulates: granflow_dem.effects.CAPABILITIES, the effects
+#: table's (which imports numpy), written out here so listing plugins does not import it;
+#: tests/core/test_registry.py checks that the two agree
+EFFECTS = frozenset(
+    {"bumpy_base", "flat_wall", "gravity", "lid", "normal_contact", "periodic_x", "rotation",
+     "tangential_friction"}
+)  # fmt: skip
 
 
 class DEMEngine(Engine):
     """Built-in numba DEM: 2D frictional inelastic disks, bumpy base, periodic slope."""
 
     name: ClassVar[str] = "dem"
-    Config: ClassVar[type[PluginConfig]] = SceneConfig
-    capabilities: ClassVar[frozenset[str]] = CAPABILITIES | {
+    Config: ClassVar[type[StrictModel]] = lazy_import("granflow_dem.config:SceneConfig")
+    capabilities: ClassVar[frozenset[str]] = EFFECTS | {
         "spin",
         "on_the_fly_profiles",
         "resume",
@@ -61,6 +69,7 @@ class DEMEngine(Engine):
     def plan(self, config: SceneConfig, seed: int = 0) -> list[str]:
         """The scene as the engine would build it, from the particles and contact numbers
         alone: no kernel is compiled or loaded."""
+        from granflow_dem import reorder
         from granflow_dem.simulation import InitialScene
 
         init = InitialScene.build(config, seed)
@@ -129,6 +138,8 @@ class DEMStepper(Stepper):
         }
 
     def restore(self, state: Mapping[str, Any]) -> None:
+        import numpy as np
+
         from granflow_dem.state import State, names_for, totals_from
 
         arrays = {k: np.asarray(state[k]) for k in names_for(self.sim.flags) if k in state}
@@ -165,4 +176,6 @@ def simulate(config: SceneConfig, output: str | Path, **options: Any) -> dict[st
     """Run ``config`` to ``run.t_end`` and write ``output``, as ``granflow simulate`` does: the
     core's :func:`granflow.driver.simulate` with this engine (options ``run``, ``profile``,
     ``resume``, ``progress``, ``provenance``, ``source``)."""
+    from granflow.driver import simulate as drive
+
     return drive(DEMEngine(), config, output, **options)

@@ -14,13 +14,9 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 
 from granflow.scene import ContactConfig, Scene
+from granflow_engine_lammps import SUPPORTED_EFFECTS
 
 PairStyle = Literal["gran/hooke/history", "granular"]
-
-#: effects this engine can simulate; any other is refused by name
-SUPPORTED_EFFECTS = frozenset(
-    {"gravity", "normal_contact", "tangential_friction", "rotation", "bumpy_base", "periodic_x"}
-)
 #: the pair style that gives each damping convention of the dem engine
 PAIR_STYLE_OF_CONVENTION = {"lammps": "gran/hooke/history", "per_pair": "granular"}
 

@@ -29,10 +29,11 @@ import numpy as np
 from granflow.data import Frame, SceneMeta
 from granflow.driver import simulate as drive
 from granflow.errors import ConfigError, GranflowError, InputFileError, NumericalError
-from granflow.plugin import Engine, PluginConfig, Stepper
+from granflow.plugin import Stepper
 from granflow.progress import ProgressCallback, report
 from granflow.run import Schedule
-from granflow_engine_lammps.config import SUPPORTED_EFFECTS, LammpsConfig
+from granflow_engine_lammps import LammpsEngine
+from granflow_engine_lammps.config import LammpsConfig
 from granflow_engine_lammps.script import (
     DATA_FILE,
     FIXED_TYPE,
@@ -67,22 +68,11 @@ class LammpsRunError(GranflowError):
     """LAMMPS stopped with an error; the message quotes it and names the log."""
 
 
-class LammpsEngine(Engine):
-    """LAMMPS (gran/hooke/history or granular pair style) running a granflow scene."""
+class LammpsEngineImpl(LammpsEngine):
+    """The methods of :class:`granflow_engine_lammps.LammpsEngine` (its ``implementation``:
+    ``LammpsEngine()`` is an instance of this class)."""
 
-    name: ClassVar[str] = "lammps"
-    Config: ClassVar[type[PluginConfig]] = LammpsConfig
-    capabilities: ClassVar[frozenset[str]] = SUPPORTED_EFFECTS | {
-        "spin",
-        "on_the_fly_profiles",
-        "mpi",
-        "whole_run",
-        "contact_stress",
-    }
-    description: ClassVar[str] = (
-        "LAMMPS through its Python module or mpiexec (optional extra: granflow[lammps])"
-    )
-    writes_files: ClassVar[bool] = True
+    Config: ClassVar[type[LammpsConfig]] = LammpsConfig
 
     def time_step(self, config: LammpsConfig, seed: int = 0) -> float:
         return LammpsScene.build(config, seed).dt

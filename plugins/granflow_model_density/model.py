@@ -1,20 +1,17 @@
-"""Model ``density``: the isothermal atmosphere ρ = ρ₀ exp(−y/h) fitted to n(y).
-
-The fit itself is core (``granflow.density``): every flow model needs it first, and
-``compare-models`` fits it once for all of them. This plugin makes it a model of its own for
-``granflow fit --model density``.
-"""
+"""The ``density`` model's config and fit (:class:`granflow_model_density.DensityModel`'s
+``implementation``)."""
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
 
 from granflow.data import FitResult, ProfileSet
 from granflow.density import DensitySettings, fit_density
-from granflow.plugin import Model, PluginConfig
+from granflow.plugin import PluginConfig
+from granflow_model_density import DensityModel
 
 
 class DensityConfig(PluginConfig):
@@ -47,15 +44,8 @@ class DensityConfig(PluginConfig):
         )
 
 
-class DensityModel(Model):
-    """Isothermal atmosphere n(y) = n0 exp(-y/h): gives h and T = m g cos(theta) h."""
-
-    name: ClassVar[str] = "density"
-    Config: ClassVar[type[PluginConfig]] = DensityConfig
-    parameters: ClassVar[tuple[str, ...]] = ("h", "T", "n0")
-    description: ClassVar[str] = (
-        "isothermal atmosphere n = n0 exp(-y/h); h and T = m g cos(theta) h"
-    )
+class DensityModelImpl(DensityModel):
+    """The methods of :class:`granflow_model_density.DensityModel` (its ``implementation``)."""
 
     def fit(self, profiles: ProfileSet, config: PluginConfig) -> FitResult:
         return fit_density(profiles, config.density_settings())  # type: ignore[attr-defined]
@@ -69,4 +59,4 @@ class DensityModel(Model):
         return {"y": y, "Y": y / h, "n": n, "rho": profiles.scene.mass * n}
 
 
-__all__ = ["DensityConfig", "DensityModel", "fit_density"]
+__all__ = ["DensityConfig", "DensityModelImpl", "fit_density"]

@@ -19,14 +19,12 @@ from collections.abc import Sequence
 from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import ClassVar
 
 import numpy as np
 
 from granflow import paper
 from granflow.bench.framework import Knob, Measurement
 from granflow.bench.knobs_timing import best_time
-from granflow.plugin import BenchKnobs
 
 #: the paper's point (granflow.paper). The paper gives neither omega(0) nor u(0): with its
 #: omega'(0) = 2.9 and a bounded spin far from the base (domega_inf = 0) omega(0) = -2.34, the
@@ -239,13 +237,3 @@ STABLE_RTOL = Knob(
         "(quick: the paper point and beta*eps^2 = 1e-3)",
     ),
 )
-
-
-class MicropolarKnobs(BenchKnobs):
-    """The ``micropolar`` model's knobs: the series order and the stable solver's rtol."""
-
-    name: ClassVar[str] = "micropolar"
-    description: ClassVar[str] = "micropolar model: series order K, stable solver rtol"
-
-    def knobs(self) -> tuple[Knob, ...]:
-        return (series_order_knob(), STABLE_RTOL)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
 import numpy as np
 from granflow_model_ns.flow import (
@@ -39,7 +39,8 @@ from pydantic import Field, model_validator
 
 from granflow.data import FitResult, ProfileSet
 from granflow.errors import FitError, NumericalError
-from granflow.plugin import Model, PluginConfig
+from granflow.plugin import PluginConfig
+from granflow_model_micropolar import MicropolarModel
 
 
 class MicropolarConfig(FlowConfig):
@@ -196,27 +197,9 @@ def _local_minima(chi2: np.ndarray, count: int) -> list[tuple[int, int]]:
     return [(i, j) for _, i, j in cells[:count]]
 
 
-class MicropolarModel(Model):
-    """Micropolar fluid (Mitarai, Hayakawa & Nakanishi 2002): spin coupled to the flow."""
-
-    name: ClassVar[str] = "micropolar"
-    Config: ClassVar[type[PluginConfig]] = MicropolarConfig
-    parameters: ClassVar[tuple[str, ...]] = (
-        "alpha",
-        "beta",
-        "alpha_over_beta",
-        "mu_over_rho0",
-        "domega0",
-        "omega0",
-        "domega_inf",
-        "u0",
-        "A0",
-        "h",
-        "T",
-    )
-    description: ClassVar[str] = (
-        "micropolar fluid on the slope: series and stable solvers, paper's kinetic estimates"
-    )
+class MicropolarModelImpl(MicropolarModel):
+    """The methods of :class:`granflow_model_micropolar.MicropolarModel` (its
+    ``implementation``)."""
 
     # ------------------------------------------------------------------ search
     @staticmethod

@@ -1,22 +1,16 @@
-"""Model ``navier-stokes``: the Newtonian solution on the slope, spin slaved to the vorticity.
-
-With ρ = ρ₀e^{−y/h} and μ uniform, the down-slope momentum balance and a stress-free surface
-give ũ = −e^{−Y} + A₀, i.e. u = u0 + u_s (1 − e^{−y/h}) with u_s = g h² sinθ/(μ/ρ₀), and a
-Newtonian fluid's particles spin with half the vorticity, ω = ½(∇×v)_z = −½ du/dy =
-−(u_s/2h) e^{−y/h}. Free parameters: μ/ρ₀ and u0 (A₀ = 1 + u0/u_s is reported); h is fixed by
-the density fit that runs first. The fields are compared as the profiler measured the data
-(layer means, ``granflow_model_ns.flow``).
-"""
+"""The ``navier-stokes`` model's fields and fit (:class:`granflow_model_ns.NavierStokesModel`'s
+``implementation``; the equations are the package's docstring)."""
 
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
 from granflow.data import FitResult, ProfileSet
-from granflow.plugin import Model, PluginConfig
+from granflow.plugin import PluginConfig
+from granflow_model_ns import NavierStokesModel
 from granflow_model_ns.flow import (
     FlowConfig,
     Scales,
@@ -55,14 +49,8 @@ def ns_fields(profiles: ProfileSet, h: float, mu_over_rho0: float, u0: float, y)
     }
 
 
-class NavierStokesModel(Model):
-    """Newtonian fluid: u = u0 + u_s (1 - exp(-y/h)), omega = -du/dy / 2."""
-
-    name: ClassVar[str] = "navier-stokes"
-    Config: ClassVar[type[PluginConfig]] = NavierStokesConfig
-    parameters: ClassVar[tuple[str, ...]] = ("mu_over_rho0", "u0", "A0", "omega0", "domega0",
-                                             "h", "T")  # fmt: skip
-    description: ClassVar[str] = "Navier-Stokes on the slope: u = -exp(-Y) + A0, omega = -du/dy/2"
+class NavierStokesModelImpl(NavierStokesModel):
+    """The methods of :class:`granflow_model_ns.NavierStokesModel` (its ``implementation``)."""
 
     def fit(
         self, profiles: ProfileSet, config: PluginConfig, *, density: FitResult | None = None
@@ -184,4 +172,4 @@ class NavierStokesModel(Model):
         return ns_fields(profiles, p["h"][0], p["mu_over_rho0"][0], u0, y)
 
 
-__all__ = ["NavierStokesConfig", "NavierStokesModel", "ns_fields"]
+__all__ = ["NavierStokesConfig", "NavierStokesModelImpl", "ns_fields"]

@@ -24,6 +24,7 @@ from granflow.data import Box, Frame, ProfileSet, SceneMeta
 from granflow.errors import InputFileError, SchemaVersionError
 from granflow.plugin import PluginConfig, Reader
 from granflow.reading import FLAT_TOLERANCE, first_populated, flatness_problem, hdf5_errors
+from granflow_reader_h5md import GranflowRunReader, H5MDReader
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 SUPPORTED_H5MD_MAJOR = 1
@@ -351,13 +352,8 @@ class _H5MDBase(Reader):
                 )
 
 
-class GranflowRunReader(_H5MDBase):
-    """granflow's own run files (H5MD layout of docs/architecture.md) and their /profiles."""
-
-    name = "granflow"
-    Config = GranflowRunConfig
-    capabilities = frozenset({"spin", "scene", "stored_profiles", "kinetic_stress"})
-    description = "granflow run files (H5MD) and their on-the-fly profiles"
+class GranflowRunReaderImpl(_H5MDBase, GranflowRunReader):
+    """The methods of :class:`granflow_reader_h5md.GranflowRunReader` (its ``implementation``)."""
 
     def _frames_of(self, path: Path, config: GranflowRunConfig) -> Iterator[Frame]:
         """Frames through the trajectory module's own iterator (one format, one reader)."""
@@ -485,13 +481,8 @@ class GranflowRunReader(_H5MDBase):
             return read_profile_root(root, path)
 
 
-class H5MDReader(_H5MDBase):
-    """H5MD files from other programs (LAMMPS dump h5md, pyh5md, MDAnalysis)."""
-
-    name = "h5md"
-    Config = H5MDConfig
-    capabilities = frozenset({"spin", "kinetic_stress"})
-    description = "H5MD trajectories written by other programs (LAMMPS dump h5md, pyh5md)"
+class H5MDReaderImpl(_H5MDBase, H5MDReader):
+    """The methods of :class:`granflow_reader_h5md.H5MDReader` (its ``implementation``)."""
 
     @classmethod
     def can_read(cls, path: Path) -> bool:

@@ -24,8 +24,9 @@ from pydantic import model_validator
 
 from granflow.data import Box, Frame, SceneMeta
 from granflow.errors import InputFileError
-from granflow.plugin import PluginConfig, Reader
+from granflow.plugin import PluginConfig
 from granflow.reading import FLAT_TOLERANCE, first_populated, flatness_problem
+from granflow_reader_lammps import LammpsDumpReader
 
 GZIP_MAGIC = b"\x1f\x8b"
 CHUNK = 1 << 22  # bytes read at a time
@@ -289,17 +290,8 @@ def _box_from_header(flags: list[str], bounds: list[list[float]]):
     return lo, hi, periodic, tilt
 
 
-class LammpsDumpReader(Reader):
-    """LAMMPS and LIGGGHTS text dumps (dump custom/atom), plain or gzip."""
-
-    name = "lammps-dump"
-    Config = LammpsDumpConfig
-    #: kinetic stress from any dump with velocities (its couple part with omegaz);
-    #: contact stress where reader.pairs gives a 'dump local' of every contact
-    capabilities = frozenset(
-        {"spin", "variable_atom_count", "gzip", "kinetic_stress", "contact_stress"}
-    )
-    description = "LAMMPS / LIGGGHTS text dumps (dump custom), plain or gzip, streamed"
+class LammpsDumpReaderImpl(LammpsDumpReader):
+    """The methods of :class:`granflow_reader_lammps.LammpsDumpReader` (its ``implementation``)."""
 
     @classmethod
     def can_read(cls, path: Path) -> bool:
@@ -360,7 +352,7 @@ class LammpsDumpReader(Reader):
         for p in cfg.pairs:
             if not Path(p).is_file():
                 raise InputFileError(Path(p), "pair dump (reader.pairs) not found")
-        paths = sorted((Path(p) for p in cfg.pairs), key=LammpsDumpReader._first_step)
+        paths = sorted((Path(p) for p in cfg.pairs), key=LammpsDumpReaderImpl._first_step)
         scale = cfg.time_unit**2 / (cfg.mass_unit * cfg.length_unit)  # force → m σ/τ²
         return PairStream(paths, dict(cfg.pair_columns), cfg.axes, scale)
 

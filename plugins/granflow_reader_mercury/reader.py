@@ -31,7 +31,7 @@ from pydantic import model_validator
 
 from granflow.data import Box, Frame, SceneMeta
 from granflow.errors import InputFileError
-from granflow.plugin import PluginConfig, Reader
+from granflow.plugin import PluginConfig
 from granflow.reading import (
     FLAT_TOLERANCE,
     RowStatus,
@@ -39,6 +39,7 @@ from granflow.reading import (
     flatness_problem,
     parse_block,
 )
+from granflow_reader_mercury import MercuryDataReader
 
 CHUNK = 1 << 22
 Axis = Literal["x", "y", "z"]
@@ -121,13 +122,9 @@ def _header(line: bytes) -> tuple[int, float, list[float]] | None:
     return n, values[0], values[1:]
 
 
-class MercuryDataReader(Reader):
-    """MercuryDPM .data files (2D and 3D), plain or gzip."""
-
-    name = "mercurydpm"
-    Config = MercuryDataConfig
-    capabilities = frozenset({"spin", "variable_atom_count", "gzip", "kinetic_stress"})
-    description = "MercuryDPM .data files (2D or 3D), plain or gzip, streamed"
+class MercuryDataReaderImpl(MercuryDataReader):
+    """The methods of :class:`granflow_reader_mercury.MercuryDataReader` (its
+    ``implementation``)."""
 
     @classmethod
     def can_read(cls, path: Path) -> bool:

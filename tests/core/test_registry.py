@@ -125,3 +125,107 @@ def test_provenance_versions_come_from_the_entry_points_that_gave_the_classes():
         name = "dem"
 
     assert plugin_versions([SameName]) == {}
+
+
+# ------------------------------------------------------------------ light declarations
+LAZY_PACKAGE = {
+    "granflow_fake_lazy/__init__.py": """
+from granflow.plugin import Reader, lazy_import
+
+
+class LazyReader(Reader):
+    name = "lazy"
+    Config = lazy_import("granflow_fake_lazy.impl:LazyConfig")
+    capabilities = frozenset({"spin"})
+    description = "declared here, implemented in .impl"
+    implementation = "granflow_fake_lazy.impl:LazyReaderImpl"
+""",
+    "granflow_fake_lazy/impl.py": """
+from granflow.plugin import PluginConfig
+from granflow_fake_lazy import LazyReader
+
+
+class LazyConfig(PluginConfig):
+    suffix: str = ".lazy"
+
+
+class LazyReaderImpl(LazyReader):
+    @classmethod
+    def can_read(cls, path):
+        return str(path).endswith(".lazy")
+
+    def frames(self, paths, config):
+        yield from ()
+""",
+}
+
+
+@pytest.fixture
+def lazy_package(tmp_path, monkeypatch):
+    for name, text in LAZY_PACKAGE.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text(text)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    ep = EntryPoint("lazy", "granflow_fake_lazy:LazyReader", "granflow.readers")
+    monkeypatch.setattr(
+        registry, "_entry_points", lambda g: (ep,) if g == "granflow.readers" else ()
+    )
+    registry.clear_cache()
+    yield
+    registry.clear_cache()
+    for module in ("granflow_fake_lazy", "granflow_fake_lazy.impl"):
+        sys.modules.pop(module, None)
+
+
+def test_a_declaration_is_listed_without_its_implementation(lazy_package):
+    (info,) = registry.plugin_infos("reader")
+    assert (info.name, info.capabilities, info.error) == ("lazy", ("spin",), None)
+    assert "granflow_fake_lazy" in sys.modules and "granflow_fake_lazy.impl" not in sys.modules
+    cls = registry.get("reader", "lazy")
+    assert registry.installed_as(cls) == ("reader", "?", "?")  # nothing imported to find it
+    assert "granflow_fake_lazy.impl" not in sys.modules
+
+
+def test_a_declaration_gives_its_implementation_on_first_use(lazy_package):
+    import pickle
+
+    cls = registry.get("reader", "lazy")
+    impl = sys.modules["granflow_fake_lazy"].LazyReader.implementation_class()
+    assert cls.Config.__name__ == "LazyConfig" and cls.Config().suffix == ".lazy"
+    reader = cls()
+    assert type(reader) is impl and isinstance(reader, cls)
+    assert type(pickle.loads(pickle.dumps(reader))) is impl
+    assert cls.can_read("run.lazy") and not cls.can_read("run.h5")  # the implementation's sniff
+    assert list(reader.frames([], cls.Config())) == []
+    # provenance names the entry point that gave the class, from an instance's type too
+    assert registry.installed_as(type(reader)) == registry.installed_as(cls) == ("reader", "?", "?")
+
+
+def test_a_plugin_without_implementation_is_its_own():
+    assert GoodModel.implementation_class() is GoodModel and type(GoodModel()) is GoodModel
+    assert issubclass(GoodModel.Config, PluginConfig)  # the base's, imported on first use
+
+
+@pytest.mark.parametrize("kind", sorted(registry.KINDS))
+def test_builtin_declarations_name_implementations_that_subclass_them(kind):
+    from granflow.config import StrictModel
+
+    registry.clear_cache()
+    for name, cls in registry.available(kind).items():
+        impl = cls.implementation_class()
+        assert issubclass(impl, cls), name
+        assert type(cls()) is impl, name
+        assert issubclass(cls.Config, StrictModel) and impl.Config is cls.Config, name
+        # the declaration is the one place of the metadata `granflow plugins` shows
+        for attr in ("name", "capabilities", "description"):
+            assert attr not in vars(impl) or impl is cls, (name, attr)
+        assert registry.installed_as(impl) == registry.installed_as(cls) is not None, name
+
+
+def test_the_dem_engines_declared_effects_are_its_effects_tables():
+    """granflow_dem.engine writes the table's effects out, so listing plugins need not import
+    the table (numpy); they must stay the same."""
+    from granflow_dem.effects import CAPABILITIES
+    from granflow_dem.engine import EFFECTS
+
+    assert EFFECTS == CAPABILITIES

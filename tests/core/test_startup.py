@@ -49,10 +49,38 @@ def test_help_imports_no_heavy_library(args):
     assert imported_after(*args) <= allowed
 
 
-def test_plugins_loads_plugin_classes_but_no_engine_kernels_or_file_libraries():
-    # the plugin classes' configs are pydantic models and the table is rich's; numba, h5py and
-    # scipy come only when a kernel runs or a file is read
-    assert imported_after("plugins").isdisjoint({"numba", "h5py", "scipy", "matplotlib", "dask"})
+@pytest.mark.parametrize(
+    "args", [["plugins"], ["plugins", "--json"], ["plugins", "--kind", "model"]]
+)
+def test_plugins_reads_the_declarations_alone(args):
+    """Listing plugins loads every entry point's class, and those are light: names,
+    capabilities and descriptions, with their configs (pydantic) and methods (numpy, numba,
+    h5py, scipy) imported on first use (granflow.plugin, ``lazy_import`` and
+    ``implementation``). The table is rich's; JSON needs no rich."""
+    allowed = {"importlib.metadata"} | ({"rich"} if "--json" not in args else set())
+    assert imported_after(*args) <= allowed
+
+
+def test_plugins_imports_no_plugin_implementation():
+    # the modules the declarations name (configs, implementations, knob measurements) stay out
+    modules = [
+        "granflow_dem.engine",  # imported: it is light, the class lives there
+        "granflow_dem.config",
+        "granflow_dem.bench_measures",
+        "granflow_engine_lammps.engine",
+        "granflow_engine_lammps.config",
+        "granflow_reader_h5md.reader",
+        "granflow_reader_lammps.reader",
+        "granflow_reader_mercury.reader",
+        "granflow_model_density.model",
+        "granflow_model_ns.model",
+        "granflow_model_micropolar.model",
+        "granflow_model_micropolar.bench_measures",
+        "granflow.config",
+        "granflow.run",
+        "granflow.driver",
+    ]
+    assert imported_after("plugins", "--json", names=modules) == {"granflow_dem.engine"}
 
 
 def test_simulate_imports_its_engine_alone(tmp_path):
