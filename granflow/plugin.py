@@ -17,7 +17,7 @@ stage of config validation, a section whose ``kind`` picks a plugin, is
 Listing plugins is cheap (``granflow plugins`` imports no numpy, pydantic, numba or h5py): an
 entry point's class may live in a light module and name its heavy parts by ``"module:attr"``,
 imported on first use: its ``Config`` through :class:`lazy_import` and its methods through
-:attr:`Plugin.implementation` (docs/plugins.md, "Keeping discovery light").
+:attr:`Plugin.implementation` (docs/architecture.md, "Keeping discovery light").
 """
 
 from __future__ import annotations
