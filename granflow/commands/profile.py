@@ -104,8 +104,9 @@ def resolve(
         "reader", section, source=source, prefix="reader"
     )
     defaults, defaults_source = {}, None
-    if hasattr(reader_cls, "profile_defaults"):
-        defaults, defaults_source = reader_cls().profile_defaults(inputs)
+    reader = reader_cls()  # an instance: a light plugin class's methods are its implementation's
+    if hasattr(reader, "profile_defaults"):
+        defaults, defaults_source = reader.profile_defaults(inputs)
     settings = validate(
         ProfileSettings,
         {**defaults, **top.profile},
