@@ -113,6 +113,11 @@ class Plugin:
             cls = cls.implementation_class()
         return super().__new__(cls)
 
+    def __init__(self) -> None:
+        # a plugin class takes no arguments unless it says so (object's own check is off once
+        # __new__ is overridden)
+        super().__init__()
+
     @classmethod
     def implementation_class(cls) -> type[Plugin]:
         """The class whose instances do the work: ``implementation`` imported, else ``cls``."""
