@@ -7,66 +7,33 @@ The fit itself is core (``granflow.density``): every flow model needs it first, 
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, ClassVar
 
-import numpy as np
-from pydantic import Field
+from granflow.plugin import Model, lazy_exports, lazy_import
 
-from granflow.data import FitResult, ProfileSet
-from granflow.density import DensitySettings, fit_density
-from granflow.plugin import Model, PluginConfig
-
-
-class DensityConfig(PluginConfig):
-    weights: Literal["stderr", "none"] = Field(
-        "stderr", description="'stderr': weight layers by their standard errors; 'none': unweighted"
-    )
-    y_min: float | None = Field(
-        0.0,
-        description="fit only layers with y >= y_min (sigma); default 0: layers whose centre "
-        "lies below the profile origin hold particles sitting between the base disks, where "
-        "the isothermal atmosphere does not apply",
-    )
-    y_max: float | None = Field(None, gt=0, description="fit only layers with y <= y_max (sigma)")
-    measurement: Literal["layer-average", "centre"] = Field(
-        "layer-average",
-        description="'layer-average': the model's layer means as the profiler measured them; "
-        "'centre': the model at the layer centres",
-    )
-    covariance: Literal["full", "diagonal"] = Field(
-        "full", description="'full': the profile's between-layer covariance; 'diagonal'"
-    )
-
-    def density_settings(self) -> DensitySettings:
-        return DensitySettings(
-            weights=self.weights,
-            y_min=self.y_min,
-            y_max=self.y_max,
-            measurement=self.measurement,
-            covariance=self.covariance,
-        )
+if TYPE_CHECKING:
+    from granflow.config import StrictModel
+    from granflow.density import fit_density
+    from granflow_model_density.model import DensityConfig
 
 
 class DensityModel(Model):
-    """Isothermal atmosphere n(y) = n0 exp(-y/h): gives h and T = m g cos(theta) h."""
+    """Isothermal atmosphere n(y) = n0 exp(-y/h): gives h and T = m g cos(theta) h.
+
+    Declared here, light; the config and the fit are :mod:`granflow_model_density.model`'s,
+    imported on first use (granflow.plugin, ``implementation``)."""
 
     name: ClassVar[str] = "density"
-    Config: ClassVar[type[PluginConfig]] = DensityConfig
+    Config: ClassVar[type[StrictModel]] = lazy_import("granflow_model_density.model:DensityConfig")
     parameters: ClassVar[tuple[str, ...]] = ("h", "T", "n0")
     description: ClassVar[str] = (
         "isothermal atmosphere n = n0 exp(-y/h); h and T = m g cos(theta) h"
     )
+    implementation: ClassVar[str] = "granflow_model_density.model:DensityModelImpl"
 
-    def fit(self, profiles: ProfileSet, config: PluginConfig) -> FitResult:
-        return fit_density(profiles, config.density_settings())  # type: ignore[attr-defined]
 
-    def evaluate(
-        self, result: FitResult, y, profiles: ProfileSet, config: PluginConfig
-    ) -> dict[str, Any]:
-        y = np.asarray(y, float)
-        n0, h = result.parameters["n0"][0], result.parameters["h"][0]
-        n = n0 * np.exp(-y / h)
-        return {"y": y, "Y": y / h, "n": n, "rho": profiles.scene.mass * n}
-
+__getattr__ = lazy_exports(
+    {"DensityConfig": "granflow_model_density.model", "fit_density": "granflow.density"}
+)
 
 __all__ = ["DensityConfig", "DensityModel", "fit_density"]
