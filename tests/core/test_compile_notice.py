@@ -128,3 +128,46 @@ def test_granflow_compile_warms_a_preset_as_the_reproduction_runs_it():
     assert scene_as_run(root / "granflow" / "presets" / "mn01_quick.toml").profile.contact_stress
     example = scene_as_run(root / "examples" / "mn01.toml")
     assert example.profile is None or not example.profile.contact_stress
+
+
+def test_granflow_compile_of_several_scenes_reports_each_in_the_order_given(tmp_path):
+    """Several scenes are warmed side by side (a process each, where there are cores); each
+    gets its line, in the order given. MN01's kernels are in the cache (`make install` compiles
+    them), so the workers only load them."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    copy = tmp_path / "copy_of_mn01.toml"
+    shutil.copy(root / "examples" / "mn01.toml", copy)
+    done = subprocess.run(
+        [sys.executable, "-m", "granflow", "compile", root / "examples" / "mn01.toml", copy],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = [line.split(": ", 1) for line in done.stderr.splitlines() if ".toml: " in line]
+    assert [name for name, _ in lines] == ["mn01.toml", "copy_of_mn01.toml"]
+    for _, state in lines:
+        assert state == "kernels already in the cache" or state.startswith("compiled in ")
+
+
+def test_granflow_compile_checks_every_scene_before_it_compiles_any(tmp_path):
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    bad = tmp_path / "bad.toml"
+    text = (root / "examples" / "mn01.toml").read_text()
+    bad.write_text(text.replace("[engine.contact]", "[engine.contact]\nstifness = 3", 1))
+    done = subprocess.run(
+        [sys.executable, "-m", "granflow", "compile", root / "examples" / "mn01.toml", bad],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 2, done.stderr
+    assert "bad.toml" in done.stderr and "stifness" in done.stderr
+    assert "compiled" not in done.stderr and "cache" not in done.stderr
