@@ -45,6 +45,9 @@ class Checkpoint:
     state: dict[str, Any] = field(default_factory=dict)
     profile_state: dict[str, Any] | None = None
     status: str = ""  # the file's: complete, interrupted or checkpoint (a periodic copy)
+    #: how the run measured its contact stress: steps between integrated states, 0 for the
+    #: sampled states alone; None when it measured none or the file predates the record
+    contact_stress_every: int | None = None
 
 
 def read_checkpoint(path: str | Path) -> Checkpoint:
@@ -83,6 +86,9 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
             state=_read_group(g["state"]),
             profile_state=_read_group(g["profile"]) if "profile" in g else None,
             status=str(f.attrs.get("status", "")),
+            contact_stress_every=(
+                int(g.attrs["contact_stress_every"]) if "contact_stress_every" in g.attrs else None
+            ),
         )
 
 

@@ -265,6 +265,7 @@ class RunDriver:
                 source=self.source,
                 key="engine",
             )
+        self._check_contact_stress_resume(ck)
         # t_end at the checkpoint: a complete file has nothing left to do (execute says so),
         # another one only its end to write
         if ck.step > end_step(self.settings.t_end, ck.dt):
@@ -471,24 +472,63 @@ class RunDriver:
             self.accumulator = LayerAccumulator(self.profile.settings, meta)
         if self.profile.contact_stress:  # the engine splits contacts on the profile's grid
             grid = self.accumulator.layer_grid(frame)
-            every = self._contact_stress_every()
+            every = self._contact_stress_every(self.stepper.dt, self.schedule.sample_every)
             if every is None:
                 self.stepper.measure_contacts(grid)
             else:
                 self.stepper.measure_contacts(grid, every)
 
-    def _contact_stress_every(self) -> int | None:
+    def _contact_stress_every(self, dt: float, sample_every: int) -> int | None:
         """Steps between the states whose contact sums the engine integrates, or None for the
         sampled states alone (an engine that cannot integrate, profile.contact_stress_interval
         unset)."""
         interval = self.profile.contact_stress_interval
-        dt = self.stepper.dt
         if interval is not None:  # (<= sample_interval: checked with the section)
             return steps_every(interval, dt)
         if "integrated_contact_stress" not in self.engine.capabilities:
             return None
         every = max(DEFAULT_STRESS_MIN_STEPS, steps_every(DEFAULT_CONTACT_STRESS_INTERVAL, dt))
-        return min(every, self.schedule.sample_every)
+        return min(every, sample_every)
+
+    def _measured_every(self) -> int:
+        """What the checkpoint records of how this run measures its contact stress
+        (``contact_stress_every``): the steps between integrated states, 0 for the sampled
+        states alone."""
+        every = self._contact_stress_every(self.stepper.dt, self.schedule.sample_every)
+        return 0 if every is None else every
+
+    def _check_contact_stress_resume(self, ck: Checkpoint) -> None:
+        """A resumed profile must go on measuring its contact stress as the run did: integrated
+        sums and sampled states estimate the same mean, but a profile of both kinds, or of two
+        integration intervals, would be one no setting describes (docs/profiles.md,
+        "Integrated contact stress")."""
+        if self.profile is None or not self.profile.contact_stress or ck.profile_state is None:
+            return
+        sample_every = Schedule.of(self.settings, self.profile, ck.dt).sample_every
+        every = self._contact_stress_every(ck.dt, sample_every) or 0
+        key = "profile.contact_stress_interval"
+        if ck.contact_stress_every is None:
+            if self.profile.contact_stress_interval is not None:
+                return  # an older file: the user says how it was measured
+            raise ConfigError(
+                f"{ck.path} does not record how its contact stress was measured (a checkpoint "
+                "of granflow before 17 Dec 2026), so this resume could mix contact sums of two "
+                "kinds in one profile; set profile.contact_stress_interval to what that run "
+                f"used (its sample_interval = {self.profile.sample_interval:g} for the "
+                "sampled states alone, as granflow measured before 16 Dec 2026), or run it "
+                "again from the start",
+                source=self.source,
+                key=key,
+            )
+        if ck.contact_stress_every != every:
+            raise ConfigError(
+                f"{ck.path} measured its contact stress {_measured(ck.contact_stress_every, ck.dt)}"
+                f"; this resume would measure it {_measured(every, ck.dt)}, and its profile "
+                f"would mix the two; resume with {key} = "
+                f"{_interval(ck.contact_stress_every, ck.dt, sample_every):g}",
+                source=self.source,
+                key=key,
+            )
 
     def _write_provenance(self, f, seed: int) -> None:
         from granflow.schema import write_provenance
@@ -584,6 +624,8 @@ class RunDriver:
         g.attrs["seed"] = self.seed
         g.attrs["engine_config"] = json.dumps(self.config.model_dump(mode="json"), sort_keys=True)
         g.attrs["run_settings"] = json.dumps(self.settings.model_dump(mode="json"), sort_keys=True)
+        if self.profile is not None and self.profile.contact_stress:
+            g.attrs["contact_stress_every"] = self._measured_every()
         write_group(g.require_group("state"), stepper.state())
         if self.accumulator is not None:
             write_group(g.require_group("profile"), self.accumulator.state())
@@ -664,3 +706,15 @@ class RunDriver:
             f"interrupted by {name}: the {self.engine.name} engine runs this scene in one piece "
             "and keeps no checkpoint, so nothing was written"
         )
+
+
+def _measured(every: int, dt: float) -> str:
+    """How a run measures its contact stress, for a message."""
+    if every == 0:
+        return "in the sampled states alone"
+    return f"integrated over every {every}th step ({every * dt:g} tau)"
+
+
+def _interval(every: int, dt: float, sample_every: int) -> float:
+    """The contact_stress_interval that gives ``every`` (0: the sample interval's)."""
+    return (every or sample_every) * dt

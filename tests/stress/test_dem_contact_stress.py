@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from granflow_dem import RunSettings, simulate
 from granflow_dem.config import SceneConfig
-from granflow_dem.engine import OnTheFlyProfile
+from granflow_dem.engine import DEMEngine, OnTheFlyProfile
 from granflow_dem.simulation import Simulation
 
 from granflow.profiling import ProfileSettings
@@ -217,6 +217,39 @@ def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path, ever
     with h5py.File(whole) as f, h5py.File(plain) as g:
         key = "particles/all/position/value"
         np.testing.assert_array_equal(f[key][()], g[key][()])
+
+
+def test_a_resume_that_would_measure_the_contact_stress_otherwise_is_refused(tmp_path):
+    """A profile of one kind of contact sample: a run integrated by default, resumed asking for
+    the sampled states alone, is refused before anything is written (the message says the value
+    that continues it); a checkpoint without the record (as granflow wrote before 17 Dec 2026)
+    is refused unless the interval is said, and then continues."""
+    from granflow.errors import ConfigError
+
+    cfg = SceneConfig.model_validate({"domain": {"length": 40.0}, "particles": {"count": 80},
+                                      "contact": {"k_n": 2e4}})  # fmt: skip
+    run = RunSettings(t_end=0.4, frame_interval=0.1, seed=4)
+    part = tmp_path / "part.h5"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a 0.4 τ run: too short for its error bars
+        simulate(cfg, part, run=run.model_copy(update={"t_end": 0.21}), profile=_profile(0.02))
+        with h5py.File(part) as f:
+            recorded = int(f["checkpoint"].attrs["contact_stress_every"])
+        dt = DEMEngine().time_step(cfg, 4)
+        assert recorded == max(4, round(0.005 / dt)) > 1  # the default, 0.005 τ
+        before = part.read_bytes()
+        with pytest.raises(ConfigError, match="contact_stress_interval") as refused:
+            simulate(cfg, part, run=run, profile=_profile(0.02, 0.02), resume=part)
+        message = str(refused.value)
+        assert f"integrated over every {recorded}th step" in message
+        assert f"contact_stress_interval = {recorded * dt:g}" in message
+        assert part.read_bytes() == before
+        with h5py.File(part, "r+") as f:  # the record as a file from before it lacks it
+            del f["checkpoint"].attrs["contact_stress_every"]
+        with pytest.raises(ConfigError, match="does not record how its contact stress"):
+            simulate(cfg, part, run=run, profile=_profile(0.02), resume=part)
+        simulate(cfg, part, run=run, profile=_profile(0.02, recorded * dt), resume=part)
+    assert read_profiles(part).n_frames == 21
 
 
 def test_a_state_without_measured_sums_or_too_high_for_them_is_refused():
