@@ -29,6 +29,8 @@ from granflow.atomic import atomic_output
 from granflow.data import ProfileSet
 
 FORMATS = ("png", "pdf")
+#: the PNGs' resolution (dots per inch)
+DPI = 150
 #: Δχ² of the 68.3 %, 95.4 % and 99.73 % regions for two parameters
 MAP_LEVELS = (2.30, 6.18, 11.8)
 
@@ -309,11 +311,28 @@ def map_figure(m: dict[str, Any], *, title: str):
 
 def save(fig, directory: str | Path, stem: str) -> list[Path]:
     """Write ``stem.png`` and ``stem.pdf`` into ``directory`` (atomically)."""
+    return write_formats(fig, Path(directory) / stem)
+
+
+def write_formats(fig, stem: Path, dpi: float = DPI) -> list[Path]:
+    """Write ``fig`` as ``stem`` with each suffix of FORMATS (atomically); returns the paths.
+
+    The figure is laid out once, then saved in each format with its layout engine removed:
+    matplotlib would otherwise run the constrained layout twice per format (a dry draw, then
+    the draw), which doubled the cost of a figure (0.6 against 0.36 s a PNG here; a figure's
+    PNG and PDF together 1.22 s before, 0.82 s after, docs/performance.md)."""
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        dpi_before = fig.dpi
+        fig.dpi = dpi  # (laid out at the PNG's resolution, as savefig would)
+        engine.execute(fig)
+        fig.dpi = dpi_before
+        fig.set_layout_engine(None)
     out = []
     for fmt in FORMATS:
-        path = Path(directory) / f"{stem}.{fmt}"
+        path = stem.with_name(f"{stem.name}.{fmt}")
         with atomic_output(path) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=150)
+            fig.savefig(tmp, format=fmt, dpi=dpi)
         out.append(path)
     return out
 

@@ -147,12 +147,8 @@ def plot(path_stem: str | Path, result: KnobResult) -> list[Path]:
         fig.get_layout_engine().set(rect=(0.0, 0.07, 1.0, 0.93))
         fig.text(0.01, 0.005, "\n".join(textwrap.wrap(note, 95)), fontsize=6.5, color="0.3",
                  va="bottom")  # fmt: skip
-    stem = Path(path_stem)
-    out = []
-    for ext in ("png", "pdf"):
-        target = stem.with_suffix(f".{ext}")
-        with atomic_output(target) as tmp:
-            fig.savefig(tmp, format=ext, dpi=120)
-        out.append(target)
+    from granflow.figures import write_formats
+
+    out = write_formats(fig, Path(path_stem), dpi=120)
     plt.close(fig)
     return out
