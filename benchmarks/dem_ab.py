@@ -28,8 +28,10 @@ so its row is the cost of the measurement, and its positions must be "same" too.
 
 Caveat, measured (docs/performance.md, "The kernel in parts"): with the split kernel the
 working tree's engine ran 6-9 % faster than a revision's copy of the same code (``--rev HEAD``:
-1.067). Compare both placements (each version as the tree and as a revision) before trusting
-a ratio nearer 1 than that.
+1.067; 1.174 on 2026-12-17). Compare both placements (each version as the tree and as a
+revision) before trusting a ratio nearer 1 than that, or give two or more ``--rev``: each
+later one's speed-up over the first is printed too, both sides imported as revisions
+(``--rev HEAD~1 --rev HEAD``: a commit against its parent).
 """
 
 from __future__ import annotations
@@ -125,15 +127,30 @@ def main(argv: list[str] | None = None) -> int:
     ref = sims[0].state.x
     for k, (name, _) in enumerate(versions):
         speed = times[:, k] / times[:, 0]  # > 1: the working tree runs faster than this version
-        boot = np.median(rng.choice(speed, (2000, speed.size)), axis=1)
-        lo, hi = np.percentile(boot, [5, 95])
+        mid, lo, hi = _median_interval(speed, rng)
         same = "same" if np.array_equal(sims[k].state.x, ref) else "DIFFER"
         print(
             f"{name:>16} {1e9 * times[:, k].min() / (args.steps * n):15.2f} "
-            f"{1e9 * np.median(times[:, k]) / (args.steps * n):8.2f} {np.median(speed):14.3f} "
+            f"{1e9 * np.median(times[:, k]) / (args.steps * n):8.2f} {mid:14.3f} "
             f"[{lo:.3f}, {hi:.3f}]{'':>2}  {same}"
         )
+    revs = [k for k, (_, rev) in enumerate(versions) if rev is not None]
+    if len(revs) > 1:
+        # both sides imported as revisions: free of the placement effect of the docstring
+        first = revs[0]
+        print(f"\nagainst {versions[first][0]} (both as revisions):")
+        for k in revs[1:]:
+            mid, lo, hi = _median_interval(times[:, first] / times[:, k], rng)
+            same = "same" if np.array_equal(sims[k].state.x, sims[first].state.x) else "DIFFER"
+            print(f"{versions[k][0]:>16} speed-up {mid:.3f} [{lo:.3f}, {hi:.3f}]  {same}")
     return 0
+
+
+def _median_interval(speed: np.ndarray, rng) -> tuple[float, float, float]:
+    """The median of the per-round speed ratios and its bootstrap 90 % interval."""
+    boot = np.median(rng.choice(speed, (2000, speed.size)), axis=1)
+    lo, hi = np.percentile(boot, [5, 95])
+    return float(np.median(speed)), float(lo), float(hi)
 
 
 if __name__ == "__main__":
