@@ -130,7 +130,7 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
                 # particle i (its own if it has one, else a free one not taken this step)
                 reach = ri + params.base_radius
                 screen = reach + band if ONSET else reach  # ONSET: the dashpot band too
-                jlo, jhi = _base_range(kin[0], yi - params.base_y, screen, params, inv_spacing)
+                jlo, jhi = _base_range(kin[0], screen, params, inv_spacing)
                 for jj in range(jlo, jhi + 1):
                     jb = _base_disk(jj, params.base_count)
                     if jb < 0:
@@ -248,18 +248,12 @@ def _kinematics(position, velocity, force, im, spin, params, pred):
 
 
 @njit(inline="always")
-def _base_range(x, dy, screen, params, inv_spacing):
-    """The base disks (counted in spacings from disk 0) whose screen may reach a particle at
-    (x, dy above the disks' centres): all base disks sit at one height, so only those within
-    sqrt(screen^2 - dy^2) of x in x can (one or two disks, where the half-width ``screen``
-    takes two or three). The half-width is padded by 1e-9 screen^2 under the root, far above
-    the rounding of the distance test and of the floors (a disk just past it fails the
-    test anyway), so no disk that the test would take is left out."""
+def _base_range(x, screen, params, inv_spacing):
+    """The base disks (counted in spacings from disk 0) whose screen may reach x. A disk
+    rounded out of the range by the reciprocal lies at |dx| = screen, outside it anyway."""
     x0 = params.base_x0
-    screen2 = screen * screen
-    half = math.sqrt(max(screen2 - dy * dy, 0.0) + 1e-9 * screen2)
-    jlo = int(math.floor((x - half - x0) * inv_spacing))
-    jhi = int(math.floor((x + half - x0) * inv_spacing))
+    jlo = int(math.floor((x - screen - x0) * inv_spacing))
+    jhi = int(math.floor((x + screen - x0) * inv_spacing))
     return jlo, jhi
 
 
