@@ -63,6 +63,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=100)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="time each round by the wall clock or by this thread's CPU time (which leaves out "
+        "the time the thread waits for a core on a loaded machine)",
+    )
+    parser.add_argument(
         "--contact-stress",
         action="store_true",
         help="also the working tree measuring the contact stress (sums taken every round)",
@@ -105,20 +112,21 @@ def main(argv: list[str] | None = None) -> int:
         sim.advance(args.warm)
         print(f"{name}: set up and {args.warm} warm-up steps in {time.perf_counter() - t0:.1f} s")
         sims.append(sim)
+    clock = time.perf_counter if args.clock == "wall" else time.thread_time
     times = np.zeros((args.rounds, len(sims)))
     for r in range(args.rounds):
         order = range(len(sims)) if r % 2 == 0 else reversed(range(len(sims)))
         for k in order:
-            t0 = time.perf_counter()
+            t0 = clock()
             sims[k].advance(args.steps)
             if k in measuring:
                 sims[k].contact_sums()
-            times[r, k] = time.perf_counter() - t0
+            times[r, k] = clock() - t0
     n = sims[0].n_flow
     rng = np.random.default_rng(0)
     print(
         f"\nMN01-type scene, N = {n}, {args.convention} convention, from step {args.warm}: "
-        f"{args.rounds} rounds of {args.steps} steps (ABBA)"
+        f"{args.rounds} rounds of {args.steps} steps (ABBA), {args.clock} clock"
     )
     print(
         f"{'version':>16} {'best ns/p-step':>15} {'median':>8} {'tree speed-up':>14} "
