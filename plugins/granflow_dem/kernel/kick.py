@@ -90,22 +90,27 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     # one block's worth of 1/m serves every block, or the block's own; chosen by an offset,
     # not by a conditional array (an array that is one of two makes numba keep every
     # reference count of the kernel: docs/dem.md, "The kernel's parts")
-    m0 = 0 if work.uniform_mass else k0
+    uniform = work.uniform_mass
+    m0 = 0 if uniform else k0
     mb = work.inv_m[m0 : m0 + (k1 - k0)]
+    im0 = mb[0] if uniform and k1 > k0 else 0.0
     bb = work.v_bits[k0:k1]
     g2 = work.g
     lo2 = work.lo
     hi2 = work.hi
     m = vb.size
-    if GRAVITY:
-        for k in range(m):
-            vb[k] = vb[k] + dt * (fb[k] * mb[k] + g2[k])
-    else:
-        for k in range(m):
-            vb[k] = vb[k] + dt * (fb[k] * mb[k])
+    # the kick and the drift in one loop (the new velocity straight from its register); with
+    # one mass, 1/m as a number, not an array (LLVM unswitches the loop on ``uniform``): two
+    # streams fewer through the loop, the same numbers
     outside = False
     for k in range(m):
-        xn = xb[k] + dt * vb[k]
+        im = im0 if uniform else mb[k]
+        if GRAVITY:
+            vn = vb[k] + dt * (fb[k] * im + g2[k])
+        else:
+            vn = vb[k] + dt * (fb[k] * im)
+        vb[k] = vn
+        xn = xb[k] + dt * vn
         xb[k] = xn
         if PERIODIC:
             outside |= (xn >= hi2[k]) | (xn < lo2[k])
