@@ -9,7 +9,8 @@ block by block (Simulation.kick_block), so a block stays in L1 between its loops
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 from granflow_dem._flags import BORROWING_FLAGS, NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._layout import Work
@@ -20,6 +21,18 @@ from .marks import retire_marked, spin_marked
 _ABS_BITS = np.int64(0x7FFFFFFFFFFFFFFF)  # every bit of a float64 but its sign
 _INF_BITS = np.int64(0x7FF0000000000000)  # +inf; a NaN's magnitude bits are above it
 _SQRT2_UP = math.sqrt(2.0) * (1.0 + 1e-12)  # sqrt(2) with a margin for rounding
+
+
+@intrinsic
+def _float_bits(typingctx, value):
+    """The bits of a float64 as an int64 (a register cast, no memory: LLVM vectorizes it)."""
+    if value != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.int64))
+
+    return types.int64(types.float64), codegen
 
 
 @njit(**NUMBA_FLAGS)
@@ -94,15 +107,15 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     m0 = 0 if uniform else k0
     mb = work.inv_m[m0 : m0 + (k1 - k0)]
     im0 = mb[0] if uniform and k1 > k0 else 0.0
-    bb = work.v_bits[k0:k1]
     g2 = work.g
     lo2 = work.lo
     hi2 = work.hi
     m = vb.size
-    # the kick and the drift in one loop (the new velocity straight from its register); with
-    # one mass, 1/m as a number, not an array (LLVM unswitches the loop on ``uniform``): two
-    # streams fewer through the loop, the same numbers
+    # the kick, the drift and the speed bound's max in one loop (the new velocity straight
+    # from its register, its bits by a cast); with one mass, 1/m as a number, not an array
+    # (LLVM unswitches the loop on ``uniform``): three streams fewer, the same numbers
     outside = False
+    top = np.int64(0)
     for k in range(m):
         im = im0 if uniform else mb[k]
         if GRAVITY:
@@ -114,9 +127,7 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
         xb[k] = xn
         if PERIODIC:
             outside |= (xn >= hi2[k]) | (xn < lo2[k])
-    top = np.int64(0)
-    for k in range(m):
-        bk = bb[k] & _ABS_BITS
+        bk = _float_bits(vn) & _ABS_BITS
         top = bk if bk > top else top
     if zero:
         f_zero[k0:k1] = 0.0
