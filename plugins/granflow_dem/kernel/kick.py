@@ -107,28 +107,26 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     m0 = 0 if uniform else k0
     mb = work.inv_m[m0 : m0 + (k1 - k0)]
     im0 = mb[0] if uniform and k1 > k0 else 0.0
-    # the per-component constants alternate between x and y (k0 is even): chosen by k's
-    # parity, which LLVM turns into constant vector lanes, not loads
-    gx, gy = work.g[0], work.g[1]
-    length = work.hi[0]
+    g2 = work.g
+    lo2 = work.lo
+    hi2 = work.hi
     m = vb.size
     # the kick, the drift and the speed bound's max in one loop (the new velocity straight
     # from its register, its bits by a cast); with one mass, 1/m as a number, not an array
-    # (LLVM unswitches the loop on ``uniform``): five streams fewer, the same numbers
+    # (LLVM unswitches the loop on ``uniform``): three streams fewer, the same numbers
     outside = False
     top = np.int64(0)
     for k in range(m):
         im = im0 if uniform else mb[k]
-        is_x = (k & 1) == 0
         if GRAVITY:
-            vn = vb[k] + dt * (fb[k] * im + (gx if is_x else gy))
+            vn = vb[k] + dt * (fb[k] * im + g2[k])
         else:
             vn = vb[k] + dt * (fb[k] * im)
         vb[k] = vn
         xn = xb[k] + dt * vn
         xb[k] = xn
         if PERIODIC:
-            outside |= is_x & ((xn >= length) | (xn < 0.0))
+            outside |= (xn >= hi2[k]) | (xn < lo2[k])
         bk = _float_bits(vn) & _ABS_BITS
         top = bk if bk > top else top
     if zero:
