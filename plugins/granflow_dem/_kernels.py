@@ -136,19 +136,19 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
                 order[m] = j
     half = 0.5 * length
     ncols = 3 if ncx >= 3 else ncx
-    # pass 1: an upper bound on the pairs (the y-windows of the neighbour columns), so the
-    # output is allocated once and never grown inside the loop (a reassigned array costs
-    # numba reference counting on every access)
+    # pass 1: an upper bound on the pairs, so the output is allocated once and never grown
+    # inside the loop (a reassigned array costs numba reference counting on every access):
+    # every disk of the neighbour columns, a few loads per particle; where that is large
+    # (tall columns), their y-windows, which cost two searches per column (a third of a
+    # flow's rebuild at N = 10^3)
     cap = 0
     for i in range(n_flow):
-        yi = x[i, 1]
-        reach_max = rad[i] + rmax + skin
         for dc in range(ncols):
             c = _neighbour_column(col[i], dc, ncols, ncx, periodic)
-            if c < 0:
-                continue
-            lo = _first_at_least(ys, start[c], start[c + 1], yi - reach_max)
-            cap += _first_at_least(ys, lo, start[c + 1], yi + reach_max) - lo
+            if c >= 0:
+                cap += start[c + 1] - start[c]
+    if cap > 16 * n + 1024:
+        cap = _window_count(x, rad, n_flow, skin, rmax, col, start, ys, ncx, ncols, periodic)
     out_i = np.empty(cap, np.int64)
     out_j = np.empty(cap, np.int64)
     n_out = 0
@@ -188,6 +188,23 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
                     out_i[n_out] = i
                     n_out += 1
     return out_i[:n_out].copy(), out_j[:n_out].copy(), True
+
+
+@njit(**NUMBA_FLAGS)
+def _window_count(x, rad, n_flow, skin, rmax, col, start, ys, ncx, ncols, periodic):
+    """The disks in the y-windows of every flowing particle's neighbour columns (build_pairs'
+    bound on the pairs where the columns are tall)."""
+    cap = 0
+    for i in range(n_flow):
+        yi = x[i, 1]
+        reach_max = rad[i] + rmax + skin
+        for dc in range(ncols):
+            c = _neighbour_column(col[i], dc, ncols, ncx, periodic)
+            if c < 0:
+                continue
+            lo = _first_at_least(ys, start[c], start[c + 1], yi - reach_max)
+            cap += _first_at_least(ys, lo, start[c + 1], yi + reach_max) - lo
+    return cap
 
 
 @njit(**NUMBA_FLAGS)
