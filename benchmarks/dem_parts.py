@@ -1,0 +1,212 @@
+"""Where a DEM step's time goes: each pass of the step timed alone on one state, in one process.
+
+    .venv/bin/python benchmarks/dem_parts.py                       # MN01, N = 1000, per-pair
+    .venv/bin/python benchmarks/dem_parts.py --convention lammps --warm 100000
+
+The scene (dem_ab.py's) runs ``--warm`` steps; then, on that state, the passes of a step are
+called over and over inside compiled loops (so no Python call is timed): the kick pass, its
+kick-drift and spin-kick parts, the boundary (base) pass, its first screen alone, and the pair
+pass; and the whole step loop (``Simulation.advance``) for comparison. The probes are compiled
+into a copy of the kernel template with one more module (``PROBES``), so they call the same
+specialised, inlined passes as the time loop. The passes run on a copy of the state; the
+kick's copy drifts with zero forces (its time does not depend on where the disks are or on
+the forces' values), the force passes add into scratch buffers.
+
+Timed by this thread's CPU time, rounds alternating between the probes; the median round in
+microseconds per call (per step), and per particle. A pass timed alone runs with its arrays in
+cache, so the parts add up to a little less than the whole step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+PROBES = '''"""Timing probes of benchmarks/dem_parts.py (not part of the engine)."""
+import numpy as np
+from numba import njit
+
+from granflow_dem._flags import NUMBA_FLAGS
+
+from .boundaries import external_forces
+from .kick import kick_drift, kick_pass, make_workspace, spin_kick
+from .pairs import NO_END, pair_forces
+
+
+@njit(**NUMBA_FLAGS)
+def base(reps, arrays, bodies, params, forces, sample, visit):
+    acc = 0.0
+    for _ in range(reps):
+        t, _, _ = external_forces(arrays, bodies, params, forces, sample, 0, params.n_flow, visit)
+        acc += t.elastic
+    return acc
+
+
+@njit(**NUMBA_FLAGS)
+def base_screen(reps, arrays, bodies, params):
+    """The base pass's tests of every particle (near the base? within reach of the nearest
+    disk?), nothing else."""
+    x = arrays.x
+    rad = bodies.radius
+    near_base = params.base_y + params.base_radius + 0.5 * params.skin
+    inv_spacing = 1.0 / params.base_spacing
+    count = 0
+    for _ in range(reps):
+        for i in range(params.n_flow):
+            yi = x[i, 1]
+            ri = rad[i]
+            if yi - ri < near_base:
+                dyb = yi - params.base_y
+                screen_b = ri + params.base_radius
+                if dyb < screen_b:
+                    jn = np.floor((x[i, 0] - params.base_x0) * inv_spacing + 0.5)
+                    dxn = x[i, 0] - (params.base_x0 + jn * params.base_spacing)
+                    count += dxn * dxn + dyb * dyb < screen_b * screen_b
+    return count
+
+
+@njit(**NUMBA_FLAGS)
+def pairs(reps, arrays, bodies, pairs, params, forces, sample):
+    acc = 0.0
+    for _ in range(reps):
+        t = pair_forces(
+            arrays, bodies, pairs, params, forces, sample, (0, pairs.i.size), (0, NO_END)
+        )
+        acc += t.elastic
+    return acc
+
+
+@njit(**NUMBA_FLAGS)
+def kick(reps, arrays, bodies, params, forces, span):
+    work = make_workspace(arrays, bodies, params, span)
+    top = np.int64(0)
+    for _ in range(reps):
+        _, t = kick_pass(work, arrays, bodies, forces, True, True, params)
+        top = max(top, t)
+    return top
+
+
+@njit(**NUMBA_FLAGS)
+def kick_drift_only(reps, arrays, bodies, params, forces, span):
+    work = make_workspace(arrays, bodies, params, span)
+    f_kick = forces.f_old.reshape(-1)
+    f_zero = forces.f_new.reshape(-1)
+    top = np.int64(0)
+    for _ in range(reps):
+        _, t = kick_drift(work, f_kick, f_zero, 0, work.n_components, False, params.dt)
+        top = max(top, t)
+    return top
+
+
+@njit(**NUMBA_FLAGS)
+def spin_only(reps, arrays, bodies, params, forces):
+    for _ in range(reps):
+        spin_kick(
+            arrays.w, forces.tq_old, bodies.inv_I, forces.tq_new, 0, params.n_flow, True, params.dt
+        )
+    return 0
+'''
+
+
+def probes_for(sim, folder: Path):
+    """The probes module compiled against ``sim``'s specialised kernel (a template copy)."""
+    from granflow_dem.specialise import TEMPLATE, kernels_for
+
+    template = folder / "kernel"
+    shutil.copytree(TEMPLATE, template, ignore=shutil.ignore_patterns("__pycache__"))
+    (template / "probes.py").write_text(PROBES)
+    step = kernels_for(sim.flags, template=template)
+    return importlib.import_module(step.__name__.rpartition(".")[0] + ".probes")
+
+
+def main(argv: list[str] | None = None) -> int:
+    sys.path.insert(0, str(Path(__file__).parent))
+    from dem_ab import scene  # this folder
+    from granflow_dem._layout import Forces, Sample
+    from granflow_dem.config import SceneConfig
+    from granflow_dem.simulation import Simulation
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--n", type=int, default=1000, help="flowing disks (L = 1.002 N)")
+    parser.add_argument("--convention", choices=("per-pair", "lammps"), default="per-pair")
+    parser.add_argument("--warm", type=int, default=100000, help="steps before timing")
+    parser.add_argument("--reps", type=int, default=500, help="calls per round")
+    parser.add_argument("--rounds", type=int, default=40)
+    args = parser.parse_args(argv)
+
+    sim = Simulation(SceneConfig.model_validate(scene(args.n, args.convention)), seed=1)
+    sim.advance(args.warm)
+    if sim.flags.threads or not (sim.flags.base and sim.flags.contact):
+        parser.error("the probes are written for the one-thread MN01 kernel (N <= 8192)")
+    s = sim.state
+    arrays = s.kernel_arrays()
+    # the force passes' copy of the state, and the kick's own (which drifts)
+    copy = arrays._replace(
+        **{name: getattr(arrays, name).copy() for name in ("x", "v", "w", "base_j", "base_xi")}
+    )
+    moving = arrays._replace(**{name: getattr(arrays, name).copy() for name in ("x", "v", "w")})
+    bodies, pairs, params = sim.bodies, s.pairs(), sim.params
+    pairs = pairs._replace(xi=pairs.xi.copy())
+    n = params.n_flow
+    marks = np.zeros((2, (n + 63) // 64), np.uint64)
+    scratch = Forces(
+        arrays.f.copy(),
+        arrays.tq.copy(),
+        np.zeros_like(arrays.f),
+        np.zeros_like(arrays.tq),
+        marks[0],
+        marks[1],
+        None,
+        0,
+    )
+    # the kick's forces: zero, so its disks drift at their speeds (a kick with the state's
+    # forces, over and over, would speed them up and send them through the base)
+    kick_f = scratch._replace(f_old=np.zeros_like(arrays.f), tq_old=np.zeros_like(arrays.tq))
+    band = 0.5 * params.dt * float(np.sqrt(2.0) * np.abs(s.v[:n]).max()) * 2.0
+    sample = Sample(0.5 * params.dt, params.dt, min(band, 0.5 * params.skin))
+    visit = np.empty(n, np.int32)
+    span = params.kick_block
+    with tempfile.TemporaryDirectory() as tmp:
+        p = probes_for(sim, Path(tmp))
+        parts = {
+            "whole step (advance)": lambda r: sim.advance(r),
+            "kick pass": lambda r: p.kick(r, moving, bodies, params, kick_f, span),
+            "  kick-drift loop": lambda r: p.kick_drift_only(
+                r, moving, bodies, params, kick_f, span
+            ),
+            "  spin kick": lambda r: p.spin_only(r, moving, bodies, params, kick_f),
+            "base pass": lambda r: p.base(r, copy, bodies, params, scratch, sample, visit),
+            "  its screen alone": lambda r: p.base_screen(r, copy, bodies, params),
+            "pair pass": lambda r: p.pairs(r, copy, bodies, pairs, params, scratch, sample),
+        }
+        for fn in parts.values():
+            fn(2)
+        times = np.zeros((args.rounds, len(parts)))
+        for r in range(args.rounds):
+            order = list(enumerate(parts.values()))
+            for k, fn in order if r % 2 == 0 else reversed(order):
+                t0 = time.thread_time()
+                fn(args.reps)
+                times[r, k] = (time.thread_time() - t0) / args.reps
+    pairs_now = s.pair_i.size
+    print(
+        f"MN01-type scene, N = {n}, {args.convention} convention, from step {args.warm} "
+        f"({pairs_now} list pairs); median of {args.rounds} rounds of {args.reps} calls, "
+        "thread CPU time"
+    )
+    print(f"{'part':>24} {'us per step':>12} {'ns per particle':>16}")
+    for k, name in enumerate(parts):
+        us = 1e6 * np.median(times[:, k])
+        print(f"{name:>24} {us:12.2f} {1e3 * us / n:16.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
