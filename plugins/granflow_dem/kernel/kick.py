@@ -100,6 +100,7 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     vb = work.v[k0:k1]
     xb = work.x[k0:k1]
     fb = f_kick[k0:k1]
+    zb = f_zero[k0:k1]
     # one block's worth of 1/m serves every block, or the block's own; chosen by an offset,
     # not by a conditional array (an array that is one of two makes numba keep every
     # reference count of the kernel: docs/dem.md, "The kernel's parts")
@@ -129,8 +130,8 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
             outside |= (xn >= hi2[k]) | (xn < lo2[k])
         bk = _float_bits(vn) & _ABS_BITS
         top = bk if bk > top else top
-    if zero:
-        f_zero[k0:k1] = 0.0
+        if zero:  # (LLVM unswitches the loop on it)
+            zb[k] = 0.0
     return outside, top
 
 
