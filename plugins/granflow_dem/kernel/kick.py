@@ -90,9 +90,10 @@ def make_workspace(arrays, bodies, params, span):
 def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     """The kick and drift of the velocity / position components [k0, k1) with the forces
     ``f_kick`` (flat), the integer max of |v_k|'s bits (see ``speed_bound``) and, when
-    ``zero``, zeroing the same components of the next forces ``f_zero`` (flat). Flat loops
-    without branches, which LLVM vectorizes. Returns (any x outside [0, L), the max of the
-    magnitude bits).
+    ``zero``, zeroing the same components of the next forces ``f_zero`` (flat). One flat
+    loop without branches, which LLVM vectorizes (fusing its former four passes over the
+    components gave MN01 at N = 10^3 +4 %, docs/performance.md). Returns (any x outside
+    [0, L), the max of the magnitude bits).
 
     It takes whole arrays and slices them itself, and is compiled without reference counts
     (BORROWING_FLAGS), so the slices cost nothing here, where in the caller each would cost
