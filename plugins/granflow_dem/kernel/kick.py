@@ -9,7 +9,8 @@ block by block (Simulation.kick_block), so a block stays in L1 between its loops
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 from granflow_dem._flags import BORROWING_FLAGS, NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._layout import Work
@@ -20,6 +21,18 @@ from .marks import retire_marked, spin_marked
 _ABS_BITS = np.int64(0x7FFFFFFFFFFFFFFF)  # every bit of a float64 but its sign
 _INF_BITS = np.int64(0x7FF0000000000000)  # +inf; a NaN's magnitude bits are above it
 _SQRT2_UP = math.sqrt(2.0) * (1.0 + 1e-12)  # sqrt(2) with a margin for rounding
+
+
+@intrinsic
+def _float_bits(typingctx, value):
+    """The bits of a float64 as an int64 (a register cast, no memory: LLVM vectorizes it)."""
+    if value != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.int64))
+
+    return types.int64(types.float64), codegen
 
 
 @njit(**NUMBA_FLAGS)
@@ -77,9 +90,10 @@ def make_workspace(arrays, bodies, params, span):
 def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     """The kick and drift of the velocity / position components [k0, k1) with the forces
     ``f_kick`` (flat), the integer max of |v_k|'s bits (see ``speed_bound``) and, when
-    ``zero``, zeroing the same components of the next forces ``f_zero`` (flat). Flat loops
-    without branches, which LLVM vectorizes. Returns (any x outside [0, L), the max of the
-    magnitude bits).
+    ``zero``, zeroing the same components of the next forces ``f_zero`` (flat). One flat
+    loop without branches, which LLVM vectorizes (fusing its former four passes over the
+    components gave MN01 at N = 10^3 +4 %, docs/performance.md). Returns (any x outside
+    [0, L), the max of the magnitude bits).
 
     It takes whole arrays and slices them itself, and is compiled without reference counts
     (BORROWING_FLAGS), so the slices cost nothing here, where in the caller each would cost
@@ -87,34 +101,38 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     vb = work.v[k0:k1]
     xb = work.x[k0:k1]
     fb = f_kick[k0:k1]
+    zb = f_zero[k0:k1]
     # one block's worth of 1/m serves every block, or the block's own; chosen by an offset,
     # not by a conditional array (an array that is one of two makes numba keep every
     # reference count of the kernel: docs/dem.md, "The kernel's parts")
-    m0 = 0 if work.uniform_mass else k0
+    uniform = work.uniform_mass
+    m0 = 0 if uniform else k0
     mb = work.inv_m[m0 : m0 + (k1 - k0)]
-    bb = work.v_bits[k0:k1]
+    im0 = mb[0] if uniform and k1 > k0 else 0.0
     g2 = work.g
     lo2 = work.lo
     hi2 = work.hi
     m = vb.size
-    if GRAVITY:
-        for k in range(m):
-            vb[k] = vb[k] + dt * (fb[k] * mb[k] + g2[k])
-    else:
-        for k in range(m):
-            vb[k] = vb[k] + dt * (fb[k] * mb[k])
+    # the kick, the drift and the speed bound's max in one loop (the new velocity straight
+    # from its register, its bits by a cast); with one mass, 1/m as a number, not an array
+    # (LLVM unswitches the loop on ``uniform``): three streams fewer, the same numbers
     outside = False
+    top = np.int64(0)
     for k in range(m):
-        xn = xb[k] + dt * vb[k]
+        im = im0 if uniform else mb[k]
+        if GRAVITY:
+            vn = vb[k] + dt * (fb[k] * im + g2[k])
+        else:
+            vn = vb[k] + dt * (fb[k] * im)
+        vb[k] = vn
+        xn = xb[k] + dt * vn
         xb[k] = xn
         if PERIODIC:
             outside |= (xn >= hi2[k]) | (xn < lo2[k])
-    top = np.int64(0)
-    for k in range(m):
-        bk = bb[k] & _ABS_BITS
+        bk = _float_bits(vn) & _ABS_BITS
         top = bk if bk > top else top
-    if zero:
-        f_zero[k0:k1] = 0.0
+        if zero:  # (LLVM unswitches the loop on it)
+            zb[k] = 0.0
     return outside, top
 
 
