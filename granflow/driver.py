@@ -490,11 +490,11 @@ class RunDriver:
         every = max(DEFAULT_STRESS_MIN_STEPS, steps_every(DEFAULT_CONTACT_STRESS_INTERVAL, dt))
         return min(every, sample_every)
 
-    def _measured_every(self) -> int:
+    def _measured_every(self, dt: float, sample_every: int) -> int:
         """What the checkpoint records of how this run measures its contact stress
         (``contact_stress_every``): the steps between integrated states, 0 for the sampled
         states alone."""
-        every = self._contact_stress_every(self.stepper.dt, self.schedule.sample_every)
+        every = self._contact_stress_every(dt, sample_every)
         return 0 if every is None else every
 
     def _check_contact_stress_resume(self, ck: Checkpoint) -> None:
@@ -505,7 +505,7 @@ class RunDriver:
         if self.profile is None or not self.profile.contact_stress or ck.profile_state is None:
             return
         sample_every = Schedule.of(self.settings, self.profile, ck.dt).sample_every
-        every = self._contact_stress_every(ck.dt, sample_every) or 0
+        every = self._measured_every(ck.dt, sample_every)
         key = "profile.contact_stress_interval"
         if ck.contact_stress_every is None:
             if self.profile.contact_stress_interval is not None:
@@ -520,12 +520,19 @@ class RunDriver:
                 source=self.source,
                 key=key,
             )
-        if ck.contact_stress_every != every:
+        recorded = ck.contact_stress_every
+        if recorded != every:
+            # (a run of the sampled states alone had an engine that cannot integrate, whose
+            # resume measures them again unless the engine changed)
+            fix = (
+                f"resume with {key} = {recorded * ck.dt:g}"
+                if recorded
+                else "run it again from the start"
+            )
             raise ConfigError(
-                f"{ck.path} measured its contact stress {_measured(ck.contact_stress_every, ck.dt)}"
-                f"; this resume would measure it {_measured(every, ck.dt)}, and its profile "
-                f"would mix the two; resume with {key} = "
-                f"{_interval(ck.contact_stress_every, ck.dt, sample_every):g}",
+                f"{ck.path} measured its contact stress {_measured(recorded, ck.dt)}; this "
+                f"resume would measure it {_measured(every, ck.dt)}, and its profile would mix "
+                f"the two; {fix}",
                 source=self.source,
                 key=key,
             )
@@ -625,7 +632,8 @@ class RunDriver:
         g.attrs["engine_config"] = json.dumps(self.config.model_dump(mode="json"), sort_keys=True)
         g.attrs["run_settings"] = json.dumps(self.settings.model_dump(mode="json"), sort_keys=True)
         if self.profile is not None and self.profile.contact_stress:
-            g.attrs["contact_stress_every"] = self._measured_every()
+            every = self._measured_every(stepper.dt, self.schedule.sample_every)
+            g.attrs["contact_stress_every"] = every
         write_group(g.require_group("state"), stepper.state())
         if self.accumulator is not None:
             write_group(g.require_group("profile"), self.accumulator.state())
@@ -713,8 +721,3 @@ def _measured(every: int, dt: float) -> str:
     if every == 0:
         return "in the sampled states alone"
     return f"integrated over every {every}th step ({every * dt:g} tau)"
-
-
-def _interval(every: int, dt: float, sample_every: int) -> float:
-    """The contact_stress_interval that gives ``every`` (0: the sample interval's)."""
-    return (every or sample_every) * dt

@@ -57,7 +57,9 @@ def warm_scene(path: Path, progress) -> str:
 def _cores() -> int:
     import os
 
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1  # (None where the count is unknown)
 
 
 def _warm_side_by_side(paths: list[Path], workers: int, progress):

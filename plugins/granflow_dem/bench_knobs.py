@@ -9,8 +9,7 @@ set's name and description alone, without numpy or the engine's modules.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from granflow.plugin import BenchKnobs
 
@@ -31,8 +30,3 @@ class DEMKnobs(BenchKnobs):
         from granflow_dem import bench_measures as m
 
         return (m.NC_RESTITUTION, m.NC_PROFILES, m.SKIN, m.STRESS_INTERVAL)
-
-
-def __getattr__(name: str) -> Any:
-    """The measurements by their names here before they moved (``head_on_restitution``)."""
-    return getattr(importlib.import_module("granflow_dem.bench_measures"), name)

@@ -9,8 +9,7 @@ loads this module for the set's name and description alone, without numpy.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from granflow.plugin import BenchKnobs
 
@@ -28,8 +27,3 @@ class MicropolarKnobs(BenchKnobs):
         from granflow_model_micropolar import bench_measures as m
 
         return (m.series_order_knob(), m.STABLE_RTOL)
-
-
-def __getattr__(name: str) -> Any:
-    """The measurements by their names here before they moved (``basis_error``)."""
-    return getattr(importlib.import_module("granflow_model_micropolar.bench_measures"), name)

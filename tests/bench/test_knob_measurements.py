@@ -41,7 +41,7 @@ def test_numpy_binning_counts_every_particle_once():
 
 
 def test_series_reference_errors_fall_with_the_order():
-    from granflow_model_micropolar.bench_knobs import basis_error, paper_case
+    from granflow_model_micropolar.bench_measures import basis_error, paper_case
 
     case = paper_case()
     errors = [basis_error(case, solver="series", order=k) for k in (5, 8, 11)]
@@ -51,7 +51,7 @@ def test_series_reference_errors_fall_with_the_order():
 
 
 def test_stable_solver_error_tracks_its_tolerance():
-    from granflow_model_micropolar.bench_knobs import basis_error, reference_cases
+    from granflow_model_micropolar.bench_measures import basis_error, reference_cases
 
     for case in reference_cases():
         assert basis_error(case, solver="stable", rtol=1e-12) < 1e-10, case["label"]
@@ -59,7 +59,7 @@ def test_stable_solver_error_tracks_its_tolerance():
 
 
 def test_fit_of_exact_profiles_recovers_the_paper_point():
-    from granflow_model_micropolar.bench_knobs import fit_cost
+    from granflow_model_micropolar.bench_measures import fit_cost
 
     cost = fit_cost(solver="auto", starts=1)
     assert cost["fit_alpha_rel_error"] < 1e-6 and cost["fit_beta_rel_error"] < 1e-6
@@ -68,7 +68,7 @@ def test_fit_of_exact_profiles_recovers_the_paper_point():
 
 @pytest.mark.parametrize("n_c", [25.0, 50.0])
 def test_head_on_restitution_is_the_configured_one(n_c):
-    from granflow_dem.bench_knobs import head_on_restitution
+    from granflow_dem.bench_measures import head_on_restitution
 
     e = [head_on_restitution(n_c, phase) for phase in (0.125, 0.625)]
     # second order in 1/n_c: 0.07% at 50 steps, 0.3% at 25 (docs/dem.md "Measured accuracy")
@@ -76,7 +76,7 @@ def test_head_on_restitution_is_the_configured_one(n_c):
 
 
 def test_oblique_rebound_error_of_the_nc_knob_falls_at_second_order():
-    from granflow_dem.bench_knobs import tangential_errors
+    from granflow_dem.bench_measures import tangential_errors
 
     # flow-flow and flow-base, worst over 8 phases: 4.7e-4 and 2.6e-4 at n_c = 50 (the spring
     # counting slip from the instant of touching; a whole first step gave 7e-3 and 1.5e-2)

@@ -76,7 +76,7 @@ def oblique_table() -> None:
 
 
 def knob() -> None:
-    """The tangential errors of the nc_restitution bench knob (granflow_dem/bench_knobs.py)."""
+    """The tangential errors of the nc_restitution bench knob (granflow_dem/bench_measures.py)."""
     from granflow_dem import bench_knobs as K
 
     for n_c in NC_KNOB:
