@@ -67,19 +67,31 @@ def test_threaded_loop_matches_the_one_thread_loop(threaded, monkeypatch):
 
 
 def test_threaded_forces_sum_to_zero(threaded):
-    """Every pair force lands on both ends, including the pairs between the two halves
-    (periodic box, no base: the forces are the pair forces alone)."""
-    effects = ["normal_contact", "tangential_friction", "rotation", "periodic_x"]
-    cfg = pile(TWO, effects=effects, particles={"count": 160, "velocity_std": 2.0})
-    sim = Simulation(cfg, seed=2)
+    """Every pair force lands on both ends, including the pairs between the two halves: in
+    every state where no disk touches the base (found here from the frame's geometry), the
+    forces are the pair forces alone. (The pile's own effects, so that the suite compiles
+    one threaded kernel: a scene without the base would be a compile of its own, ~45 s.)"""
+    sim = Simulation(pile(TWO, particles={"count": 160, "velocity_std": 2.0}), seed=2)
+    assert sim.flags.threads
     checked = 0
     for _ in range(40):
         sim.advance(37)
         f = sim.state.f[: sim.n_flow]
-        if sim.contact_count:
+        if sim.contact_count and not _touches_the_base(sim.frame(), sim.config.domain.length):
             assert np.all(np.abs(f.sum(0)) <= 1e-12 * np.abs(f).sum())
             checked += 1
-    assert checked >= 5
+    assert checked >= 20
+
+
+def _touches_the_base(frame, length: float) -> bool:
+    """Whether any flowing disk overlaps a fixed (base) disk, periodic in x."""
+    fixed = np.asarray(frame.fixed, bool)
+    pos, radius = frame.position, 0.5 * np.asarray(frame.diameter)
+    dx = pos[~fixed, 0][:, None] - pos[fixed, 0][None, :]
+    dx -= length * np.round(dx / length)
+    dy = pos[~fixed, 1][:, None] - pos[fixed, 1][None, :]
+    reach = radius[~fixed][:, None] + radius[fixed][None, :]
+    return bool((np.hypot(dx, dy) < reach).any())
 
 
 @pytest.mark.filterwarnings("ignore::granflow.profiling.ProfileWarning")

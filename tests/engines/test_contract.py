@@ -25,7 +25,13 @@ from granflow.trajectory import OBSERVABLES, iter_frames
 ENGINES = sorted(registry.available("engine"))
 #: small scenes for the built-in engines (their defaults are the paper's 1000-disk slope)
 SMALL = {
-    "dem": {"domain": {"length": 30.0}, "particles": {"count": 40}, "contact": {"k_n": 2e4}},
+    # (clipped, as the reproduction runs: the kernels `make install` compiles, with and without
+    # the contact stress; another contact option would be a compile of the suite's own)
+    "dem": {
+        "domain": {"length": 30.0},
+        "particles": {"count": 40},
+        "contact": {"k_n": 2e4, "clip_normal_force": True},
+    },
     "lammps": {"domain": {"length": 30.0}, "particles": {"count": 40}, "contact": {"k_n": 2e4}},
 }
 STATE_TYPES = (np.ndarray, int, float, str, np.integer, np.floating)

@@ -10,8 +10,8 @@ samples:
   carries its weight exactly, S_yx = sin θ W and S_yy = −cos θ W in every layer, and a run
   resumed from a checkpoint ends with the profiles of an uninterrupted one, bit for bit.
 
-Two kernels are compiled here beyond the suite's (the elastic scene with and without the
-flag, and the MN01 flags with it); the steady flows are in test_dem_flow.py (slow)."""
+Two kernels are compiled here beyond the suite's and `make install`'s (the elastic scene with
+and without the flag); the steady flows are in test_dem_flow.py (slow)."""
 
 from __future__ import annotations
 
@@ -157,6 +157,12 @@ def test_measuring_never_moves_a_particle():
         assert sim.state.totals == off.state.totals and sim.contact_count > 0
 
 
+#: the contact options of the reproduction (clipped, granflow/presets/mn01_paper.toml) in the
+#: MN01-effect scenes below: `make install` compiles that kernel, with the contact stress
+#: measured; the engine's default (unclipped) would be a compile of this file's own
+CLIPPED = {"clip_normal_force": True}
+
+
 def _profile(interval: float, every: float | None = None, **window) -> OnTheFlyProfile:
     return OnTheFlyProfile(
         sample_interval=interval,
@@ -172,7 +178,7 @@ def test_a_dem_pile_at_rest_on_a_slope_carries_its_weight_exactly(tmp_path):
     cfg = SceneConfig.model_validate({
         "domain": {"length": 12.0}, "gravity": {"sin_theta": 0.2},
         "particles": {"count": 80, "packing": 0.5, "polydispersity": 0.2},
-        "contact": {"e_n": 0.2, "k_n": 1e4},
+        "contact": {"e_n": 0.2, "k_n": 1e4, **CLIPPED},
         "base": {"layout": "regular", "diameter": 1.0, "spacing": 1.0},
     })  # fmt: skip
     out = tmp_path / "pile.h5"
@@ -196,7 +202,7 @@ def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path, ever
     states alone (an interval of one sample), or integrated (the engine's default), with the
     cut inside a sample interval, so that the checkpoint carries half an interval's sums."""
     cfg = SceneConfig.model_validate({"domain": {"length": 40.0}, "particles": {"count": 80},
-                                      "contact": {"k_n": 2e4}})  # fmt: skip
+                                      "contact": {"k_n": 2e4, **CLIPPED}})  # fmt: skip
     run = RunSettings(t_end=0.4, frame_interval=0.1, seed=4)
     whole, part, plain = tmp_path / "whole.h5", tmp_path / "part.h5", tmp_path / "plain.h5"
     profile = _profile(0.02, every)
@@ -227,7 +233,7 @@ def test_a_resume_that_would_measure_the_contact_stress_otherwise_is_refused(tmp
     from granflow.errors import ConfigError
 
     cfg = SceneConfig.model_validate({"domain": {"length": 40.0}, "particles": {"count": 80},
-                                      "contact": {"k_n": 2e4}})  # fmt: skip
+                                      "contact": {"k_n": 2e4, **CLIPPED}})  # fmt: skip
     run = RunSettings(t_end=0.4, frame_interval=0.1, seed=4)
     part = tmp_path / "part.h5"
     with warnings.catch_warnings():

@@ -221,11 +221,24 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
         if status != OK:
             break
     if done % 2 == 1:  # the current forces live in the scratch arrays: hand them back in f
-        arrays.f[:, :] = f2
-        if FRICTION and ROTATION:
-            arrays.tq[:] = tq2
+        _copy_back(arrays, f2, tq2)
     totals = Totals(dissipated, elastic, contacts, rebuilds)
     return StepResult(done, status, bad, pairs, totals, sums)
+
+
+@njit(**NUMBA_FLAGS)
+def _copy_back(arrays, f2, tq2):
+    """The scratch forces (and torques) copied into ``arrays.f`` / ``tq``: element by element,
+    because an array assigned to a slice (``f[:, :] = f2``) makes numba compile its shape
+    mismatch message, string formatting that cost every compiling process 2.5 s."""
+    f = arrays.f
+    for i in range(f.shape[0]):
+        f[i, 0] = f2[i, 0]
+        f[i, 1] = f2[i, 1]
+    if FRICTION and ROTATION:
+        tq = arrays.tq
+        for i in range(tq.size):
+            tq[i] = tq2[i]
 
 
 @njit(**NUMBA_FLAGS)

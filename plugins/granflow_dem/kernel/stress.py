@@ -57,7 +57,12 @@ def grown_sums(sums, x, rad, params):
     if n == 0 or n <= sums.shape[1]:
         return sums if n > 0 else np.zeros((STRESS_WRITERS, 0, N_SUMS))
     grown = np.zeros((STRESS_WRITERS, n, N_SUMS))
-    grown[:, : sums.shape[1], :] = sums
+    # element by element: a slice assigned from an array compiles numba's shape mismatch
+    # message (kernel/step.py, _copy_back)
+    for w in range(STRESS_WRITERS):
+        for layer in range(sums.shape[1]):
+            for c in range(N_SUMS):
+                grown[w, layer, c] = sums[w, layer, c]
     return grown
 
 
