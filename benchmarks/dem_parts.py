@@ -5,11 +5,13 @@
 
 The scene (dem_ab.py's) runs ``--warm`` steps; then, on that state, the passes of a step are
 called over and over inside compiled loops (so no Python call is timed): the kick pass, its
-kick-drift and spin-kick parts, the boundary (base) pass, its first screen alone, and the pair
-pass; and the whole step loop (``Simulation.advance``) for comparison. The probes are compiled
-into a copy of the kernel template with one more module (``PROBES``), so they call the same
-specialised, inlined passes as the time loop. The passes run on a copy of the state; the
-kick's copy drifts with zero forces (its time does not depend on where the disks are or on
+kick-drift and spin-kick parts, the boundary (base) pass (over the particles listed near the
+base at the state's last list build, as the loop runs it), the screen of every particle alone
+(near the base? within reach of the nearest disk?: what the pass did before it had the list),
+and the pair pass; and the whole step loop (``Simulation.advance``) for comparison. The probes
+are compiled into a copy of the kernel template with one more module (``PROBES``), so they call
+the same specialised, inlined passes as the time loop. The passes run on a copy of the state;
+the kick's copy drifts with zero forces (its time does not depend on where the disks are or on
 the forces' values), the force passes add into scratch buffers.
 
 Timed by this thread's CPU time, rounds alternating between the probes; the median round in
@@ -35,16 +37,20 @@ from numba import njit
 
 from granflow_dem._flags import NUMBA_FLAGS
 
-from .boundaries import external_forces
+from .boundaries import external_forces, near_boundaries
 from .kick import kick_drift, kick_pass, make_workspace, spin_kick
 from .pairs import NO_END, pair_forces
 
 
 @njit(**NUMBA_FLAGS)
 def base(reps, arrays, bodies, params, forces, sample, visit):
+    """The boundary pass over the particles listed near the base at the last list build."""
+    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit)
     acc = 0.0
     for _ in range(reps):
-        t, _, _ = external_forces(arrays, bodies, params, forces, sample, 0, params.n_flow, visit)
+        t, _, _ = external_forces(
+            arrays, bodies, params, forces, sample, 0, params.n_flow, visit, n_listed
+        )
         acc += t.elastic
     return acc
 
@@ -52,7 +58,7 @@ def base(reps, arrays, bodies, params, forces, sample, visit):
 @njit(**NUMBA_FLAGS)
 def base_screen(reps, arrays, bodies, params):
     """The base pass's tests of every particle (near the base? within reach of the nearest
-    disk?), nothing else."""
+    disk?), nothing else: the screen the pass ran before it had the list."""
     x = arrays.x
     rad = bodies.radius
     near_base = params.base_y + params.base_radius + 0.5 * params.skin

@@ -120,7 +120,7 @@ Work = namedtuple(
         "block_outside",  # each block's results: any x outside [0, L), the max of |v_k|'s bits
         "block_top",
         "bits",  # one int64: a scalar bit cast through memory
-        "visit",  # the boundary pass's list of particles to visit (THREADS)
+        "visit",  # the boundary pass's particles to visit (THREADS: a step's; else a build's)
     ],
     module=__name__,
 )

@@ -124,3 +124,38 @@ def test_more_particles_than_32_bit_neighbour_indices_is_a_config_error(monkeypa
     with pytest.raises(ConfigError, match="at most 50") as err:
         Simulation(cfg, seed=1)
     assert err.value.key == "engine.particles"
+
+
+@pytest.mark.parametrize("height", [0.0, 1e6], ids=["at 0", "at 1e6"])
+def test_the_boundary_pass_lists_every_disk_that_can_enter_a_band_before_the_next_build(height):
+    """The one-thread loop's boundary pass visits only the disks listed near the base, wall or
+    lid at the last list build (kernel/boundaries.py, near_boundaries). The loop rebuilds
+    before any disk has moved more than half the skin since the build, so the list must hold
+    every disk that half a skin of travel can bring into a band (the base's or wall's: its
+    bottom below the base top or wall + skin/2; the lid's: its top above the lid − skin/2):
+    disks a float below that edge, well inside, and out of it by 1e-3, at the boundaries'
+    height and a million diameters up (where rounding is a million times larger)."""
+    skin, r, gap = 0.3, 0.5, 40.0
+    mn01 = scene(["gravity", "normal_contact", "tangential_friction", "rotation", "bumpy_base",
+                  "periodic_x"], base={"y": height}, numerics={"skin": skin})  # fmt: skip
+    planes = scene(["normal_contact", "flat_wall", "lid", "periodic_x"], numerics={"skin": skin},
+                   wall={"y": height}, lid={"y": height + gap})  # fmt: skip
+    for cfg, floor in ((mn01, height + 0.5), (planes, height)):
+        edge = floor + 0.5 * skin + 0.5 * skin  # the band's edge, then half a skin of travel
+        cases = [  # (the disk's y at the build, whether it can enter a band)
+            (np.nextafter(edge, -np.inf) + r, True),
+            (edge - 0.1 + r, True),
+            (floor + r, True),
+            (edge + 1e-3 + r, False),
+            (edge + 1.0 + r, False),
+        ]
+        if cfg is planes:
+            lid_edge = height + gap - skin
+            cases += [(np.nextafter(lid_edge, np.inf) - r, True), (lid_edge - 1e-3 - r, False)]
+        y = np.array([c[0] for c in cases])
+        x = np.column_stack([np.arange(y.size) * 3.0 + 1.5, y])
+        sim = Simulation(cfg, particles=particles(x))
+        visit = np.zeros(sim.n_flow, np.int32)
+        listed = sim.kernels.near_boundaries(x, sim.radius, sim.params, visit)
+        expected = [i for i, (_, enters) in enumerate(cases) if enters]
+        assert visit[:listed].tolist() == expected, y

@@ -18,6 +18,7 @@ from granflow_dem._layout import BASE_SLOTS, OK, Tally
 from .contact import contact_law, law_of
 from .flags import (
     BASE,
+    CONTACT,
     CONTACT_STRESS,
     FRICTION,
     GRAVITY,
@@ -32,14 +33,19 @@ from .flags import (
 from .marks import mark
 from .stress import add_contact, add_flat_contact
 
+#: one thread with a neighbour list: the boundary pass visits the particles listed near a
+#: boundary at the last list build (``near_boundaries``), not every particle
+LISTED = CONTACT and not THREADS
+
 
 @njit(inline="always")
-def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
+def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_listed):
     """Forces of the regular base, the flat wall and the lid on the flowing particles
     lo <= i < hi, added to ``forces.f_new`` / ``tq_new`` (each particle whose force is
-    written is marked in ``forces.mark_new`` in a SPARSE_FORCES kernel). ``visit`` is scratch
-    for the particles to visit (n_flow long; THREADS only).
-    Returns (Tally, status, the particle behind a non-OK status)."""
+    written is marked in ``forces.mark_new`` in a SPARSE_FORCES kernel). ``visit``: with
+    THREADS scratch for the particles to visit (n_flow long); LISTED, the particles that may
+    be near a boundary, ``visit[:n_listed]`` (``near_boundaries``; lo = 0, hi = n_flow);
+    otherwise unused. Returns (Tally, status, the particle behind a non-OK status)."""
     # every array out of its tuples here, once, and the per-particle helpers below take
     # numbers, not arrays: numba counts a reference (an atomic add, and a subtract later)
     # for each array a helper is handed, which cost this pass twice its time (docs/dem.md,
@@ -74,10 +80,17 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit):
     if THREADS:
         near = (near_base, near_wall, near_lid)
         n_visit = _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit)
+    elif LISTED:
+        n_visit = n_listed
     else:
         n_visit = hi - lo
     for k in range(n_visit):
-        i = lo + visit[lo + k] if THREADS else lo + k
+        if THREADS:
+            i = lo + visit[lo + k]
+        elif LISTED:
+            i = visit[k]
+        else:
+            i = lo + k
         yi = x[i, 1]
         ri = rad[i]
         near = False
@@ -367,6 +380,40 @@ def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
         contacts += 1
     lever = -ft if ROTATION else 0.0
     return (fx, fy, torque, elastic, contacts, dissipated), xi_new, (-ft * ny, fn * ny, lever, True)
+
+
+@njit(**NUMBA_FLAGS)
+def near_boundaries(x_build, rad, params, visit):
+    """The flowing particles that may come near the base, the wall or the lid (within the
+    bands of ``external_forces``) before the next list build, into ``visit`` in increasing
+    order; returns how many.
+
+    No particle moves more than half the skin from where it was at the build before the
+    next one (``run_steps`` rebuilds the list before any force pass where one may have), so
+    a particle within a band at a step was within the band widened by half a skin at the
+    build (and a rounding margin). The boundary pass visits these alone, in the same order:
+    every other particle is one it would skip at its first test, so the numbers are those of
+    a pass over every particle. In MN01's flow they are a quarter of the disks."""
+    skin = params.skin
+    widen = skin * (1.0 + 1e-9)  # the band's half skin and half a skin of travel
+    near_base = params.base_y + params.base_radius + widen
+    near_wall = params.wall_y + widen
+    near_lid = params.lid_y - widen
+    n = 0
+    for i in range(params.n_flow):
+        y = x_build[i, 1]
+        r = rad[i]
+        slack = 1e-12 * (abs(y) + r)  # the rounding of y -/+ r, at any height
+        near = False
+        if BASE:
+            near = near | (y - r - slack < near_base)
+        if WALL:
+            near = near | (y - r - slack < near_wall)
+        if LID:
+            near = near | (y + r + slack > near_lid)
+        visit[n] = i  # (kept only when near: branch free)
+        n += near
+    return n
 
 
 @njit(**NUMBA_FLAGS)

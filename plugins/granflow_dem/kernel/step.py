@@ -24,7 +24,7 @@ from granflow_dem._layout import (
     Totals,
 )
 
-from .boundaries import external_forces
+from .boundaries import LISTED, external_forces, near_boundaries
 from .flags import (
     BASE,
     CONTACT,
@@ -99,6 +99,9 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     cur = 0
     bits = work.bits
     visit = work.visit
+    # LISTED: the particles the boundary pass visits, refreshed at every list build (valid
+    # for the list in hand: a first step whose particles have moved too far rebuilds it)
+    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit) if LISTED else 0
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
     speed_old = speed_bound(work.v_bits, work.n_components, bits)
@@ -170,6 +173,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                     break
                 rebuilds += 1
                 moved = 0.0
+                if LISTED:
+                    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit)
         sample = Sample(0.5 * dt, dt, band)
         # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
         # samples, the last step of the call, or every stress_every-th step (integrated)
@@ -208,11 +213,17 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 kicked = True
                 dense[cur] = not SPARSE_FORCES
         elif CONTACT_STRESS and measure:
-            tally, status, bad = serial_step(arrays, bodies, pairs, params, measured, sample, visit)
+            tally, status, bad = serial_step(
+                arrays, bodies, pairs, params, measured, sample, visit, n_listed
+            )
         elif cur == 0:
-            tally, status, bad = serial_step(arrays, bodies, pairs, params, even, sample, visit)
+            tally, status, bad = serial_step(
+                arrays, bodies, pairs, params, even, sample, visit, n_listed
+            )
         else:
-            tally, status, bad = serial_step(arrays, bodies, pairs, params, odd, sample, visit)
+            tally, status, bad = serial_step(
+                arrays, bodies, pairs, params, odd, sample, visit, n_listed
+            )
         cur = new
         dissipated += tally.dissipated
         elastic = tally.elastic
@@ -277,10 +288,10 @@ def _check_speeds(v, n_flow, vmax2, half_skin2, dt):
 
 
 @njit(**NUMBA_FLAGS)
-def serial_step(arrays, bodies, pairs, params, forces, sample, visit):
+def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed):
     """The force passes of a step on one thread: boundaries, then every pair of the list
-    (``visit``: the boundary pass's scratch, THREADS only). Returns (Tally, status, the
-    particle behind a non-OK status).
+    (``visit``, ``n_listed``: the boundary pass's particles, external_forces). Returns
+    (Tally, status, the particle behind a non-OK status).
 
     The boundary pass is inlined here (``inline="always"``) and the pair pass inlined by LLVM,
     so this kernel calls no other: numba then drops the reference counts of the ~30 arrays it
@@ -291,7 +302,9 @@ def serial_step(arrays, bodies, pairs, params, forces, sample, visit):
     status = OK
     bad = -1
     if BASE or WALL or LID:
-        t, st, b = external_forces(arrays, bodies, params, forces, sample, 0, params.n_flow, visit)
+        t, st, b = external_forces(
+            arrays, bodies, params, forces, sample, 0, params.n_flow, visit, n_listed
+        )
         elastic += t.elastic
         contacts += t.contacts
         dissipated += t.dissipated
@@ -387,7 +400,7 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
         b1 = min(b0 + FUSED_BLOCK, i1)
         if BASE or WALL or LID:
             t1, st1, bad1 = external_forces(
-                arrays, bodies, params, forces, sample, b0, b1, work.visit
+                arrays, bodies, params, forces, sample, b0, b1, work.visit, 0
             )
             elastic += t1.elastic
             contacts += t1.contacts
@@ -468,8 +481,9 @@ def prime_forces(arrays, bodies, pairs, params):
     sums = zeroed_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
     forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, sums, 0)
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
-    visit = np.empty(n_flow if THREADS else 0, np.int32)  # (the workspace's, run_steps)
-    tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit)
+    # every particle listed for the boundary pass (the workspace's types, run_steps)
+    visit = np.arange(n_flow if THREADS or LISTED else 0, dtype=np.int32)
+    tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_flow)
     return tally.elastic, tally.contacts, sums
 
 
