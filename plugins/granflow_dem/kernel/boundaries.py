@@ -33,9 +33,9 @@ from .flags import (
 from .marks import mark
 from .stress import add_contact, add_flat_contact
 
-#: one thread with a neighbour list: the boundary pass visits the particles listed near a
-#: boundary at the last list build (``near_boundaries``), not every particle
-LISTED = CONTACT and not THREADS
+#: one thread, a neighbour list and a boundary: the boundary pass visits the particles listed
+#: near a boundary at the last list build (``near_boundaries``), not every particle
+LISTED = CONTACT and not THREADS and (BASE or WALL or LID)
 
 
 @njit(inline="always")

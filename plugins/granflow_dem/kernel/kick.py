@@ -15,7 +15,8 @@ from numba.extending import intrinsic
 from granflow_dem._flags import BORROWING_FLAGS, NUMBA_FLAGS, PARALLEL_FLAGS
 from granflow_dem._layout import Work
 
-from .flags import CONTACT, FRICTION, GRAVITY, PERIODIC, ROTATION, SPARSE_FORCES, THREADS
+from .boundaries import LISTED
+from .flags import FRICTION, GRAVITY, PERIODIC, ROTATION, SPARSE_FORCES, THREADS
 from .marks import retire_marked, spin_marked
 
 _ABS_BITS = np.int64(0x7FFFFFFFFFFFFFFF)  # every bit of a float64 but its sign
@@ -82,7 +83,7 @@ def make_workspace(arrays, bodies, params, span):
         np.zeros(n_blocks, np.bool_),
         np.zeros(n_blocks, np.int64),
         np.empty(1, np.int64),
-        np.empty(n_flow if THREADS or CONTACT else 0, np.int32),  # (boundaries.LISTED)
+        np.empty(n_flow if THREADS or LISTED else 0, np.int32),
     )
 
 

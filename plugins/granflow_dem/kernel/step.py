@@ -241,7 +241,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
 def _copy_back(arrays, f2, tq2):
     """The scratch forces (and torques) copied into ``arrays.f`` / ``tq``: element by element,
     because an array assigned to a slice (``f[:, :] = f2``) makes numba compile its shape
-    mismatch message, string formatting that cost every compiling process 2.5 s."""
+    mismatch message, string formatting: 43 more compiles, 1.2 s, in every process that
+    compiles a kernel (docs/performance.md, "The test suite's compiles")."""
     f = arrays.f
     for i in range(f.shape[0]):
         f[i, 0] = f2[i, 0]
