@@ -24,9 +24,8 @@ $(STAMP): pyproject.toml $(PLUGIN_PACKAGES)
 
 install: $(STAMP)
 
-# The full reproduction took 5 min 12 s on 2 cores here (docs/reproduction/report.md), under
-# the 10 minutes the reproduce issue allows for the demo; `granflow reproduce --quick` is the
-# one-minute version.
+# The full reproduction took 144-150 s on 2 cores here on 2026-12-17, 85 % of it the simulation
+# (docs/reproduction/report.md); `granflow reproduce --quick` is the short version.
 demo: $(STAMP)
 	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce -o results
 
