@@ -121,6 +121,7 @@ Work = namedtuple(
         "block_top",
         "bits",  # one int64: a scalar bit cast through memory
         "visit",  # the boundary pass's particles to visit (THREADS: a step's; else a build's)
+        "listed_count",  # one int64: how many particles the build's boundary list holds
     ],
     module=__name__,
 )

@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._kernels import _lower_bound
 from granflow_dem._layout import BASE_SLOTS, OK, Tally
 
 from .contact import contact_law, law_of
@@ -33,19 +34,22 @@ from .flags import (
 from .marks import mark
 from .stress import add_contact, add_flat_contact
 
-#: one thread, a neighbour list and a boundary: the boundary pass visits the particles listed
-#: near a boundary at the last list build (``near_boundaries``), not every particle
-LISTED = CONTACT and not THREADS and (BASE or WALL or LID)
+#: a neighbour list and a boundary: the boundary pass visits (one thread), or screens
+#: (THREADS), only the particles listed near a boundary at the last list build
+#: (``near_boundaries``), not every particle
+BOUNDARY_LIST = CONTACT and (BASE or WALL or LID)
+LISTED = BOUNDARY_LIST and not THREADS
 
 
 @njit(inline="always")
 def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_listed):
     """Forces of the regular base, the flat wall and the lid on the flowing particles
     lo <= i < hi, added to ``forces.f_new`` / ``tq_new`` (each particle whose force is
-    written is marked in ``forces.mark_new`` in a SPARSE_FORCES kernel). ``visit``: with
-    THREADS scratch for the particles to visit (n_flow long); LISTED, the particles that may
-    be near a boundary, ``visit[:n_listed]`` (``near_boundaries``; lo = 0, hi = n_flow);
-    otherwise unused. Returns (Tally, status, the particle behind a non-OK status)."""
+    written is marked in ``forces.mark_new`` in a SPARSE_FORCES kernel). ``visit``: the
+    particles that may be near a boundary, ``n_listed`` of them (``near_boundaries``): with
+    THREADS at ``visit[n_flow:]``, the first n_flow entries scratch for the particles to
+    visit; LISTED at ``visit[:n_listed]`` (lo = 0, hi = n_flow); otherwise unused.
+    Returns (Tally, status, the particle behind a non-OK status)."""
     # every array out of its tuples here, once, and the per-particle helpers below take
     # numbers, not arrays: numba counts a reference (an atomic add, and a subtract later)
     # for each array a helper is handed, which cost this pass twice its time (docs/dem.md,
@@ -79,7 +83,9 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
     bad = -1
     if THREADS:
         near = (near_base, near_wall, near_lid)
-        n_visit = _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit)
+        n_visit = _screen(
+            x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit, n_listed
+        )
     elif LISTED:
         n_visit = n_listed
     else:
@@ -386,7 +392,8 @@ def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
 def near_boundaries(x_build, rad, params, visit):
     """The flowing particles that may come near the base, the wall or the lid (within the
     bands of ``external_forces``) before the next list build, into ``visit`` in increasing
-    order; returns how many.
+    order (from ``visit[n_flow]`` on with THREADS, whose pass keeps its scratch before it);
+    returns how many.
 
     No particle moves more than half the skin from where it was at the build before the
     next one (``run_steps`` rebuilds the list before any force pass where one may have), so
@@ -399,6 +406,7 @@ def near_boundaries(x_build, rad, params, visit):
     near_base = params.base_y + params.base_radius + widen
     near_wall = params.wall_y + widen
     near_lid = params.lid_y - widen
+    start = params.n_flow if THREADS else 0
     n = 0
     for i in range(params.n_flow):
         y = x_build[i, 1]
@@ -411,15 +419,16 @@ def near_boundaries(x_build, rad, params, visit):
             near = near | (y - r - slack < near_wall)
         if LID:
             near = near | (y + r + slack > near_lid)
-        visit[n] = i  # (kept only when near: branch free)
+        visit[start + n] = i  # (kept only when near: branch free)
         n += near
     return n
 
 
 @njit(**NUMBA_FLAGS)
-def _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit):
+def _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit, n_listed):
     """The particles in [lo, hi) that the boundary pass must visit, into ``visit[lo:]`` (as
-    offsets from lo); returns how many.
+    offsets from lo); returns how many. With BOUNDARY_LIST only the particles of [lo, hi)
+    among the ``n_listed`` at ``visit[n_flow:]`` (``near_boundaries``) are screened.
 
     A large scene streams its particles from L3 or memory, where a branch that goes either
     way (a particle of the first layer is near the base about half the time) waits on a load
@@ -433,7 +442,14 @@ def _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit):
     band_or_0 = band if ONSET else 0.0
     inv_spacing = 1.0 / params.base_spacing if BASE else 1.0
     n_near = 0
-    for i in range(lo, hi):
+    # the candidates: the listed particles of [lo, hi) (a sorted run of the list), else all
+    first, end = lo, hi
+    if BOUNDARY_LIST:
+        n_flow = params.n_flow
+        first = _lower_bound(visit, n_flow, n_flow + n_listed, lo)
+        end = _lower_bound(visit, first, n_flow + n_listed, hi)
+    for k in range(first, end):
+        i = visit[k] if BOUNDARY_LIST else k
         is_near = False
         if BASE:
             is_near = is_near | (x[i, 1] - rad[i] < near_base)

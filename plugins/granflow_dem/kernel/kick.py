@@ -83,7 +83,9 @@ def make_workspace(arrays, bodies, params, span):
         np.zeros(n_blocks, np.bool_),
         np.zeros(n_blocks, np.int64),
         np.empty(1, np.int64),
-        np.empty(n_flow if THREADS or LISTED else 0, np.int32),
+        # THREADS: n_flow of scratch, then the boundary list (boundaries.near_boundaries)
+        np.empty(2 * n_flow if THREADS else (n_flow if LISTED else 0), np.int32),
+        np.zeros(1, np.int64),
     )
 
 

@@ -24,7 +24,7 @@ from granflow_dem._layout import (
     Totals,
 )
 
-from .boundaries import LISTED, external_forces, near_boundaries
+from .boundaries import BOUNDARY_LIST, LISTED, external_forces, near_boundaries
 from .flags import (
     BASE,
     CONTACT,
@@ -99,9 +99,11 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     cur = 0
     bits = work.bits
     visit = work.visit
-    # LISTED: the particles the boundary pass visits, refreshed at every list build (valid
-    # for the list in hand: a first step whose particles have moved too far rebuilds it)
-    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit) if LISTED else 0
+    # BOUNDARY_LIST: the particles the boundary pass visits (THREADS: screens), refreshed at
+    # every list build (valid for the list in hand: a first step whose particles have moved
+    # too far rebuilds it); the threaded step's parts read the count from the workspace
+    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit) if BOUNDARY_LIST else 0
+    work.listed_count[0] = n_listed
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
     speed_old = speed_bound(work.v_bits, work.n_components, bits)
@@ -173,8 +175,9 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                     break
                 rebuilds += 1
                 moved = 0.0
-                if LISTED:
+                if BOUNDARY_LIST:
                     n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit)
+                    work.listed_count[0] = n_listed
         sample = Sample(0.5 * dt, dt, band)
         # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
         # samples, the last step of the call, or every stress_every-th step (integrated)
@@ -401,7 +404,7 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
         b1 = min(b0 + FUSED_BLOCK, i1)
         if BASE or WALL or LID:
             t1, st1, bad1 = external_forces(
-                arrays, bodies, params, forces, sample, b0, b1, work.visit, 0
+                arrays, bodies, params, forces, sample, b0, b1, work.visit, work.listed_count[0]
             )
             elastic += t1.elastic
             contacts += t1.contacts
@@ -482,8 +485,13 @@ def prime_forces(arrays, bodies, pairs, params):
     sums = zeroed_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
     forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, sums, 0)
     sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
-    # every particle listed for the boundary pass (the workspace's types, run_steps)
-    visit = np.arange(n_flow if THREADS or LISTED else 0, dtype=np.int32)
+    # every particle listed for the boundary pass, where the workspace of run_steps has the
+    # list (THREADS: after n_flow entries of scratch; boundaries.near_boundaries)
+    listed = np.arange(n_flow, dtype=np.int32)
+    if THREADS:
+        visit = np.concatenate((np.zeros(n_flow, np.int32), listed))
+    else:
+        visit = listed if LISTED else listed[:0]
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_flow)
     return tally.elastic, tally.contacts, sums
 
