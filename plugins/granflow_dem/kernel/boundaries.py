@@ -70,12 +70,9 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
     law = law_of(params)
     dt = params.dt
     n_slots = base_j.shape[1]
-    skin_half = 0.5 * params.skin
     # a particle in contact (or holding a spring) is within the skin: a spring is always
     # cleared before its particle can leave these bands, as no step moves half a skin
-    near_base = params.base_y + params.base_radius + skin_half
-    near_wall = params.wall_y + skin_half
-    near_lid = params.lid_y - skin_half
+    near_base, near_wall, near_lid = _bands(params, 0.5 * params.skin)
     band = sample.band  # bounds dt |v_n| / 2 of every contact (ONSET only)
     inv_spacing = 1.0 / params.base_spacing if BASE else 1.0
     acc = (0.0, 0.0, 0.0, 0.0, 0, 0.0)  # fx, fy, torque (per particle); elastic, contacts, ...
@@ -388,6 +385,17 @@ def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
     return (fx, fy, torque, elastic, contacts, dissipated), xi_new, (-ft * ny, fn * ny, lever, True)
 
 
+@njit(inline="always")
+def _bands(params, margin):
+    """The heights that bound the boundary pass's bands, ``margin`` from the base's top, the
+    wall and the lid: (a particle's bottom below the first two, its top above the third)."""
+    return (
+        params.base_y + params.base_radius + margin,
+        params.wall_y + margin,
+        params.lid_y - margin,
+    )
+
+
 @njit(**NUMBA_FLAGS)
 def near_boundaries(x_build, rad, params, visit):
     """The flowing particles that may come near the base, the wall or the lid (within the
@@ -401,11 +409,8 @@ def near_boundaries(x_build, rad, params, visit):
     build (and a rounding margin). The boundary pass visits these alone, in the same order:
     every other particle is one it would skip at its first test, so the numbers are those of
     a pass over every particle. In MN01's flow they are a quarter of the disks."""
-    skin = params.skin
-    widen = skin * (1.0 + 1e-9)  # the band's half skin and half a skin of travel
-    near_base = params.base_y + params.base_radius + widen
-    near_wall = params.wall_y + widen
-    near_lid = params.lid_y - widen
+    # the bands' half skin and half a skin of travel
+    near_base, near_wall, near_lid = _bands(params, params.skin * (1.0 + 1e-9))
     start = params.n_flow if THREADS else 0
     n = 0
     for i in range(params.n_flow):

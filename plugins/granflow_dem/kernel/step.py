@@ -24,7 +24,7 @@ from granflow_dem._layout import (
     Totals,
 )
 
-from .boundaries import BOUNDARY_LIST, LISTED, external_forces, near_boundaries
+from .boundaries import BOUNDARY_LIST, external_forces, near_boundaries
 from .flags import (
     BASE,
     CONTACT,
@@ -488,10 +488,7 @@ def prime_forces(arrays, bodies, pairs, params):
     # every particle listed for the boundary pass, where the workspace of run_steps has the
     # list (THREADS: after n_flow entries of scratch; boundaries.near_boundaries)
     listed = np.arange(n_flow, dtype=np.int32)
-    if THREADS:
-        visit = np.concatenate((np.zeros(n_flow, np.int32), listed))
-    else:
-        visit = listed if LISTED else listed[:0]
+    visit = np.concatenate((np.zeros(n_flow, np.int32), listed)) if THREADS else listed
     tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_flow)
     return tally.elastic, tally.contacts, sums
 
