@@ -69,24 +69,20 @@ class Case:
         return np.array([50.0, LID_Y - 0.5]), None
 
     def effects(self) -> list[str]:
-        # the wall and the lid cases run one kernel variant with both planes (a compile fewer):
-        # the disk stays far from the other plane (y <= 2 against LID_Y, y >= 18 against WALL_Y)
+        # the wall and the lid cases run one kernel variant with both planes, and the others one
+        # with the regular base (compiles fewer, docs/performance.md): the disk stays far from
+        # the other plane (y <= 2 against LID_Y, y >= 18 against WALL_Y), and two disks far from
+        # the base (y = 10 and up); a fixed disk's collision has the base 10 sigma below it
         planes = ["flat_wall", "lid"]
-        extra = {"base": ["bumpy_base"], "wall": planes, "lid": planes}
-        return [
-            "normal_contact",
-            "tangential_friction",
-            "rotation",
-            *extra.get(self.partner, []),
-            "periodic_x",
-        ]
+        floor = planes if self.partner in ("wall", "lid") else ["bumpy_base"]
+        return ["normal_contact", "tangential_friction", "rotation", *floor, "periodic_x"]
 
     def config(self, n_c: float):
         return scene(
             self.effects(),
             contact=dict(self.contact),
             numerics={"steps_per_contact": n_c},
-            base={"spacing": BASE_SPACING, "y": 0.0},
+            base={"spacing": BASE_SPACING, "y": -10.0 if self.partner == "fixed" else 0.0},
             wall={"y": WALL_Y},
             lid={"y": LID_Y},
         )

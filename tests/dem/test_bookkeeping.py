@@ -21,7 +21,8 @@ def test_the_list_is_rebuilt_when_a_particle_has_truly_moved_half_the_skin():
     # one disk in free flight along x, far from the other: the speed bound of the loop,
     # sqrt(2) max |v_k|, overestimates its speed by sqrt(2); the true displacement decides
     skin = 0.3
-    cfg = scene(["normal_contact", "periodic_x"], numerics={"skin": skin})
+    # (at y = 5, far from the wall at 0 and the lid at 20: tests/dem/test_physics.py's kernel)
+    cfg = scene(["normal_contact", "flat_wall", "lid", "periodic_x"], numerics={"skin": skin})
     sim = Simulation(cfg, particles=particles([[10.0, 5.0], [60.0, 5.0]], v=[[1.0, 0.0], [0, 0]]))
     start = sim.state.totals.rebuilds
     steps = round(30.0 / sim.dt)  # 30 sigma of flight
@@ -35,8 +36,13 @@ def test_the_list_is_rebuilt_when_a_particle_has_truly_moved_half_the_skin():
 
 def _pile_on_the_base(sin_theta=0.45, onset=True):
     """60 disks settled on a level base (most resting in its pockets, on two disks each), then
-    put on a slope of ``sin_theta``: contacts with the base end and start all the time."""
+    put on a slope of ``sin_theta``: contacts with the base end and start all the time.
+    Without the onset quadrature in LAMMPS' damping convention: the MN01 kernel variant that
+    tests/engine_lammps/test_compare.py compiles (one compile fewer; the bookkeeping is the
+    same in both conventions)."""
     contact = {"k_n": 2e4, "onset_quadrature": onset}
+    if not onset:
+        contact["damping_convention"] = "lammps"
     level = {"domain": {"length": 30.0}, "particles": {"count": 60}, "contact": contact}
     settled = Simulation(SceneConfig.model_validate({**level, "gravity": {"sin_theta": 0.0}}), 2)
     settled.advance(20000)
@@ -159,3 +165,24 @@ def test_the_boundary_pass_lists_every_disk_that_can_enter_a_band_before_the_nex
         listed = sim.kernels.near_boundaries(x, sim.radius, sim.params, visit)
         expected = [i for i, (_, enters) in enumerate(cases) if enters]
         assert visit[:listed].tolist() == expected, y
+
+
+def test_the_fixed_particles_rows_of_the_forces_stay_zero_at_any_step_count():
+    # the force passes write (and zero) the flowing particles' rows only; after an odd number
+    # of steps the state's forces are the loop's scratch buffer, whose fixed rows must be zero
+    # too, not whatever memory it was given (a checkpoint writes them)
+    cfg = scene(
+        ["gravity", "normal_contact", "tangential_friction", "rotation", "bumpy_base",
+         "periodic_x"],
+        domain={"length": 30.0},
+        base={"layout": "disordered", "roughness": 0.5},
+        particles={"count": 40},
+        contact={"k_n": 1e4},
+    )  # fmt: skip
+    sim = Simulation(cfg, seed=11)
+    fixed = slice(sim.n_flow, sim.n_total)
+    assert sim.n_total > sim.n_flow
+    for steps in (1, 2, 3, 20001, 1):  # (landed on the fixed disks in the fourth)
+        sim.advance(steps)
+        assert not sim.state.f[fixed].any() and not sim.state.tq[fixed].any(), steps
+    assert sim.contact_count > 0 and sim.state.f[: sim.n_flow].any()

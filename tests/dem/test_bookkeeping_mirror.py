@@ -85,13 +85,15 @@ configs = st.fixed_dictionaries(
         "n": st.integers(1, 10),
         "seed": st.integers(0, 2**31),
         # (floor, (clip, lammps, onset)): each combination is its own compiled kernel, so the
-        # contact-law variants are paired with one floor each to keep the compile time down
+        # contact-law variants are paired with one floor each to keep the compile time down;
+        # on the base they are MN01's kernels: examples/mn01.toml's, the reproduction's
+        # (clipped) and tests/engine_lammps/test_compare.py's (LAMMPS' convention)
         "case": st.sampled_from(
             [
                 ("bumpy_base", (False, False, True)),
                 ("flat_wall", (False, False, True)),
                 ("bumpy_base", (True, False, True)),
-                ("flat_wall", (False, True, False)),
+                ("bumpy_base", (False, True, False)),
             ]
         ),
         "gamma_t": st.sampled_from([0.0, 0.5]),

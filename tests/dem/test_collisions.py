@@ -21,11 +21,14 @@ E_N = 0.7
 K_N = 1e5
 
 
-#: every collision here runs the frictional kernel: head on (no tangential velocity, no spin)
-#: its spring and torque stay exactly zero, so the rebound is the normal law's alone (the same
-#: numbers, bit for bit, as the frictionless kernel's), and the kernel variants are the ones
-#: the oblique tests compile anyway (docs/performance.md, "The test suite's compiles")
-FRICTIONAL = ["tangential_friction", "rotation"]
+#: every collision here runs the frictional kernel with the regular base: head on (no
+#: tangential velocity, no spin) its spring and torque stay exactly zero, so the rebound is the
+#: normal law's alone (the same numbers, bit for bit, as the frictionless kernel's), and disks
+#: colliding at y = 5, 4 sigma above the base disks' tops, never come near them (the same
+#: numbers, bit for bit, as without the base): so the flow-flow and flow-base collisions share
+#: their kernel variants, the ones the oblique tests compile anyway (docs/performance.md, "The
+#: test suite's compiles")
+FRICTIONAL = ["tangential_friction", "rotation", "bumpy_base"]
 
 
 def head_on(n_c, phase, *, e_n=E_N, clip=False, convention="per_pair", onset=True, v0=1.0):
@@ -54,7 +57,7 @@ def head_on(n_c, phase, *, e_n=E_N, clip=False, convention="per_pair", onset=Tru
 def on_base(n_c, phase, *, e_n=E_N, convention="per_pair", v0=1.0):
     """A unit disk falling straight onto a base disk (no gravity). Returns v_out / v_in."""
     cfg = scene(
-        ["normal_contact", *FRICTIONAL, "bumpy_base", "periodic_x"],
+        ["normal_contact", *FRICTIONAL, "periodic_x"],
         contact={"e_n": e_n, "k_n": K_N, "damping_convention": convention},
         numerics={"steps_per_contact": n_c},
     )
@@ -149,7 +152,7 @@ def oblique(v_t_over_v_n, *, k_t, mu, n_c=50, phase=0.5, convention="per_pair"):
     in contact, which turns the normal by v_t t_c / sigma. Stiff springs (k_n = 1e8, so
     t_c = 2e-4) keep that below 0.3 %; the formulas depend on k_t / k_n only."""
     cfg = scene(
-        ["normal_contact", "tangential_friction", "rotation", "periodic_x"],
+        ["normal_contact", *FRICTIONAL, "periodic_x"],  # (the base 4 sigma below: unreached)
         contact={
             "e_n": E_N,
             "k_n": K_N_OBLIQUE,

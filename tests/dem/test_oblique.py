@@ -51,7 +51,8 @@ def test_oblique_collision_through_the_cli_matches_the_independent_integration(t
     t_end = case.steps(n_c, dt) * dt
     (tmp_path / "scene.toml").write_text(
         '[engine]\nkind = "dem"\n'
-        'effects = ["normal_contact", "tangential_friction", "rotation", "periodic_x"]\n'
+        'effects = ["normal_contact", "tangential_friction", "rotation", "bumpy_base", '
+        '"periodic_x"]\n'  # (the base far below the disks: the other collisions' kernel)
         "[engine.domain]\nlength = 100.0\n"
         f'[engine.particles]\nsource = "file"\nfile = "{tmp_path / "disks.csv"}"\n'
         f"[run]\nt_end = {t_end!r}\nframe_interval = {t_end!r}\nseed = 1\n"
@@ -71,7 +72,7 @@ def test_the_spring_starts_at_the_touch_and_without_onset_quadrature_as_lammps(c
     """With the onset quadrature the spring is zero until the disks touch and the first step
     in contact credits it v_t delta / |v_n|, the slip since the touch. Without it (what the
     lammps engine runs), LAMMPS' own update: a whole v_t dt on the first step."""
-    effects = ["normal_contact", "tangential_friction", "rotation", "periodic_x"]
+    effects = oblique.FLOW_FLOW[0].effects()  # (the regular base far below the disks)
     case = oblique.FLOW_FLOW[0]
     for onset in (True, False):
         contact = {"damping_convention": convention, "onset_quadrature": onset}

@@ -14,17 +14,27 @@ from granflow.errors import ConfigError, NumericalError
 
 from .conftest import particles, scene
 
+#: frictionless disks without gravity between a flat wall and a lid, at the defaults (y = 0
+#: and 20) or far away: the gas, the frictionless hard cases and the elastic gas between the
+#: planes (below) run one compiled kernel variant (docs/performance.md, "The test suite's
+#: compiles"); where the disks stay far from the planes the numbers are bit for bit those
+#: without them
+FRICTIONLESS = ["normal_contact", "flat_wall", "lid", "periodic_x"]
+
 
 def gas(n_c, n=150, seed=3):
-    """Elastic frictionless disks in a periodic strip, no gravity, no walls."""
+    """Elastic frictionless disks in a periodic strip, no gravity, the wall and the lid 30
+    sigma from them (never reached)."""
     rng = np.random.default_rng(seed)
     side = 16.0
     grid = np.stack(np.meshgrid(np.arange(12), np.arange(13)), -1).reshape(-1, 2)[:n]
     x = (grid + 0.5) * (side / 12) + rng.uniform(-0.1, 0.1, (n, 2))
     v = rng.normal(0, 1, (n, 2))
     cfg = scene(
-        ["normal_contact", "periodic_x"],
+        FRICTIONLESS,
         domain={"length": side},
+        wall={"y": -30.0},
+        lid={"y": 50.0},
         contact={"e_n": 1.0, "k_n": 1e4},
         numerics={"steps_per_contact": n_c},
     )
@@ -120,9 +130,11 @@ def random_pile(seed=0, friction=True, rotation=True):
 def test_pair_forces_sum_to_zero():
     rng = np.random.default_rng(5)
     n = 80
-    x = np.column_stack([rng.uniform(0, 20, n), rng.uniform(0, 8, n)])
+    # (the regular base out of reach, every disk over 2 sigma above its disks' tops over the
+    # run: the collisions' kernel variant, docs/performance.md)
+    x = np.column_stack([rng.uniform(0, 20, n), rng.uniform(6, 14, n)])
     cfg = scene(
-        ["normal_contact", "tangential_friction", "rotation", "periodic_x"],
+        ["normal_contact", "tangential_friction", "rotation", "bumpy_base", "periodic_x"],
         domain={"length": 20.0},
         particles={"initial_overlap": "allow"},
         contact={"k_n": 1e4},
@@ -139,8 +151,9 @@ def test_pair_forces_sum_to_zero():
 def test_no_force_without_overlap():
     """Disks apart by more than half a step's travel feel nothing (the onset band of the
     dashpot is |v_n| dt / 2 wide, see docs/dem.md), in the list or not."""
-    cfg = scene(
-        ["normal_contact", "tangential_friction", "rotation", "periodic_x"], contact={"k_n": 1e4}
+    cfg = scene(  # (the base far below the disks: the collisions' kernel variant)
+        ["normal_contact", "tangential_friction", "rotation", "bumpy_base", "periodic_x"],
+        contact={"k_n": 1e4},
     )
     sim = Simulation(
         cfg, particles=particles([[10, 5], [11.05, 5], [12.2, 5.3]], v=[[1, 0], [-1, 0], [0, 0]])
@@ -181,7 +194,7 @@ def test_dissipation_never_creates_energy():
 # ----------------------------------------------------------------------------- hard cases
 def _collide(e_n, k_n=1e5, n_c=50):
     cfg = scene(
-        ["normal_contact", "periodic_x"],
+        FRICTIONLESS,  # (at y = 5, far from the wall and the lid)
         contact={"e_n": e_n, "k_n": k_n},
         numerics={"steps_per_contact": n_c},
     )
@@ -205,12 +218,12 @@ def test_very_stiff_springs_stay_exact():
 def test_unresolvable_time_step_is_an_error_and_a_coarse_one_warns():
     with pytest.raises(ConfigError, match="cannot resolve a contact"):
         Simulation(
-            scene(["normal_contact", "periodic_x"], numerics={"dt": 0.01}),
+            scene(FRICTIONLESS, numerics={"dt": 0.01}),
             particles=particles([[10, 5]]),
         )
     with pytest.warns(ResolutionWarning, match="only"):
         Simulation(
-            scene(["normal_contact", "periodic_x"], numerics={"steps_per_contact": 10}),
+            scene(FRICTIONLESS, numerics={"steps_per_contact": 10}),
             particles=particles([[10, 5]]),
         )
 
@@ -218,9 +231,9 @@ def test_unresolvable_time_step_is_an_error_and_a_coarse_one_warns():
 def test_overlapping_start_is_an_error_naming_the_pair_or_runs_when_allowed():
     x = [[10, 5], [10.5, 5], [20, 5]]
     with pytest.raises(ConfigError, match="0 and 1 by 0.5"):
-        Simulation(scene(["normal_contact", "periodic_x"]), particles=particles(x))
+        Simulation(scene(FRICTIONLESS), particles=particles(x))
     sim = Simulation(
-        scene(["normal_contact", "periodic_x"], particles={"initial_overlap": "allow"}),
+        scene(FRICTIONLESS, particles={"initial_overlap": "allow"}),
         particles=particles(x),
     )
     sim.advance(2000)
@@ -307,7 +320,7 @@ def test_elastic_gas_between_a_flat_wall_and_a_lid_keeps_its_energy():
     sites = np.stack(np.meshgrid(np.arange(10), np.arange(4)), -1).reshape(-1, 2)
     x = sites * 1.8 + [0.9, 1.5]
     cfg = scene(
-        ["normal_contact", "flat_wall", "lid", "periodic_x"],
+        FRICTIONLESS,
         domain={"length": 18.0},
         wall={"y": 0.0},
         lid={"y": 8.5},

@@ -89,8 +89,10 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # N = 10^3 5 % slower.)
     marks = np.zeros((2, (n_flow + 63) // 64), np.uint64)
     dense = np.ones(2, np.bool_)
-    f2 = np.empty_like(arrays.f)
-    tq2 = np.empty_like(arrays.tq)
+    # zeros, not empty: the passes write and zero the flowing particles' rows only, and the
+    # fixed particles' rows come back in f at an odd step count (_copy_back)
+    f2 = np.zeros_like(arrays.f)
+    tq2 = np.zeros_like(arrays.tq)
     # The buffers of the two parities of a step, made once, and each kernel called with one
     # of them by name: a tuple of arrays made, or chosen, in the loop costs numba two atomic
     # reference counts per array per step (docs/dem.md, "The kernel's parts").
