@@ -356,7 +356,12 @@ class RunDriver:
             )
             self.advance_s += time.perf_counter() - t0
             return stepper
-        stepper = engine.start(config, seed, workdir=workdir)
+        if self.profile is not None and self.profile.contact_stress:  # (the engine has it)
+            stepper = engine.start(
+                config, seed, workdir=workdir, measures=frozenset({"contact_stress"})
+            )
+        else:
+            stepper = engine.start(config, seed, workdir=workdir)
         if checkpoint is not None:
             stepper.restore(checkpoint.state)
             if stepper.step != checkpoint.step:

@@ -219,7 +219,11 @@ class Engine(Plugin):
 
     def start(self, config: StrictModel, seed: int, *, workdir: Path | None = None) -> Stepper:
         """Build the scene of ``config`` (initial placement and the like drawn from ``seed``)
-        at step 0, ready to :meth:`Stepper.advance`."""
+        at step 0, ready to :meth:`Stepper.advance`. An engine with the ``contact_stress``
+        capability also takes ``measures``, a frozenset: ``{"contact_stress"}`` when the run
+        will ask its stepper to measure the contact stress (``measure_contacts``), so that it
+        can build for that from the start (the built-in engine then compiles one kernel, not
+        two); the run still calls ``measure_contacts``. Other engines are never passed it."""
         raise NotImplementedError
 
     def time_step(self, config: StrictModel, seed: int = 0) -> float:

@@ -53,10 +53,20 @@ class DEMEngine(Engine):
     }
     description: ClassVar[str] = "built-in numba DEM (2D disks, spring-dashpot, Cundall-Strack)"
 
-    def start(self, config: SceneConfig, seed: int, *, workdir: Path | None = None) -> DEMStepper:
+    def start(
+        self,
+        config: SceneConfig,
+        seed: int,
+        *,
+        workdir: Path | None = None,
+        measures: frozenset[str] = frozenset(),
+    ) -> DEMStepper:
+        """``measures`` with "contact_stress": the run measures it, so the simulation starts
+        on the CONTACT_STRESS kernel (Simulation's ``contact_stress``) and never compiles or
+        loads the plain one."""
         from granflow_dem.simulation import Simulation
 
-        return DEMStepper(Simulation(config, seed))
+        return DEMStepper(Simulation(config, seed, contact_stress="contact_stress" in measures))
 
     def compiles(self, config: SceneConfig) -> str:
         return "the DEM kernel for effects " + ", ".join(config.effects)

@@ -210,9 +210,14 @@ class Simulation:
         state: State | None = None,
         particles: Particles | None = None,
         source: str = "engine",
+        contact_stress: bool = False,
     ):
         """``particles``: explicit initial particles (flowing first) instead of the config's
-        ``particles.source``; tests and scripts use it to set up exact collisions."""
+        ``particles.source``; tests and scripts use it to set up exact collisions.
+        ``contact_stress``: the run will measure the contact stress (measure_contacts), so the
+        simulation is built on the CONTACT_STRESS kernel from the start: its prime runs that
+        kernel's force passes (the same numbers), and the kernel without the flag is never
+        compiled or loaded (docs/performance.md, "First runs compile")."""
         self.config = config
         self.seed = seed
         self.source = source
@@ -226,6 +231,8 @@ class Simulation:
         self.numbers: ContactNumbers = init.numbers
         self.dt = self.numbers.dt
         self.flags = init.flags
+        if contact_stress:
+            self.flags = dataclasses.replace(self.flags, contact_stress=True)
         self.threads = self._thread_count(source)
         self._check_box(source)
         self.kernels = kernels_for(self.flags)
@@ -440,6 +447,11 @@ class Simulation:
 
         A large scene is renumbered (``reorder``) whenever it stands at a multiple of
         ``REORDER_EVERY`` steps, before stepping on."""
+        if self.flags.contact_stress and self._grid is None:
+            raise RuntimeError(
+                "a simulation built with contact_stress measures it on a grid: call "
+                "measure_contacts(grid) before advance"
+            )
         every = reorder.REORDER_EVERY
         while n_steps > 0:
             chunk = n_steps
@@ -583,7 +595,9 @@ class Simulation:
             self._carried = IntegratedSums(sums, int(state["contact_sums_steps"]))
 
     def _keep_sums(self, sums: np.ndarray) -> None:
-        if self.flags.contact_stress:
+        # (a simulation built for the contact stress primes before measure_contacts gives it
+        # a grid: those sums are not kept, measure_contacts measures step 0 again on its grid)
+        if self.flags.contact_stress and self._grid is not None:
             if sums.shape[1] == 0:  # the prime's signal that a particle is too far up
                 raise NumericalError(_status_message(L.LAYERS_FAR, -1, self))
             self._sums = (self.state.step, sums)

@@ -95,7 +95,16 @@ class LammpsEngineImpl(LammpsEngine):
             + ("" if config.keep_files else ", deleted after the run"),
         ]
 
-    def start(self, config: LammpsConfig, seed: int, *, workdir: Path | None = None):
+    def start(
+        self,
+        config: LammpsConfig,
+        seed: int,
+        *,
+        workdir: Path | None = None,
+        measures: frozenset[str] = frozenset(),
+    ):
+        # (measures: LAMMPS' input defines its contact computes at measure_contacts, whatever
+        # was announced)
         return LammpsStepper(LammpsScene.build(config, seed), _checked(workdir))
 
     def whole_run(self, config: LammpsConfig) -> bool:

@@ -137,21 +137,30 @@ def test_integrated_sums_are_the_contacts_of_every_measured_state_added_up():
 
 
 def test_measuring_never_moves_a_particle():
-    """A dissipative scene with and without the measurement, cut into calls alike."""
+    """A dissipative scene with and without the measurement, cut into calls alike; and built
+    for it from the start (``contact_stress``, as a run that measures it is: its prime runs
+    the measuring kernel), with the same sums as the one switched to it after its prime."""
     cfg = elastic(e_n=0.7)
     off, on, integrated = (Simulation(cfg, seed=5) for _ in range(3))
-    on.measure_contacts(GRID)
+    built = Simulation(cfg, seed=5, contact_stress=True)
+    with pytest.raises(RuntimeError, match="measure_contacts"):  # (it has no grid yet)
+        built.advance(1)
+    for sim in (on, built):
+        sim.measure_contacts(GRID)
     integrated.measure_contacts(GRID, 7)
-    assert on.flags.contact_stress and not off.flags.contact_stress
+    assert on.flags.contact_stress and built.flags.contact_stress and not off.flags.contact_stress
+    np.testing.assert_array_equal(built.contact_sums().sums, on.contact_sums().sums)  # step 0
     measured = 0
     for steps in (1, 13, 400, 3000, 3000, 9000, 9000):
-        for sim in (off, on, integrated):
+        for sim in (off, on, integrated, built):
             sim.advance(steps)
-        measured += np.abs(on.contact_sums().sums).max() > 0
+        sums = on.contact_sums().sums
+        measured += np.abs(sums).max() > 0
+        np.testing.assert_array_equal(built.contact_sums().sums, sums)
         if steps >= 7:
             measured += np.abs(integrated.contact_sums().sums).max() > 0
     assert measured >= 6
-    for sim in (on, integrated):
+    for sim in (on, integrated, built):
         for name, arr in off.state.arrays().items():
             np.testing.assert_array_equal(sim.state.arrays()[name], arr, err_msg=name)
         assert sim.state.totals == off.state.totals and sim.contact_count > 0
@@ -223,6 +232,32 @@ def test_resumed_contact_stress_profiles_equal_uninterrupted_ones(tmp_path, ever
     with h5py.File(whole) as f, h5py.File(plain) as g:
         key = "particles/all/position/value"
         np.testing.assert_array_equal(f[key][()], g[key][()])
+
+
+def test_a_run_that_measures_the_contact_stress_uses_that_kernel_alone(tmp_path, monkeypatch):
+    """The run driver (and `granflow compile`'s warm-up) tell the engine at the start that
+    the contact stress will be measured, so the simulation is built on the measuring kernel:
+    the kernel without it is never asked for, compiled or loaded."""
+    from granflow_dem import simulation as S
+
+    from granflow.compile_notice import warm_kernels
+
+    original, asked = S.kernels_for, []
+
+    def recording(flags):
+        asked.append(flags)
+        return original(flags)
+
+    monkeypatch.setattr(S, "kernels_for", recording)
+    cfg = SceneConfig.model_validate({"domain": {"length": 40.0}, "particles": {"count": 80},
+                                      "contact": {"k_n": 2e4, **CLIPPED}})  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a 0.1 τ run: too short for its error bars
+        simulate(cfg, tmp_path / "run.h5", run=RunSettings(t_end=0.1, frame_interval=0.1, seed=4),
+                 profile=_profile(0.02))  # fmt: skip
+    warm_kernels(DEMEngine(), cfg, 4, None, contact_stress=True)
+    assert len(asked) >= 2 and all(flags.contact_stress for flags in asked), asked
+    assert read_profiles(tmp_path / "run.h5").fields["stress_yy_contact"].mean.any()
 
 
 def test_a_resume_that_would_measure_the_contact_stress_otherwise_is_refused(tmp_path):
