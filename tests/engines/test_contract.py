@@ -61,12 +61,12 @@ class TestEngineContract:
     def started(self, engine, config, tmp_path):
         steppers = []
 
-        def start(seed: int = 3):
+        def start(seed: int = 3, **options):
             folder = None
             if engine.writes_files:
                 folder = tmp_path / f"work-{len(steppers)}"
                 folder.mkdir()
-            stepper = engine.start(config, seed, workdir=folder)
+            stepper = engine.start(config, seed, workdir=folder, **options)
             steppers.append(stepper)
             return stepper
 
@@ -150,16 +150,22 @@ class TestEngineContract:
             pytest.skip(f"{engine.name} does not declare the contact_stress capability")
         from granflow.stress import N_CONTACT, LayerContactSums, LayerGrid
 
-        stepper = started()
         grid = LayerGrid(-0.5, 1.0, 12)
-        stepper.measure_contacts(grid)
-        stepper.advance(400)
-        sums = stepper.contact_sums()
-        assert isinstance(sums, LayerContactSums) and sums.grid.same_as(grid)
-        assert sums.sums.shape[1] == N_CONTACT and sums.duration >= 0
-        assert np.all(np.isfinite(sums.sums))
-        if sums.duration > 0:  # integrated since the last call: stepping again restarts them
-            assert sums.duration == pytest.approx(400 * stepper.dt, rel=1e-12)
+        # told at the start that the run measures it (as the run driver tells it), or not
+        announced = frozenset({"contact_stress"})
+        measured = []
+        for stepper in (started(), started(measures=announced)):
+            stepper.measure_contacts(grid)
+            stepper.advance(400)
+            sums = stepper.contact_sums()
+            assert isinstance(sums, LayerContactSums) and sums.grid.same_as(grid)
+            assert sums.sums.shape[1] == N_CONTACT and sums.duration >= 0
+            assert np.all(np.isfinite(sums.sums))
+            if sums.duration > 0:  # integrated since the last call: stepping again restarts
+                assert sums.duration == pytest.approx(400 * stepper.dt, rel=1e-12)
+            measured.append((sums.sums, stepper.frame().position))
+        for plain, told in zip(*measured, strict=True):
+            np.testing.assert_array_equal(told, plain)
 
     @pytest.mark.filterwarnings("ignore::granflow.profiling.ProfileWarning")  # a short window
     def test_the_run_driver_writes_a_run_file_and_resumes_it(self, engine, config, tmp_path):
