@@ -77,10 +77,8 @@ def warm_kernels(
     if engine.whole_run(config) or engine.compiles(config) is None:
         return None
     with compile_notice(progress or (lambda event: None), engine, config) as spans:
-        if contact_stress:
-            stepper = engine.start(config, seed, measures=frozenset({"contact_stress"}))
-        else:
-            stepper = engine.start(config, seed)
+        measures = frozenset({"contact_stress"}) if contact_stress else frozenset()
+        stepper = engine.start_measuring(config, seed, measures)
         try:
             if contact_stress:
                 from granflow.stress import LayerGrid

@@ -356,12 +356,9 @@ class RunDriver:
             )
             self.advance_s += time.perf_counter() - t0
             return stepper
-        if self.profile is not None and self.profile.contact_stress:  # (the engine has it)
-            stepper = engine.start(
-                config, seed, workdir=workdir, measures=frozenset({"contact_stress"})
-            )
-        else:
-            stepper = engine.start(config, seed, workdir=workdir)
+        measured = self.profile is not None and self.profile.contact_stress
+        measures = frozenset({"contact_stress"}) if measured else frozenset()
+        stepper = engine.start_measuring(config, seed, measures, workdir=workdir)
         if checkpoint is not None:
             stepper.restore(checkpoint.state)
             if stepper.step != checkpoint.step:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import inspect
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -223,8 +224,19 @@ class Engine(Plugin):
         capability also takes ``measures``, a frozenset: ``{"contact_stress"}`` when the run
         will ask its stepper to measure the contact stress (``measure_contacts``), so that it
         can build for that from the start (the built-in engine then compiles one kernel, not
-        two); the run still calls ``measure_contacts``. Other engines are never passed it."""
+        two); the run still calls ``measure_contacts``. Other engines, and engines whose
+        ``start`` has no such parameter, are never passed it (:meth:`start_measuring`)."""
         raise NotImplementedError
+
+    def start_measuring(
+        self, config: StrictModel, seed: int, measures: frozenset[str], **options: Any
+    ) -> Stepper:
+        """:meth:`start` for a run that will measure ``measures`` (the run driver's and
+        ``granflow compile``'s call): they are announced to an engine whose ``start`` takes
+        them, and a ``start`` written without the parameter is called as before."""
+        if measures and "measures" in inspect.signature(self.start).parameters:
+            return self.start(config, seed, measures=measures, **options)
+        return self.start(config, seed, **options)
 
     def time_step(self, config: StrictModel, seed: int = 0) -> float:
         """The time step a run of ``config`` from ``seed`` takes, found without starting it

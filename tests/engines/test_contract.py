@@ -202,3 +202,29 @@ class TestEngineContract:
             if profile is not None:
                 key = "profiles/layers/u/mean"
                 np.testing.assert_array_equal(a[key][()], b[key][()])
+
+
+def test_an_engine_whose_start_predates_measures_is_started_as_before():
+    """The run driver announces what a run will measure through ``Engine.start_measuring``:
+    an engine whose ``start`` takes ``measures`` gets it, one written without the parameter
+    (a plugin from before it) is started exactly as before, with no error."""
+
+    class Announced(registry.Engine):
+        name = "announced"
+
+        def start(self, config, seed, *, workdir=None, measures=frozenset()):
+            return ("announced", config, seed, workdir, measures)
+
+    class Plain(registry.Engine):
+        name = "plain"
+
+        def start(self, config, seed, *, workdir=None):
+            return ("plain", config, seed, workdir)
+
+    told = frozenset({"contact_stress"})
+    announced = Announced().start_measuring("c", 1, told, workdir="w")
+    assert announced == ("announced", "c", 1, "w", told)
+    assert Plain().start_measuring("c", 1, told, workdir="w") == ("plain", "c", 1, "w")
+    assert Announced().start_measuring("c", 1, frozenset()) == (
+        "announced", "c", 1, None, frozenset()
+    )  # fmt: skip
