@@ -104,8 +104,7 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # BOUNDARY_LIST: the particles the boundary pass visits (THREADS: screens), refreshed at
     # every list build (valid for the list in hand: a first step whose particles have moved
     # too far rebuilds it); the threaded step's parts read the count from the workspace
-    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit) if BOUNDARY_LIST else 0
-    work.listed_count[0] = n_listed
+    n_listed = _list_near_boundaries(arrays, bodies, params, work) if BOUNDARY_LIST else 0
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
     speed_old = speed_bound(work.v_bits, work.n_components, bits)
@@ -178,8 +177,7 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 rebuilds += 1
                 moved = 0.0
                 if BOUNDARY_LIST:
-                    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit)
-                    work.listed_count[0] = n_listed
+                    n_listed = _list_near_boundaries(arrays, bodies, params, work)
         sample = Sample(0.5 * dt, dt, band)
         # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
         # samples, the last step of the call, or every stress_every-th step (integrated)
@@ -240,6 +238,16 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
         _copy_back(arrays, f2, tq2)
     totals = Totals(dissipated, elastic, contacts, rebuilds)
     return StepResult(done, status, bad, pairs, totals, sums)
+
+
+@njit(inline="always")
+def _list_near_boundaries(arrays, bodies, params, work):
+    """The boundary pass's list for the neighbour list just built (near_boundaries), in
+    ``work.visit``, and its count, returned and kept in ``work.listed_count`` (where the
+    threaded step's parts read it): the two always change together."""
+    n_listed = near_boundaries(arrays.x_build, bodies.radius, params, work.visit)
+    work.listed_count[0] = n_listed
+    return n_listed
 
 
 @njit(**NUMBA_FLAGS)
