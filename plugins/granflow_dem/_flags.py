@@ -1,7 +1,15 @@
 """numba flags for every kernel of the DEM engine, in one place (see docs/architecture.md)."""
 
 #: fastmath stays off: the kernels must match the numpy references and resume bit for bit.
-NUMBA_FLAGS = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+#: No cfunc wrapper (a C-callable entry point, for ``cfunc``-style addresses): nothing takes a
+#: kernel's address, and numba would generate and optimise one for every kernel it compiles.
+NUMBA_FLAGS = {
+    "cache": True,
+    "nogil": True,
+    "fastmath": False,
+    "error_model": "numpy",
+    "no_cfunc_wrapper": True,
+}
 #: the time loop of a threaded scene (the THREADS effect flag): the same, plus prange
 PARALLEL_FLAGS = {**NUMBA_FLAGS, "parallel": True}
 #: the serial kick pass and its parts: they allocate nothing and return no arrays, so they are
@@ -22,3 +30,15 @@ def _numba_takes_nrt() -> bool:
 
 if not _numba_takes_nrt():
     BORROWING_FLAGS = NUMBA_FLAGS
+
+#: the kernels that only other kernels call: no CPython wrapper either. numba gives every
+#: ``@njit`` function a wrapper that unboxes its arguments from Python objects, and the
+#: kernels take named tuples of up to ~30 arrays, so each wrapper is a large function that
+#: numba lowers and LLVM optimises and compiles to machine code, only for it to be dropped
+#: when the kernel is linked into its caller. Without them a kernel variant compiles ~13 %
+#: faster (docs/performance.md, "The test suite's compiles"), and the machine code of the
+#: loop is the same. Such a kernel cannot be called from Python (numba would call a null
+#: entry point): what tests or Python code call keeps NUMBA_FLAGS.
+INNER_FLAGS = {**NUMBA_FLAGS, "no_cpython_wrapper": True}
+INNER_BORROWING_FLAGS = {**BORROWING_FLAGS, "no_cpython_wrapper": True}
+INNER_PARALLEL_FLAGS = {**PARALLEL_FLAGS, "no_cpython_wrapper": True}

@@ -13,13 +13,16 @@ import math
 import numpy as np
 from numba import njit
 
-from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._flags import (
+    INNER_FLAGS,
+    NUMBA_FLAGS,
+)
 
 #: largest |coordinate| accepted (the cell arithmetic stays exact in float64 and int64)
 MAX_COORD = 2.0**52
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _lower_bound(a, lo, hi, value):
     while lo < hi:
         mid = (lo + hi) >> 1
@@ -30,7 +33,7 @@ def _lower_bound(a, lo, hi, value):
     return lo
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _first_at_least(a, lo, hi, value):
     """First index in a[lo:hi] (sorted) with a[k] >= value: a linear scan in the short
     columns of a flow (a few disks; a binary search's unpredictable branches cost more),
@@ -42,7 +45,7 @@ def _first_at_least(a, lo, hi, value):
     return lo
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _neighbour_column(c_own, dc, ncols, ncx, periodic):
     """Column number ``dc`` of the (up to) three around ``c_own``, wrapped when periodic;
     -1 past the edge of a bounded box."""
@@ -190,7 +193,7 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
     return out_i[:n_out].copy(), out_j[:n_out].copy(), True
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _window_count(x, rad, n_flow, skin, rmax, col, start, ys, ncx, ncols, periodic):
     """The disks in the y-windows of every flowing particle's neighbour columns (build_pairs'
     bound on the pairs where the columns are tall)."""
@@ -207,7 +210,7 @@ def _window_count(x, rad, n_flow, skin, rmax, col, start, ys, ncx, ncols, period
     return cap
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def transfer_history(old_i, old_j, old_xi, new_i, new_j):
     """Tangential springs of the old list moved onto the new list (both sorted by (i, j)).
 

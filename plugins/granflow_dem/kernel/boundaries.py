@@ -12,7 +12,10 @@ import math
 import numpy as np
 from numba import njit
 
-from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._flags import (
+    INNER_FLAGS,
+    NUMBA_FLAGS,
+)
 from granflow_dem._kernels import _lower_bound
 from granflow_dem._layout import BASE_SLOTS, OK, Tally
 
@@ -429,7 +432,7 @@ def near_boundaries(x_build, rad, params, visit):
     return n
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit, n_listed):
     """The particles in [lo, hi) that the boundary pass must visit, into ``visit[lo:]`` (as
     offsets from lo); returns how many. With BOUNDARY_LIST only the particles of [lo, hi)

@@ -12,7 +12,9 @@ import math
 
 from numba import njit
 
-from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._flags import (
+    INNER_FLAGS,
+)
 from granflow_dem._layout import Law
 
 from .flags import CLIP, FRICTION, LAMMPS, ONSET
@@ -24,7 +26,7 @@ def law_of(params):
     return Law(params.k_n, params.k_t, params.mu, params.gamma_coef, params.gamma_t_ratio)
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def contact_law(delta, vn, vt_half, vt_pred, xi_old, meff, law, dt, spring_dt):
     """One contact: (F_n, F_t, new spring, elastic energy, dissipated energy this step).
 

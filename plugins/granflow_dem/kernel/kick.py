@@ -12,7 +12,11 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import intrinsic
 
-from granflow_dem._flags import BORROWING_FLAGS, NUMBA_FLAGS, PARALLEL_FLAGS
+from granflow_dem._flags import (
+    INNER_BORROWING_FLAGS,
+    INNER_FLAGS,
+    INNER_PARALLEL_FLAGS,
+)
 from granflow_dem._layout import Work
 
 from .boundaries import LISTED
@@ -36,7 +40,7 @@ def _float_bits(typingctx, value):
     return types.int64(types.float64), codegen
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def make_workspace(arrays, bodies, params, span):
     """The workspace of a time loop call; ``span``: the components a kick may take at once."""
     n_flow = params.n_flow
@@ -89,7 +93,7 @@ def make_workspace(arrays, bodies, params, span):
     )
 
 
-@njit(**BORROWING_FLAGS)
+@njit(**INNER_BORROWING_FLAGS)
 def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     """The kick and drift of the velocity / position components [k0, k1) with the forces
     ``f_kick`` (flat), the integer max of |v_k|'s bits (see ``speed_bound``) and, when
@@ -139,7 +143,7 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     return outside, top
 
 
-@njit(**BORROWING_FLAGS)
+@njit(**INNER_BORROWING_FLAGS)
 def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
     """The spin kick of particles [i0, i1), and, when ``zero``, zeroing their next torques
     ``tq_zero`` (whole arrays, sliced here as in ``kick_drift``)."""
@@ -155,7 +159,7 @@ def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
 # serial: a kernel of its own without reference counts (BORROWING_FLAGS): with several loops
 # numba's pass would keep two atomic counts per array it takes, per step (docs/dem.md, "The
 # kernel's parts"); threaded: a parallel kernel
-@njit(**(PARALLEL_FLAGS if THREADS else BORROWING_FLAGS))
+@njit(**(INNER_PARALLEL_FLAGS if THREADS else INNER_BORROWING_FLAGS))
 def kick_pass(work, arrays, bodies, forces, dense_old, dense_new, params):
     """A whole step's kick (the half kicks of two steps at once), the drift, the speed bound
     and zeroing the next forces where they are dense, block by block (with THREADS the blocks
@@ -204,7 +208,7 @@ def kick_pass(work, arrays, bodies, forces, dense_old, dense_new, params):
     return outside, top
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def speed_bound(v_bits, nf2, bits):
     """sqrt(2) max_k |v_k| over the velocity components (bounds every particle's speed), or
     inf when a component is NaN or infinite. The max runs on the float bits as integers:
@@ -217,7 +221,7 @@ def speed_bound(v_bits, nf2, bits):
     return bits_to_speed(top, bits)
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def bits_to_speed(top, bits):
     """sqrt(2) times the float whose magnitude bits are ``top``; inf for a NaN or inf."""
     if top >= _INF_BITS:
@@ -226,7 +230,7 @@ def bits_to_speed(top, bits):
     return bits.view(np.float64)[0] * _SQRT2_UP
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def largest_displacement(n_flow, x, x_build):
     """The largest distance any flowing particle has moved since the list was built."""
     moved2 = 0.0
@@ -238,7 +242,7 @@ def largest_displacement(n_flow, x, x_build):
     return math.sqrt(moved2)
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def worst_speed(n_flow, v):
     """The particle behind a failed speed check: the fastest, or the first non-finite one."""
     worst = 0

@@ -11,18 +11,20 @@ import numpy as np
 from numba import njit
 from numba.cpython.unsafe.numbers import trailing_zeros  # (numba's own, for its gcd)
 
-from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._flags import (
+    INNER_FLAGS,
+)
 
 from .flags import FRICTION, ROTATION
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def mark(marks, k):
     """Set bit k of the bit set ``marks``."""
     marks[k >> 6] |= np.uint64(1) << np.uint64(k & 63)
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def spin_marked(w, tq, inv_I, marks, lo, hi, dt):
     """The spin kick of the particles in [lo, hi) (lo a multiple of 64) whose bit is set in
     ``marks``: the only ones whose torque is not zero. A step with few contacts reads a bit a
@@ -35,7 +37,7 @@ def spin_marked(w, tq, inv_I, marks, lo, hi, dt):
             w[k] += dt * tq[k] * inv_I[k]
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def retire_marked(f, tq, marks, lo, hi):
     """Zero the forces (and torques) of the particles in [lo, hi) (lo a multiple of 64) whose
     bit is set in ``marks``, the only ones not zero, and clear their bits."""

@@ -5,7 +5,9 @@ import math
 import numpy as np
 from numba import njit
 
-from granflow_dem._flags import NUMBA_FLAGS
+from granflow_dem._flags import (
+    INNER_FLAGS,
+)
 from granflow_dem._layout import Tally
 
 from .contact import contact_law, law_of
@@ -26,7 +28,7 @@ from .stress import add_contact
 NO_END = np.int64(2**62)
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
     """Forces of the list entries rows[0] <= p < rows[1], added to ``forces.f_new`` /
     ``tq_new`` (each particle whose force is written is marked in ``forces.mark_new`` in a

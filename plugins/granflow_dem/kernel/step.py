@@ -7,7 +7,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from granflow_dem._flags import NUMBA_FLAGS, PARALLEL_FLAGS
+from granflow_dem._flags import (
+    INNER_FLAGS,
+    INNER_PARALLEL_FLAGS,
+    NUMBA_FLAGS,
+)
 from granflow_dem._kernels import build_pairs, transfer_history
 from granflow_dem._layout import (
     FAR_AWAY,
@@ -250,7 +254,7 @@ def _list_near_boundaries(arrays, bodies, params, work):
     return n_listed
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _copy_back(arrays, f2, tq2):
     """The scratch forces (and torques) copied into ``arrays.f`` / ``tq``: element by element,
     because an array assigned to a slice (``f[:, :] = f2``) makes numba compile its shape
@@ -266,7 +270,7 @@ def _copy_back(arrays, f2, tq2):
             tq[i] = tq2[i]
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _wrap(arrays, params):
     """Periodic x: particles that left [0, L) come back in, counting the images crossed."""
     x, x_build, image = arrays.x, arrays.x_build, arrays.image
@@ -285,7 +289,7 @@ def _wrap(arrays, params):
             image[i] -= 1
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _check_speeds(v, n_flow, vmax2, half_skin2, dt):
     """Near a limit (or not finite): the exact fastest speed decides. Returns the status."""
     max_speed2 = 0.0
@@ -335,7 +339,7 @@ def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed):
     return Tally(elastic, contacts, dissipated), status, bad
 
 
-@njit(**PARALLEL_FLAGS)
+@njit(**INNER_PARALLEL_FLAGS)
 def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work, fuse):
     """The force passes of a step split between threads, with the next step's kick (when
     ``fuse``; ``dense_old``: whether the current forces are to be treated as dense). Returns
@@ -385,7 +389,7 @@ def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work
     return tally, status, bad, part_outside[0] | part_outside[1], top
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sample, work, fuse):
     """Part t of a threaded step, particles [0, half) or [half, n_flow), block by block: the
     block's base / wall / lid forces, the pairs of its rows (i in the block, j > i in the
@@ -439,7 +443,7 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
     return Tally(elastic, contacts, dissipated), status, bad, outside, top
 
 
-@njit(**NUMBA_FLAGS)
+@njit(**INNER_FLAGS)
 def _finish_part(arrays, bodies, params, forces, dense_old, i0, i1):
     """The part's spin kick (its torques are now whole), and its old forces zeroed: the next
     step writes them."""
