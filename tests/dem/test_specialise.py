@@ -74,3 +74,31 @@ def test_a_scene_without_an_effect_compiles_without_its_row():
         config = SceneConfig.model_validate({"effects": kept})
         flags = kernel_flags(config, config.particles.count)
         assert getattr(flags, row.flag.lower()) is False, row.flag
+
+
+def test_only_the_kernels_python_calls_keep_numbas_cpython_wrapper():
+    """A kernel compiled without numba's CPython wrapper (``INNER_FLAGS``, granflow_dem/_flags.py)
+    takes a null entry point when Python calls it, which kills the process, so each kernel
+    that Python code calls must keep it: the ones the engine calls (simulation.py: run_steps,
+    rebuild, and serial_step and zeroed_sums through prime_forces) and the ones the tests
+    call (near_boundaries, build_pairs). Every other compiled kernel drops it, which is what
+    makes a variant compile faster (docs/performance.md, "The test suite's compiles")."""
+    from numba.core.registry import CPUDispatcher
+
+    from granflow_dem import _kernels
+    from granflow_dem.kernel import boundaries, contact, kick, marks, pairs, step
+
+    called_from_python = {"run_steps", "rebuild", "serial_step", "zeroed_sums",
+                          "near_boundaries", "build_pairs"}  # fmt: skip
+    compiled = {}  # every kernel of these modules that numba compiles on its own
+    for module in (_kernels, boundaries, contact, kick, marks, pairs, step):
+        for name, value in vars(module).items():
+            own = getattr(value, "py_func", None) is not None and (
+                value.py_func.__module__ == module.__name__
+            )
+            if isinstance(value, CPUDispatcher) and own:
+                if value.targetoptions.get("inline", "never") == "never":
+                    compiled[name] = not value.targetoptions.get("no_cpython_wrapper", False)
+    assert called_from_python <= compiled.keys()
+    assert {name for name, wrapped in compiled.items() if wrapped} == called_from_python
+    assert len(compiled) > 2 * len(called_from_python)  # the kick, pair and list kernels
