@@ -42,3 +42,12 @@ if not _numba_takes_nrt():
 INNER_FLAGS = {**NUMBA_FLAGS, "no_cpython_wrapper": True}
 INNER_BORROWING_FLAGS = {**BORROWING_FLAGS, "no_cpython_wrapper": True}
 INNER_PARALLEL_FLAGS = {**PARALLEL_FLAGS, "no_cpython_wrapper": True}
+#: the boundary pass's per-contact helpers, which take and return numbers only (no array, so
+#: no reference counts): compiled on their own and inlined by LLVM (``forceinline``: its
+#: ``alwaysinline``), not by numba (``inline="always"``). numba inlines by copying the
+#: callee's IR block by block, each copy with a copy of the whole scope, so the boundary pass
+#: with these helpers in it took ~2.3 s of a variant's compile to inline into serial_step
+#: (~1.3 s without them); measured in docs/performance.md, "The test suite's compiles". The
+#: machine code is not the same, but the numbers are (benchmarks/dem_ab.py: positions the
+#: same to the bit, the step 1-4 % faster).
+LLVM_INLINED_FLAGS = {**INNER_FLAGS, "forceinline": True}

@@ -14,6 +14,7 @@ from numba import njit
 
 from granflow_dem._flags import (
     INNER_FLAGS,
+    LLVM_INLINED_FLAGS,
     NUMBA_FLAGS,
 )
 from granflow_dem._kernels import _lower_bound
@@ -243,7 +244,7 @@ def _base_within_reach(xi, yi, ri, params, band, inv_spacing):
     return False
 
 
-@njit(inline="always")
+@njit(**LLVM_INLINED_FLAGS)
 def _kinematics(position, velocity, force, im, spin, params, pred):
     """A particle as its boundary contacts see it, from its (x, y, r), half-step velocity,
     force, 1/m and (spin, torque, 1/I): (x, y, r, half-step velocity, predicted velocity,
@@ -276,7 +277,7 @@ def _base_range(x, screen, params, inv_spacing):
     return jlo, jhi
 
 
-@njit(inline="always")
+@njit(**LLVM_INLINED_FLAGS)
 def _disk_normal(dx, dy, reach, screen, kin, dt):
     """A particle at (dx, dy) from a base disk's centre, ``reach`` the sum of the radii:
     (whether they touch or are within the dashpot's onset band, (n, overlap, v_n))."""
@@ -297,7 +298,7 @@ def _disk_normal(dx, dy, reach, screen, kin, dt):
     return True, (nx, ny, delta, vn)
 
 
-@njit(inline="always")
+@njit(**LLVM_INLINED_FLAGS)
 def _disk_contact(normal, kin, xi_old, law, dt, sample, acc):
     """A particle against a base disk (``normal``: n, overlap and v_n, from _disk_normal)
     with the spring ``xi_old``: forces, torque and tallies into ``acc``. Returns (acc, the
@@ -353,7 +354,7 @@ def _base_disk(jj, nb):
     return jj
 
 
-@njit(inline="always")
+@njit(**LLVM_INLINED_FLAGS)
 def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
     """A particle against a plane with normal (0, ny) (the wall: +1, the lid: -1) at overlap
     ``delta`` with the spring ``xi_old``: forces, torque and tallies into ``acc``. Returns
