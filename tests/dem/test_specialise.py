@@ -83,10 +83,9 @@ def test_only_the_kernels_python_calls_keep_numbas_cpython_wrapper():
     rebuild, and serial_step and zeroed_sums through prime_forces) and the ones the tests
     call (near_boundaries, build_pairs). Every other compiled kernel drops it, which is what
     makes a variant compile faster (docs/performance.md, "The test suite's compiles")."""
-    from numba.core.registry import CPUDispatcher
-
     from granflow_dem import _kernels
     from granflow_dem.kernel import boundaries, contact, kick, marks, pairs, step
+    from numba.core.registry import CPUDispatcher
 
     called_from_python = {"run_steps", "rebuild", "serial_step", "zeroed_sums",
                           "near_boundaries", "build_pairs"}  # fmt: skip
