@@ -13,10 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from granflow_dem._flags import (
-    INNER_FLAGS,
-    NUMBA_FLAGS,
-)
+from granflow_dem._flags import INNER_FLAGS, NUMBA_FLAGS
 
 #: largest |coordinate| accepted (the cell arithmetic stays exact in float64 and int64)
 MAX_COORD = 2.0**52

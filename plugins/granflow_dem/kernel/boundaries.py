@@ -12,11 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from granflow_dem._flags import (
-    INNER_FLAGS,
-    LLVM_INLINED_FLAGS,
-    NUMBA_FLAGS,
-)
+from granflow_dem._flags import INNER_FLAGS, LLVM_INLINED_FLAGS, NUMBA_FLAGS
 from granflow_dem._kernels import _lower_bound
 from granflow_dem._layout import BASE_SLOTS, OK, Tally
 

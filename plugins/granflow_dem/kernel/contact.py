@@ -12,9 +12,7 @@ import math
 
 from numba import njit
 
-from granflow_dem._flags import (
-    INNER_FLAGS,
-)
+from granflow_dem._flags import INNER_FLAGS
 from granflow_dem._layout import Law
 
 from .flags import CLIP, FRICTION, LAMMPS, ONSET

@@ -12,11 +12,7 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import intrinsic
 
-from granflow_dem._flags import (
-    INNER_BORROWING_FLAGS,
-    INNER_FLAGS,
-    INNER_PARALLEL_FLAGS,
-)
+from granflow_dem._flags import INNER_BORROWING_FLAGS, INNER_FLAGS, INNER_PARALLEL_FLAGS
 from granflow_dem._layout import Work
 
 from .boundaries import LISTED

@@ -11,9 +11,7 @@ import numpy as np
 from numba import njit
 from numba.cpython.unsafe.numbers import trailing_zeros  # (numba's own, for its gcd)
 
-from granflow_dem._flags import (
-    INNER_FLAGS,
-)
+from granflow_dem._flags import INNER_FLAGS
 
 from .flags import FRICTION, ROTATION
 

@@ -5,9 +5,7 @@ import math
 import numpy as np
 from numba import njit
 
-from granflow_dem._flags import (
-    INNER_FLAGS,
-)
+from granflow_dem._flags import INNER_FLAGS
 from granflow_dem._layout import Tally
 
 from .contact import contact_law, law_of

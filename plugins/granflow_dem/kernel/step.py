@@ -7,11 +7,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from granflow_dem._flags import (
-    INNER_FLAGS,
-    INNER_PARALLEL_FLAGS,
-    NUMBA_FLAGS,
-)
+from granflow_dem._flags import INNER_FLAGS, INNER_PARALLEL_FLAGS, NUMBA_FLAGS
 from granflow_dem._kernels import build_pairs, transfer_history
 from granflow_dem._layout import (
     FAR_AWAY,
