@@ -36,9 +36,9 @@ if not _numba_takes_nrt():
 #: kernels take named tuples of up to ~30 arrays, so each wrapper is a large function that
 #: numba lowers and LLVM optimises and compiles to machine code, only for it to be dropped
 #: when the kernel is linked into its caller. Without them a kernel variant compiles ~13 %
-#: faster (docs/performance.md, "The test suite's compiles"), and the machine code of the
-#: loop is the same. Such a kernel cannot be called from Python (numba would call a null
-#: entry point): what tests or Python code call keeps NUMBA_FLAGS.
+#: faster (docs/performance.md, "The test suite's compiles"), and the step runs as fast,
+#: with the same numbers (benchmarks/dem_ab.py). Such a kernel cannot be called from Python
+#: (numba would call a null entry point): what tests or Python code call keeps NUMBA_FLAGS.
 INNER_FLAGS = {**NUMBA_FLAGS, "no_cpython_wrapper": True}
 INNER_BORROWING_FLAGS = {**BORROWING_FLAGS, "no_cpython_wrapper": True}
 INNER_PARALLEL_FLAGS = {**PARALLEL_FLAGS, "no_cpython_wrapper": True}
