@@ -33,34 +33,58 @@ _E = np.array(
     [71 / 57600, 0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40]
 )  # fifth- minus fourth-order weights
 
+# the tableau's entries as numbers, which the kernel takes as constants: _Amn = A[m-1, n-1]
+_C2, _C3, _C4, _C5 = (float(c) for c in _C[1:5])
+_A21 = float(_A[1, 0])
+_A31, _A32 = (float(a) for a in _A[2, :2])
+_A41, _A42, _A43 = (float(a) for a in _A[3, :3])
+_A51, _A52, _A53, _A54 = (float(a) for a in _A[4, :4])
+_A61, _A62, _A63, _A64, _A65 = (float(a) for a in _A[5, :5])
+_B1, _B3, _B4, _B5, _B6 = (float(_B[m]) for m in (0, 2, 3, 4, 5))
+_E1, _E3, _E4, _E5, _E6, _E7 = (float(_E[m]) for m in (0, 2, 3, 4, 5, 6))
 
-@njit(**NUMBA_FLAGS)
-def _rhs(y, s, alpha, b_eps2, sign, out):
-    # s = (w, w', I): w'' = 2 p w + f, I' = sign * w * f, with f = p e^{-y}
-    x = alpha * math.exp(-2.0 * y)
+
+@njit(inline="always")
+def _rhs(y, s0, s1, alpha, b_eps2, sign):
+    # s = (w, w', I): w'' = 2 p w + f, I' = sign * w * f, with f = p e^{-y}; returns s'
+    # (one exp: e^{-2y} as the square of e^{-y}; the exps are most of a step's time)
+    e = math.exp(-y)
+    x = alpha * (e * e)
     p = 2.0 * x / (b_eps2 * (1.0 + x))
-    out[0] = s[1]
-    out[1] = 2.0 * p * s[0]
-    out[2] = sign * s[0] * p * math.exp(-y)
+    return s1, 2.0 * p * s0, sign * s0 * p * e
+
+
+@njit(inline="always")
+def _stage(s, h, k, a):
+    """s + h (a_0 k_0 + a_1 k_1 + ...) per component, the terms added in order (a tableau
+    row; the zero entries left out: adding h 0 k = 0 changes no bit)."""
+    out0, out1, out2 = s
+    for m in range(len(a)):
+        out0 += h * a[m] * k[m][0]
+        out1 += h * a[m] * k[m][1]
+        out2 += h * a[m] * k[m][2]
+    return out0, out1, out2
 
 
 @njit(**NUMBA_FLAGS)
 def sweep(alpha, b_eps2, sign, s0, t0, t_out, rtol, atol, max_steps):
     """Integrate the 3-component homogeneous system from ``t0`` through the points ``t_out``
     (monotone, in the direction of integration). Returns (values (n, 3), n_evaluations, status)
-    with status 0 = success, 1 = too many steps, 2 = step size underflow."""
+    with status 0 = success, 1 = too many steps, 2 = step size underflow.
+
+    The seven stages are written out with the state in tuples of three numbers, so that
+    everything a step touches stays in registers (with arrays for the stages it took ~2×
+    longer, the same numbers)."""
     n = t_out.shape[0]
     result = np.empty((n, 3))
-    s = s0.copy()
-    k = np.empty((7, 3))
-    tmp = np.empty(3)
+    s = (s0[0], s0[1], s0[2])
     t = t0
     direction = 1.0 if (n == 0 or t_out[n - 1] >= t0) else -1.0
     span = abs(t_out[n - 1] - t0) if n > 0 else 0.0
     h = max(span * 1e-4, 1e-8) * direction
     nfev = 0
     steps = 0
-    _rhs(t, s, alpha, b_eps2, sign, k[0])
+    k1 = _rhs(t, s[0], s[1], alpha, b_eps2, sign)
     nfev += 1
     for i in range(n):
         target = t_out[i]
@@ -73,31 +97,32 @@ def sweep(alpha, b_eps2, sign, s0, t0, t_out, rtol, atol, max_steps):
                 last = True
             else:
                 h_try = h
-            for stage in range(1, 7):
-                for j in range(3):
-                    acc = s[j]
-                    for m in range(stage):
-                        acc += h_try * _A[stage, m] * k[m, j]
-                    tmp[j] = acc
-                _rhs(t + _C[stage] * h_try, tmp, alpha, b_eps2, sign, k[stage])
+            y = _stage(s, h_try, (k1,), (_A21,))
+            k2 = _rhs(t + _C2 * h_try, y[0], y[1], alpha, b_eps2, sign)
+            y = _stage(s, h_try, (k1, k2), (_A31, _A32))
+            k3 = _rhs(t + _C3 * h_try, y[0], y[1], alpha, b_eps2, sign)
+            y = _stage(s, h_try, (k1, k2, k3), (_A41, _A42, _A43))
+            k4 = _rhs(t + _C4 * h_try, y[0], y[1], alpha, b_eps2, sign)
+            y = _stage(s, h_try, (k1, k2, k3, k4), (_A51, _A52, _A53, _A54))
+            k5 = _rhs(t + _C5 * h_try, y[0], y[1], alpha, b_eps2, sign)
+            y = _stage(s, h_try, (k1, k2, k3, k4, k5), (_A61, _A62, _A63, _A64, _A65))
+            k6 = _rhs(t + h_try, y[0], y[1], alpha, b_eps2, sign)
+            # the fifth-order solution (B = the last row of A: k2's weight is zero)
+            new = _stage(s, h_try, (k1, k3, k4, k5, k6), (_B1, _B3, _B4, _B5, _B6))
+            k7 = _rhs(t + h_try, new[0], new[1], alpha, b_eps2, sign)
             nfev += 6
+            e = _stage((0.0, 0.0, 0.0), h_try, (k1, k3, k4, k5, k6, k7),
+                       (_E1, _E3, _E4, _E5, _E6, _E7))  # fmt: skip
             err = 0.0
             for j in range(3):
-                new = s[j]
-                e = 0.0
-                for m in range(7):
-                    new += h_try * _B[m] * k[m, j]
-                    e += h_try * _E[m] * k[m, j]
-                scale = atol + rtol * max(abs(s[j]), abs(new))
-                err += (e / scale) ** 2
-                tmp[j] = new
+                scale = atol + rtol * max(abs(s[j]), abs(new[j]))
+                err += (e[j] / scale) ** 2
             err = math.sqrt(err / 3.0)
             steps += 1
             if err <= 1.0:
                 t = target if last else t + h_try
-                for j in range(3):
-                    s[j] = tmp[j]
-                    k[0, j] = k[6, j]  # first same as last
+                s = new
+                k1 = k7  # first same as last
                 factor = 5.0 if err == 0.0 else min(5.0, 0.9 * err**-0.2)
                 if not last:
                     h = h_try * factor
@@ -107,6 +132,7 @@ def sweep(alpha, b_eps2, sign, s0, t0, t_out, rtol, atol, max_steps):
                 h = h_try * max(0.2, 0.9 * err**-0.2)
                 if abs(h) < 1e-14 * max(1.0, abs(t)):
                     return result, nfev, 2
-        for j in range(3):
-            result[i, j] = s[j]
+        result[i, 0] = s[0]
+        result[i, 1] = s[1]
+        result[i, 2] = s[2]
     return result, nfev, 0
