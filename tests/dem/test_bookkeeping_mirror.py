@@ -9,6 +9,8 @@ from granflow_dem.simulation import Simulation
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from granflow.stress import LayerGrid
+
 from . import bookkeeping_mirror as mirror
 from .conftest import particles, scene
 
@@ -87,7 +89,8 @@ configs = st.fixed_dictionaries(
         # (floor, (clip, lammps, onset)): each combination is its own compiled kernel, so the
         # contact-law variants are paired with one floor each to keep the compile time down;
         # on the base they are MN01's kernels: examples/mn01.toml's, the reproduction's
-        # (clipped) and tests/engine_lammps/test_compare.py's (LAMMPS' convention)
+        # (clipped, run as the reproduction runs it: measuring the contact stress, the kernel
+        # `make install` compiles) and tests/engine_lammps/test_compare.py's (LAMMPS')
         "case": st.sampled_from(
             [
                 ("bumpy_base", (False, False, True)),
@@ -128,7 +131,9 @@ def test_kernels_match_their_numpy_mirror(c):
         particles={"initial_overlap": "allow"},
         numerics={"steps_per_contact": 20},
     )
-    sim = Simulation(cfg, particles=particles(x, v, omega, d))
+    sim = Simulation(cfg, particles=particles(x, v, omega, d), contact_stress=clip)
+    if clip:  # (measuring never moves a particle: tests/stress/test_dem_contact_stress.py)
+        sim.measure_contacts(LayerGrid(y_lo=0.0, width=1.0, n_layers=3))
     p = mirror_params(sim)
     ref = mirror_state(sim)
     for _ in range(30):

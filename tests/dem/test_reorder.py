@@ -87,8 +87,10 @@ SCENES = {
         "base": {"layout": "disordered"},
     },
     "frictionless": {"effects": ["gravity", "normal_contact", "bumpy_base", "periodic_x"]},
-    # bounded in x, a flat wall and a lid: per-particle wall and lid springs
-    "wall and lid": {"effects": [*ALL, "flat_wall", "lid"], "lid": {"y": 16.0}},
+    # a flat wall: per-particle wall springs (a lid's are permuted by the same State.permute;
+    # with a lid at y = 16 no disk of this pile ever reached it, so it added only a compile).
+    # The kernel test_physics.py and test_bookkeeping_mirror.py compile.
+    "flat wall": {"effects": [*ALL, "flat_wall", "periodic_x"]},
 }
 
 
