@@ -91,19 +91,23 @@ class BasisCache:
         self._cache: OrderedDict = OrderedDict()
         self.solves = 0
         self.solvers: dict[str, str] = {}
+        self._grid: tuple[np.ndarray, np.ndarray] | None = None
 
     def get(self, alpha: float, b_eps2: float):
-        from granflow_model_micropolar.solution import spin_basis
+        from granflow_model_micropolar.solution import _grid_with_base, basis_on_grid
 
         key = (float(alpha), float(b_eps2))
         hit = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        basis, index = spin_basis(
+        if self._grid is None:  # (the sorted grid with Y = 0, made once: np.unique)
+            self._grid = _grid_with_base(self.Y)
+        grid, index = self._grid
+        basis = basis_on_grid(
             alpha,
             b_eps2,
-            self.Y,
+            grid,
             solver=self.config.solver,
             order=self.config.series_order,
             rtol=self.config.rtol,

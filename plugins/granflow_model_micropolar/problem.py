@@ -48,6 +48,9 @@ class MicropolarProblem:
         self.nodes = data.measurement.nodes
         self.Y = self.nodes / self.h
         self.cache = BasisCache(self.Y, config, size=cache_size)
+        # e^{-Y} and the constant columns of node_columns, the same at every (alpha, beta)
+        e = np.exp(-self.Y)
+        self._exp_zero_one = (e, np.zeros_like(e), np.ones_like(e))
         self.matrices = data.measurement.matrices(self.h)
         self.free_slope = config.boundary == "paper"
         self.fit_u = "u" in data.fields
@@ -64,8 +67,7 @@ class MicropolarProblem:
         U, V, R = basis.U[index], basis.V[index], basis.R[index]
         dU, dV, dR = basis.dU[index], basis.dV[index], basis.dR[index]
         dU0, dV0, dR0 = basis.dU[0], basis.dV[0], basis.dR[0]
-        e = np.exp(-self.Y)
-        zero, one = np.zeros_like(e), np.ones_like(e)
+        e, zero, one = self._exp_zero_one
         spin = {"u0": zero, "omega0": U, "c1": V, "c2": R}
         k = 0.5 * h * b
         speed = {

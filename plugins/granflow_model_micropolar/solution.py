@@ -157,13 +157,22 @@ def spin_basis(
 
     ``solver``: 'auto' (choice recorded in ``basis.reason``), 'series' (``order`` = K truncates
     to the paper's finite series), or 'stable'."""
+    grid, index = _grid_with_base(Y)
+    return basis_on_grid(alpha, b_eps2, grid, solver=solver, order=order, rtol=rtol), index
+
+
+def basis_on_grid(
+    alpha: float, b_eps2: float, grid: np.ndarray, *, solver: str, order: int | None, rtol: float
+) -> SpinBasis:
+    """:func:`spin_basis` on a grid that is already sorted, unique and starts at 0 (as
+    ``_grid_with_base`` makes it): a fit's cache makes its grid once and calls this for each
+    (α, βε²)."""
     from granflow_model_micropolar import series, stable
 
     if not (np.isfinite(alpha) and alpha > 0):
         raise NumericalError(f"alpha must be positive and finite, got {alpha!r}")
     if not (np.isfinite(b_eps2) and b_eps2 > 0):
         raise NumericalError(f"beta*eps^2 must be positive and finite, got {b_eps2!r}")
-    grid, index = _grid_with_base(Y)
     t0 = time.perf_counter()
     if order is not None and solver == "auto":
         solver = "series"
@@ -209,4 +218,4 @@ def spin_basis(
                 f"{solver} solver gave non-finite {name} (alpha = {alpha:g}, "
                 f"beta*eps^2 = {b_eps2:g})"
             )
-    return basis, index
+    return basis
