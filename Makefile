@@ -24,8 +24,8 @@ $(STAMP): pyproject.toml $(PLUGIN_PACKAGES)
 
 install: $(STAMP)
 
-# The full reproduction took 144-150 s on 2 cores here on 2026-12-17, 85 % of it the simulation
-# (docs/reproduction/report.md); `granflow reproduce --quick` is the short version.
+# The full reproduction took 93-117 s on 2 cores here on 2026-12-17 (17:51-17:58 UTC), 79-100 s of
+# it the simulation (README); `granflow reproduce --quick` is the short version.
 demo: $(STAMP)
 	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce -o results
 

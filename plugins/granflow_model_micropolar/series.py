@@ -116,7 +116,8 @@ def coefficients(alpha: float, b_eps2: float, order: int | None = None) -> Serie
 def far_start(alpha: float, b_eps2: float, Y: float, order: int) -> tuple[float, float]:
     """(ω̃₁, dω̃₁/dY) at one point Y from the terms k ≤ ``order``: the stable solver's start far
     from the base, where αη² ≤ 1e−8 and a dozen terms are exact. The b-recursion and a sum in
-    plain Python: evaluate()'s arrays cost ~15× more for one point (docs/performance.md)."""
+    plain Python: coefficients() and evaluate() took ~25× longer for one point (147 against
+    6 µs on the development VM)."""
     x = math.exp(-2.0 * Y)  # η²
     four_over_b = 4.0 / b_eps2
     b_k = 1.0
