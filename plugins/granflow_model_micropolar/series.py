@@ -113,25 +113,6 @@ def coefficients(alpha: float, b_eps2: float, order: int | None = None) -> Serie
     return SeriesCoefficients(alpha, b_eps2, np.array(a), np.array(b), np.array(c), converged)
 
 
-def far_start(alpha: float, b_eps2: float, Y: float, order: int) -> tuple[float, float]:
-    """(ω̃₁, dω̃₁/dY) at one point Y from the terms k ≤ ``order``: the stable solver's start far
-    from the base, where αη² ≤ 1e−8 and a dozen terms are exact. The b-recursion and a sum in
-    plain Python: coefficients() and evaluate() took ~25× longer for one point (147 against
-    6 µs on the development VM)."""
-    x = math.exp(-2.0 * Y)  # η²
-    four_over_b = 4.0 / b_eps2
-    b_k = 1.0
-    power = 1.0
-    w1, dw1 = 1.0, 0.0
-    for k in range(1, order + 1):
-        m = 2 * k
-        b_k *= alpha / (m * m) * (four_over_b - (m - 2) ** 2)
-        power *= x
-        w1 += b_k * power
-        dw1 -= m * b_k * power
-    return w1, dw1
-
-
 @dataclass(frozen=True)
 class SeriesFunctions:
     """ω̃_p, ω̃₁, ω̃₂ and their first two Y-derivatives on a grid."""
