@@ -103,10 +103,14 @@ class LeastSquaresResult:
     n_evaluations: int
     message: str
     at_bound: tuple[str, ...] = ()
+    #: parameters the residuals do not change with at the optimum (a zero Jacobian column):
+    #: undetermined, with an infinite stderr and no correlations
+    insensitive: tuple[str, ...] = ()
     scaled_by_residuals: bool = False  # errors unknown: covariance scaled by chi2/dof
     error_scale: float = 1.0  # sqrt(chi2/dof) for a rejected weighted fit, else 1
     unscaled_covariance: np.ndarray | None = None  # (JᵀJ)⁻¹ before any χ²/dof scaling
     noise_factor: np.ndarray | None = None  # sd factor for a covariance estimated from blocks
+    #: of the column-equilibrated Jacobian, over the parameters not ``insensitive``
     singular_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
     weakest_direction: np.ndarray = field(default_factory=lambda: np.zeros(0))
     starts: list[dict[str, Any]] = field(default_factory=list)  # multi-start record
@@ -201,6 +205,12 @@ class LeastSquaresResult:
                     f"{name} is not determined by the data: stderr {err:.3g} exceeds "
                     f"|value| {abs(value):.3g}"
                 )
+        for name in self.insensitive:
+            out.append(
+                f"the fit does not depend on {name} at the fitted point (zero sensitivity, or "
+                f"below {NEGLIGIBLE_SENSITIVITY:g} standard errors for an e-fold change): it is "
+                "undetermined (its stderr is reported as infinite)"
+            )
         for name in self.at_bound:
             out.append(
                 f"{name} ran to its bound: its value is a limit the data push towards, not an "
@@ -330,42 +340,17 @@ def fit(
         if (np.isfinite(l) and zi - l <= 1e-6 * max(1.0, abs(l)))
         or (np.isfinite(h) and h - zi <= 1e-6 * max(1.0, abs(h)))
     )
-    # central differences in natural units for the covariance (2-point Jacobians from the
-    # optimiser are good enough to steer, not to report errors from)
-    steps = np.array(
-        [
-            max(abs(v), 1e-12) * 1e-5 if p.positive else 1e-5 * max(abs(v), 1e-3)
-            for p, v in zip(params, values, strict=False)
-        ]
-    )
     natural = _safe(residual_fn, n_data)
-    J = _jacobian(natural, values, steps, r)
+    J = _jacobian(natural, values, _steps(params, values), r)
     if J is None or not np.all(np.isfinite(J)):
         raise FitError(
             "the model cannot be evaluated near the fitted parameters "
             + ", ".join(f"{p.name}={v:.4g}" for p, v in zip(params, values, strict=False))
         )
-    # equilibrate the columns: the singular values then measure identifiability in relative
-    # units, independent of the parameters' scales
-    norms = np.linalg.norm(J, axis=0)
-    if np.any(norms == 0):
-        dead = [p.name for p, nrm in zip(params, norms, strict=False) if nrm == 0]
-        raise FitError(
-            f"the data do not depend on {', '.join(dead)} at all (zero sensitivity); fix "
-            "these parameters or add data that constrain them"
-        )
-    U, s, Vt = np.linalg.svd(J / norms, full_matrices=False)
-    if s[-1] <= s[0] * 1e-13:
-        cov = np.full((k, k), np.inf)
-    else:
-        inv = (Vt.T / s**2) @ Vt
-        cov = inv / np.outer(norms, norms)
-    dof = n_data - k
-    noise = None
-    if whitening is not None and whitening.kind == "full" and whitening.n_blocks > 0:
-        if np.all(np.isfinite(cov)):
-            noise = np.sqrt(covariance_noise_factors(J, whitening))
-            cov = cov * np.outer(noise, noise)
+    if np.any(np.linalg.norm(J, axis=0) == 0):
+        _refuse_parameters_dead_everywhere(natural, params, J)
+    dead = _insensitive(J, params, values)
+    cov, noise, s, weakest, insensitive = _covariance(J, params, whitening, dead)
     for name in at_bound:  # a limit, not an estimate: no finite error, no correlations
         i = [p.name for p in params].index(name)
         cov[i, :] = 0.0
@@ -373,12 +358,12 @@ def fit(
         cov[i, i] = np.inf
     unscaled = cov.copy()
     scale = 1.0
+    dof = n_data - k
     if not errors_known:
         cov = cov * (chi2 / dof)
     elif chi2_p_value(chi2, dof) < REJECT_P:
         scale = math.sqrt(chi2 / dof)
         cov = cov * (chi2 / dof)
-    weakest = Vt[-1] * np.sign(Vt[-1][np.argmax(np.abs(Vt[-1]))])
     return LeastSquaresResult(
         names=tuple(p.name for p in params),
         values=values,
@@ -390,6 +375,7 @@ def fit(
         n_evaluations=nfev + 2 * k,
         message=message,
         at_bound=at_bound,
+        insensitive=insensitive,
         scaled_by_residuals=not errors_known,
         error_scale=scale,
         unscaled_covariance=unscaled,
@@ -398,6 +384,103 @@ def fit(
         weakest_direction=weakest,
         positive=tuple(p.positive for p in params),
     )
+
+
+def _steps(params: Sequence[Parameter], values: np.ndarray) -> np.ndarray:
+    """Central-difference steps in natural units for the covariance (2-point Jacobians from
+    the optimiser are good enough to steer, not to report errors from)."""
+    return np.array(
+        [
+            max(abs(v), 1e-12) * 1e-5 if p.positive else 1e-5 * max(abs(v), 1e-3)
+            for p, v in zip(params, values, strict=False)
+        ]
+    )
+
+
+def _refuse_parameters_dead_everywhere(natural, params: Sequence[Parameter], J: np.ndarray):
+    """A FitError for parameters the residuals depend on neither at the optimum (a zero column
+    of ``J``) nor at their start values: the model does not use them, and fixing them is the
+    user's call. One the fit ran into a region where it no longer matters (dead at the
+    optimum only) is a property of the data, reported as undetermined (:func:`_insensitive`)."""
+    start = np.array([p.start for p in params])
+    J0 = _jacobian(natural, start, _steps(params, start), natural(start))
+    if J0 is None:
+        return  # not evaluable around the start: no evidence that the model ignores them
+    dead = (np.linalg.norm(J, axis=0) == 0) & (np.linalg.norm(J0, axis=0) == 0)
+    if dead.any():
+        names = [p.name for p, d in zip(params, dead, strict=True) if d]
+        raise FitError(
+            f"the data do not depend on {', '.join(names)} at all (zero sensitivity); fix "
+            "these parameters or add data that constrain them"
+        )
+
+
+#: a scale parameter whose relative change by 1 (×e) moves the whitened residuals by less than
+#: this (in norm: Δχ² < 1e-12) has no effect on the fit: :func:`_insensitive`
+NEGLIGIBLE_SENSITIVITY = 1e-6
+
+
+def _insensitive(J: np.ndarray, params: Sequence[Parameter], values: np.ndarray) -> np.ndarray:
+    """Which parameters the fit does not depend on at the optimum: an exactly zero Jacobian
+    column, or for a scale (positive) parameter one whose e-fold change moves the whitened
+    residuals by less than NEGLIGIBLE_SENSITIVITY.
+
+    Both arise where the fit has run a parameter into a limit in which it no longer matters (a
+    viscosity run up until the shear it sets is below the data's errors, then below round-off).
+    Along such a flat direction the optimiser stops wherever its tolerances say, and the last
+    bits of the model decide whether the column there is zero or merely tiny; the threshold
+    gives both the same verdict, and keeps the tiny column's correlations out of the others'
+    errors. Relative sensitivity means something only for scale parameters, so any other
+    parameter must be exactly dead to count."""
+    norms = np.linalg.norm(J, axis=0)
+    relative = np.array(
+        [
+            n * abs(v) if p.positive else math.inf
+            for p, n, v in zip(params, norms, values, strict=True)
+        ]
+    )
+    return (norms == 0) | (relative < NEGLIGIBLE_SENSITIVITY)
+
+
+def _covariance(
+    J: np.ndarray, params: Sequence[Parameter], whitening: Whitening | None, dead: np.ndarray
+):
+    """(covariance, noise factors or None, singular values, weakest direction, insensitive
+    names) from the Jacobian at the optimum, with the parameters ``dead`` (:func:`_insensitive`)
+    undetermined: an infinite variance and no correlations. The others' covariance, the
+    singular values and the weakest direction (0 for the dead) come from the other columns, so
+    the condition number measures what the data do constrain, and the dead parameters have
+    their own warning. Only a fit with no column left is an error."""
+    k = len(params)
+    live = ~dead
+    if not live.any():
+        raise FitError(
+            "the data depend on none of the parameters at the fitted point (zero sensitivity "
+            f"to {', '.join(p.name for p in params)}); fix some or add data that constrain them"
+        )
+    # equilibrate the columns: the singular values then measure identifiability in relative
+    # units, independent of the parameters' scales
+    Jl = J if live.all() else J[:, live]  # not a copy when all live: the same bits as before
+    nl = np.linalg.norm(Jl, axis=0)
+    _, s, Vt = np.linalg.svd(Jl / nl, full_matrices=False)
+    if s[-1] <= s[0] * 1e-13:
+        cov_live = np.full((s.size, s.size), np.inf)
+    else:
+        cov_live = ((Vt.T / s**2) @ Vt) / np.outer(nl, nl)
+    noise = None
+    if whitening is not None and whitening.kind == "full" and whitening.n_blocks > 0:
+        if np.all(np.isfinite(cov_live)):
+            noise_live = np.sqrt(covariance_noise_factors(Jl, whitening))
+            cov_live = cov_live * np.outer(noise_live, noise_live)
+            noise = np.ones(k)
+            noise[live] = noise_live
+    cov = np.zeros((k, k))
+    cov[np.ix_(live, live)] = cov_live
+    cov[~live, ~live] = np.inf
+    weakest = np.zeros(k)
+    weakest[live] = Vt[-1] * np.sign(Vt[-1][np.argmax(np.abs(Vt[-1]))])
+    insensitive = tuple(p.name for p, d in zip(params, dead, strict=True) if d)
+    return cov, noise, s, weakest, insensitive
 
 
 def multi_start(

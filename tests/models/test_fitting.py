@@ -95,6 +95,32 @@ def test_too_few_data_and_dead_parameters_are_errors():
         fit(lambda p: p[0] - x, [Parameter("a", 0), Parameter("b", 1.0)], 10)
 
 
+@pytest.mark.parametrize("b_start", [0.2, 0.5, 0.9])
+def test_a_parameter_run_out_of_its_effect_is_undetermined_not_an_error(b_start):
+    """y = a + min(b, 1)·x with data of slope 3: the fit runs b past 1, where the model no
+    longer changes with it (a zero Jacobian column at the optimum, not at the start). b is
+    then undetermined, and a is the least-squares value with the slope held at 1 (closed
+    form: the mean of y − x)."""
+    x = np.linspace(0, 1, 12)
+    y = 0.3 + 3.0 * x + 0.01 * np.cos(7 * x)
+    res = fit(
+        lambda p: (p[0] + min(p[1], 1.0) * x - y) / 0.1,
+        [Parameter("a", 0.0), Parameter("b", b_start)],
+        x.size,
+    )
+    assert res.value("b") > 1.0
+    assert res.insensitive == ("b",)
+    assert math.isinf(res.error("b")) and res.correlation[0, 1] == 0.0
+    # to the optimiser's tolerance: it steers with 2-point Jacobians (~1.5e-8 relative) on
+    # residuals of up to 20 sigma here
+    assert res.value("a") == pytest.approx(np.mean(y - x), abs=1e-6)
+    # the error of a is that of a mean of 12 points of sigma 0.1 (scaled: the data reject the
+    # fit, so the error carries sqrt(chi2/dof))
+    assert res.stderr_unscaled[0] == pytest.approx(0.1 / math.sqrt(12), rel=1e-6)
+    warnings = res.identifiability_warnings()
+    assert any("does not depend on b at the fitted point" in w for w in warnings)
+
+
 def test_degenerate_pair_is_reported():
     x = np.linspace(0, 1, 20)
     # only a*b matters: the data cannot separate a from b

@@ -5,12 +5,18 @@ parameters. Its design spans 12 decades of singular values, which once ended the
 LinAlgError from the covariance-noise correction, and its centre-evaluated variant cannot be
 fitted at all (a parameter without sensitivity), which ended the whole report with exit 3.
 The default fits stand, so the report is written and says which variant is missing and why.
+
+Its default micropolar fit runs μ/ρ₀ up a flat valley (no shear amplitude the data resolve)
+until the shear it sets is below round-off. Where the optimiser stops there is decided by the
+last bits of the data and the solver, and once decided between a fit and a zero-sensitivity
+error (exit 3): the verdict must not depend on those bits.
 """
 
 from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -48,3 +54,34 @@ def test_a_tiny_lammps_flow_gets_a_report(tmp_path, contact_stress):
         fitted = summary["mu_over_rho0"][key]["value"] is not None
         named = f"The variant with {label} could not be fitted" in report
         assert fitted != named, (key, fitted, named)
+
+
+@pytest.mark.slow
+def test_the_tiny_flows_micropolar_verdict_does_not_depend_on_round_off(tmp_path):
+    import warnings
+
+    from granflow.comparison import density_for, fit_with_density
+    from granflow.reproduce.analysis import _models
+    from granflow.schema import read_profiles
+
+    args = ["reproduce", "--quick", "-o", str(tmp_path / "r")]
+    for s in TINY:
+        args += ["--set", s]
+    assert CliRunner().invoke(main, args).exit_code == 0
+    keys = ("alpha", "beta", "alpha_over_beta", "mu_over_rho0")
+    verdicts = []
+    for seed in range(5):
+        ps = read_profiles(tmp_path / "r" / "profiles.h5")
+        rng = np.random.default_rng(seed)
+        if seed:  # the data changed in their last bits (1e-13 relative)
+            for f in ps.fields.values():
+                f.mean[...] = f.mean * (1 + 1e-13 * rng.standard_normal(f.mean.shape))
+        (_, _, ns_cfg), (_, cls, cfg) = _models()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fit = fit_with_density(cls(), ps, cfg, density_for(ps, ns_cfg))
+        details = fit.info["parameter_details"]
+        verdicts.append({k: details[k]["status"] for k in keys})
+    # these 8 layers set no shear amplitude: mu/rho0 is undetermined, every time
+    assert verdicts[0]["mu_over_rho0"] == "undetermined"
+    assert all(v == verdicts[0] for v in verdicts), verdicts
