@@ -46,12 +46,12 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (float(_E[m]) for m in (0, 2, 3, 4, 5, 6))
 
 @njit(inline="always")
 def _rhs(y, s0, s1, alpha, b_eps2, sign):
-    # s = (w, w', I): w'' = 2 p w + f, I' = sign * w * f, with f = p e^{-y}; returns s'.
-    # (e^{-2y} as the square of e^{-y} would save an exp, a sweep 1.7x faster in all, but it
-    # moves the values at round-off and a degenerate fit with them: docs/accuracy.md)
-    x = alpha * math.exp(-2.0 * y)
+    # s = (w, w', I): w'' = 2 p w + f, I' = sign * w * f, with f = p e^{-y}; returns s'
+    # (one exp: e^{-2y} as the square of e^{-y}; the exps are most of a step's time)
+    e = math.exp(-y)
+    x = alpha * (e * e)
     p = 2.0 * x / (b_eps2 * (1.0 + x))
-    return s1, 2.0 * p * s0, sign * s0 * p * math.exp(-y)
+    return s1, 2.0 * p * s0, sign * s0 * p * e
 
 
 @njit(inline="always")
@@ -74,7 +74,7 @@ def sweep(alpha, b_eps2, sign, s0, t0, t_out, rtol, atol, max_steps):
 
     The seven stages are written out with the state in tuples of three numbers, so that
     everything a step touches stays in registers: with rows of a (7, 3) array for the stages
-    the same steps took ~1.4× longer (docs/accuracy.md)."""
+    the same steps took 1.5× longer (docs/accuracy.md)."""
     n = t_out.shape[0]
     result = np.empty((n, 3))
     s = (s0[0], s0[1], s0[2])

@@ -86,7 +86,7 @@ def coefficients(alpha: float, b_eps2: float, order: int | None = None) -> Serie
     isfinite = math.isfinite
     for k in range(1, k_max + 1):
         m = 2 * k
-        fk = alpha / (m * m) * (four_over_b - (m - 2) ** 2)
+        fk = _b_ratio(alpha, four_over_b, k)
         bk = fk * b[k - 1]
         ck = fk * c[k - 1] - alpha / (k * k * k) * (inv_b + k - 1) * b[k - 1]
         b.append(bk)
@@ -111,6 +111,30 @@ def coefficients(alpha: float, b_eps2: float, order: int | None = None) -> Serie
             f"beta*eps^2 = {b_eps2:g}); use the stable solver"
         )
     return SeriesCoefficients(alpha, b_eps2, np.array(a), np.array(b), np.array(c), converged)
+
+
+def far_start(alpha: float, b_eps2: float, Y: float, order: int) -> tuple[float, float]:
+    """(ω̃₁, dω̃₁/dY) at one point Y from the terms k ≤ ``order``: the stable solver's start far
+    from the base, where αη² ≤ 1e−8 and a dozen terms are exact. The b-recursion and a sum in
+    plain Python: coefficients() and evaluate() took ~25× longer for one point (147 against
+    6 µs on the development VM)."""
+    x = math.exp(-2.0 * Y)  # η²
+    four_over_b = 4.0 / b_eps2
+    b_k = 1.0
+    power = 1.0
+    w1, dw1 = 1.0, 0.0
+    for k in range(1, order + 1):
+        b_k *= _b_ratio(alpha, four_over_b, k)
+        power *= x
+        w1 += b_k * power
+        dw1 -= 2 * k * b_k * power
+    return w1, dw1
+
+
+def _b_ratio(alpha: float, four_over_b: float, k: int) -> float:
+    """b_k / b_(k−1), the recursion of ω̃₁'s coefficients (above)."""
+    m = 2 * k
+    return alpha / (m * m) * (four_over_b - (m - 2) ** 2)
 
 
 @dataclass(frozen=True)

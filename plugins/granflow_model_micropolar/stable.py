@@ -93,8 +93,8 @@ def solve(alpha: float, b_eps2: float, Y, *, rtol: float = 1e-12) -> StableSweep
 
     Y_L = far_point(alpha, Y[-1])
     # alpha*eta_L^2 <= 1e-8: twelve terms of the eta-series are exact there for any alpha
-    start = series.evaluate(series.coefficients(alpha, b_eps2, order=12), [Y_L])
-    s_in = np.array([start.w1[0], start.dw1[0], _tail_integral(alpha, b_eps2, math.exp(-Y_L))])
+    w1_L, dw1_L = series.far_start(alpha, b_eps2, Y_L, order=12)
+    s_in = np.array([w1_L, dw1_L, _tail_integral(alpha, b_eps2, math.exp(-Y_L))])
     inward, n_in, status_in = _kernels.sweep(
         alpha, b_eps2, -1.0, s_in, Y_L, np.ascontiguousarray(Y[::-1]), rtol, atol, max_steps
     )

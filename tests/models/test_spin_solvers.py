@@ -208,6 +208,18 @@ def test_numba_sweep_matches_scipy_solve_ivp():
     assert np.max(np.abs(got.T - ref.y) / np.maximum(1e-300, np.abs(ref.y) + 1e-30)) < 1e-9
 
 
+@pytest.mark.parametrize(
+    "alpha, b_eps2, Y", [(0.1, 0.03, 9.0), (5.0, 1e-4, 12.0), (0.5, 1e-2, 7.0)]
+)
+def test_the_stable_solvers_far_start_is_the_series_value_there(alpha, b_eps2, Y):
+    """The far start sums the same twelve terms as the series' own evaluation (the stable
+    solver's mpmath test above checks the whole solve that starts from it)."""
+    full = series.evaluate(series.coefficients(alpha, b_eps2, order=12), [Y])
+    w1, dw1 = series.far_start(alpha, b_eps2, Y, order=12)
+    assert w1 == pytest.approx(full.w1[0], rel=1e-14)
+    assert dw1 == pytest.approx(full.dw1[0], rel=1e-12, abs=1e-300)
+
+
 def test_nonpositive_parameters_rejected():
     for alpha, b in ((0.0, 0.1), (-1, 0.1), (0.1, 0.0), (float("nan"), 0.1)):
         with pytest.raises(NumericalError):
