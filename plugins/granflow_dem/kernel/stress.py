@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
+from granflow_dem._flags import LLVM_INLINED_FLAGS
 from granflow_dem._layout import MAX_LAYERS, STRESS_WRITERS, Forces
 
 #: the six sums, in the order of granflow.stress.CONTACT_COLUMNS
@@ -96,15 +97,7 @@ def _add_contact(sums, writer, y_a, branch, force, torques, grid):
     gamma = bx * fy - by * fx  # the contact's S_xy - S_yx moment
     total = t_a + t_b
     for k in range(lo, hi + 1):
-        if k0 == k1:
-            s1 = 0.0
-            s2 = 1.0
-        else:
-            e = y_lo + k * w
-            a = min(max((e - y_a) / by, 0.0), 1.0)
-            b = min(max((e + w - y_a) / by, 0.0), 1.0)
-            s1 = min(a, b)
-            s2 = max(a, b)
+        s1, s2 = _piece(k, k0, k1, y_a, by, grid)
         lam = s2 - s1
         if lam <= 0.0:
             continue
@@ -116,6 +109,21 @@ def _add_contact(sums, writer, y_a, branch, force, torques, grid):
         sums[writer, k, 3] += by * fy * lam
         sums[writer, k, 4] += by * (t_a * lam - total * moment)
         sums[writer, k, 5] += gamma * ramp
+
+
+@njit(**LLVM_INLINED_FLAGS)
+def _piece(k, k0, k1, y_a, by, grid):
+    """The part [s1, s2] of the branch line (parameter s from a to b) in layer k: all of it
+    when the line stays in one layer. (A function of its own, inlined by LLVM, not by numba:
+    these branches inlined into the passes made numba's SSA check warn, a
+    NumbaIRAssumptionWarning, in every compile of a measuring kernel.)"""
+    if k0 == k1:
+        return 0.0, 1.0
+    y_lo, w = grid
+    e = y_lo + k * w
+    a = min(max((e - y_a) / by, 0.0), 1.0)
+    b = min(max((e + w - y_a) / by, 0.0), 1.0)
+    return min(a, b), max(a, b)
 
 
 @njit(inline="always")
