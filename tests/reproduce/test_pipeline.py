@@ -11,6 +11,7 @@ from granflow.cache import StageCache
 from granflow.cli import main
 from granflow.driver import RunInterrupted
 from granflow.paper import PAPER
+from granflow.profiling import ProfileWarning
 from granflow.reproduce.pipeline import run_pipeline
 from granflow.reproduce.report import _explain, summary_record
 from granflow.schema import read_profiles
@@ -27,10 +28,18 @@ TINY = (
 )
 
 
+def unsteady():
+    """40 τ of a 60-disk flow from t = 20 is not steady: its T differs between the window's
+    halves by 7.6 standard errors (p ~ 1e-6), the young flow's trend, not chance. Every run
+    that profiles it must say so."""
+    return pytest.warns(ProfileWarning, match="the flow is not steady over the time window")
+
+
 @pytest.fixture(scope="module")
 def outcome(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    return run_pipeline(out, preset="quick", overrides=TINY)
+    with unsteady():
+        return run_pipeline(out, preset="quick", overrides=TINY)
 
 
 def test_every_output_is_written(outcome):
@@ -88,7 +97,8 @@ def test_report_has_the_measured_constitutive_law_section_and_the_picture(outcom
 def test_second_run_reuses_every_stage_and_force_redoes_them(outcome):
     again = run_pipeline(outcome.out_dir, preset="quick", overrides=TINY)
     assert all(s["reused"] for s in again.stages.values()), again.stages
-    forced = run_pipeline(outcome.out_dir, preset="quick", overrides=TINY, force=True)
+    with unsteady():
+        forced = run_pipeline(outcome.out_dir, preset="quick", overrides=TINY, force=True)
     assert not any(s["reused"] for s in forced.stages.values())
 
 
@@ -102,7 +112,10 @@ def test_a_changed_setting_reruns_from_the_simulation(outcome):
         if event.info.get("stage") == "profiles":
             stop.set(signal.SIGINT)
 
-    with pytest.raises(RunInterrupted, match=r"compare stage \(stages done: simulate, profiles\)"):
+    interrupted = pytest.raises(
+        RunInterrupted, match=r"compare stage \(stages done: simulate, profiles\)"
+    )
+    with interrupted, unsteady():
         run_pipeline(
             outcome.out_dir,
             preset="quick",
