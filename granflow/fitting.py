@@ -103,8 +103,9 @@ class LeastSquaresResult:
     n_evaluations: int
     message: str
     at_bound: tuple[str, ...] = ()
-    #: parameters the residuals do not change with at the optimum (a zero Jacobian column):
-    #: undetermined, with an infinite stderr and no correlations
+    #: parameters the residuals do not change with at the optimum (a zero Jacobian column, or
+    #: a scale parameter's negligible one: _insensitive): undetermined, with an infinite
+    #: stderr and no correlations
     insensitive: tuple[str, ...] = ()
     scaled_by_residuals: bool = False  # errors unknown: covariance scaled by chi2/dof
     error_scale: float = 1.0  # sqrt(chi2/dof) for a rejected weighted fit, else 1

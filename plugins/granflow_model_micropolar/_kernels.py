@@ -74,7 +74,7 @@ def sweep(alpha, b_eps2, sign, s0, t0, t_out, rtol, atol, max_steps):
 
     The seven stages are written out with the state in tuples of three numbers, so that
     everything a step touches stays in registers: with rows of a (7, 3) array for the stages
-    the same steps took 1.5× longer (docs/accuracy.md)."""
+    the same steps took ~1.4× longer (docs/accuracy.md)."""
     n = t_out.shape[0]
     result = np.empty((n, 3))
     s = (s0[0], s0[1], s0[2])
