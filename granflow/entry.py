@@ -5,7 +5,9 @@ imports (granflow.signals): a signal while the process starts must not become a 
 The run commands (simulate, reproduce, sweep) keep the flag for their whole work and end
 with one line and status 130 / 143; the other commands get Python's own handling back
 (granflow.cli) and a signal that came while starting is delivered then. A signal that comes
-after a run command has finished, while the process ends, still gives its status.
+after a run command has finished, before the exit status is decided, still gives its status
+(and one line); once the status is decided, while the interpreter tears down, signals are
+ignored and the status stands.
 """
 
 from __future__ import annotations

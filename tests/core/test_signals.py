@@ -130,8 +130,15 @@ def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> tuple[s
     process = Process(granflow("simulate", scene, "-o", out, *OVERRIDES), nice=nice)
     seen = send_at(moment, process, out)
     outcome = process.finish()
-    if outcome.signals_sent == 0:  # the run had ended first (an "end" moment missed)
+    decided = moment.kind == "end" and outcome.returncode == 0
+    if outcome.signals_sent == 0 or decided:
+        # an "end" moment missed: the run had ended first, or had decided its exit status
+        # (after which a signal changes nothing, granflow.entry): on a loaded machine the
+        # poller can see the complete file late, when the process is tearing down
         assert outcome.returncode == 0, outcome.stderr
+        assert not [line for line in outcome.lines if line.startswith("interrupted")]
+        if decided:
+            assert_same_run(whole, out, resumes=0)
         return "missed", seen
     assert outcome.returncode == STATUS[moment.signum], outcome.stderr
     ended = out.exists() and file_status(out)[0] == "complete"
