@@ -348,10 +348,17 @@ def fit(
             "the model cannot be evaluated near the fitted parameters "
             + ", ".join(f"{p.name}={v:.4g}" for p, v in zip(params, values, strict=False))
         )
-    if np.any(np.linalg.norm(J, axis=0) == 0):
-        _refuse_parameters_dead_everywhere(natural, params, J)
-    dead = _insensitive(J, params, values)
-    cov, noise, s, weakest, insensitive = _covariance(J, params, whitening, dead)
+    norms = np.linalg.norm(J, axis=0)
+    if np.any(norms == 0):
+        _refuse_parameters_dead_everywhere(natural, params, norms == 0)
+    dead = _insensitive(norms, params, values)
+    if dead.all():
+        raise FitError(
+            "the data depend on none of the parameters at the fitted point (zero sensitivity "
+            f"to {', '.join(p.name for p in params)}); fix some or add data that constrain them"
+        )
+    cov, noise, s, weakest = _covariance(J, norms, whitening, dead)
+    insensitive = tuple(p.name for p, d in zip(params, dead, strict=True) if d)
     for name in at_bound:  # a limit, not an estimate: no finite error, no correlations
         i = [p.name for p in params].index(name)
         cov[i, :] = 0.0
@@ -398,16 +405,17 @@ def _steps(params: Sequence[Parameter], values: np.ndarray) -> np.ndarray:
     )
 
 
-def _refuse_parameters_dead_everywhere(natural, params: Sequence[Parameter], J: np.ndarray):
-    """A FitError for parameters the residuals depend on neither at the optimum (a zero column
-    of ``J``) nor at their start values: the model does not use them, and fixing them is the
-    user's call. One the fit ran into a region where it no longer matters (dead at the
-    optimum only) is a property of the data, reported as undetermined (:func:`_insensitive`)."""
+def _refuse_parameters_dead_everywhere(natural, params: Sequence[Parameter], dead_at_optimum):
+    """A FitError for parameters the residuals depend on neither at the optimum
+    (``dead_at_optimum``: a zero Jacobian column there) nor at their start values: the model
+    does not use them, and fixing them is the user's call. One the fit ran into a region where
+    it no longer matters (dead at the optimum only) is a property of the data, reported as
+    undetermined (:func:`_insensitive`)."""
     start = np.array([p.start for p in params])
     J0 = _jacobian(natural, start, _steps(params, start), natural(start))
     if J0 is None:
         return  # not evaluable around the start: no evidence that the model ignores them
-    dead = (np.linalg.norm(J, axis=0) == 0) & (np.linalg.norm(J0, axis=0) == 0)
+    dead = dead_at_optimum & (np.linalg.norm(J0, axis=0) == 0)
     if dead.any():
         names = [p.name for p, d in zip(params, dead, strict=True) if d]
         raise FitError(
@@ -421,10 +429,10 @@ def _refuse_parameters_dead_everywhere(natural, params: Sequence[Parameter], J: 
 NEGLIGIBLE_SENSITIVITY = 1e-6
 
 
-def _insensitive(J: np.ndarray, params: Sequence[Parameter], values: np.ndarray) -> np.ndarray:
-    """Which parameters the fit does not depend on at the optimum: an exactly zero Jacobian
-    column, or for a scale (positive) parameter one whose e-fold change moves the whitened
-    residuals by less than NEGLIGIBLE_SENSITIVITY.
+def _insensitive(norms: np.ndarray, params: Sequence[Parameter], values: np.ndarray) -> np.ndarray:
+    """Which parameters the fit does not depend on at the optimum, from the Jacobian's column
+    ``norms`` there: an exactly zero column, or for a scale (positive) parameter one whose
+    e-fold change moves the whitened residuals by less than NEGLIGIBLE_SENSITIVITY.
 
     Both arise where the fit has run a parameter into a limit in which it no longer matters (a
     viscosity run up until the shear it sets is below the data's errors, then below round-off).
@@ -433,7 +441,6 @@ def _insensitive(J: np.ndarray, params: Sequence[Parameter], values: np.ndarray)
     gives both the same verdict, and keeps the tiny column's correlations out of the others'
     errors. Relative sensitivity means something only for scale parameters, so any other
     parameter must be exactly dead to count."""
-    norms = np.linalg.norm(J, axis=0)
     relative = np.array(
         [
             n * abs(v) if p.positive else math.inf
@@ -443,26 +450,19 @@ def _insensitive(J: np.ndarray, params: Sequence[Parameter], values: np.ndarray)
     return (norms == 0) | (relative < NEGLIGIBLE_SENSITIVITY)
 
 
-def _covariance(
-    J: np.ndarray, params: Sequence[Parameter], whitening: Whitening | None, dead: np.ndarray
-):
-    """(covariance, noise factors or None, singular values, weakest direction, insensitive
-    names) from the Jacobian at the optimum, with the parameters ``dead`` (:func:`_insensitive`)
-    undetermined: an infinite variance and no correlations. The others' covariance, the
-    singular values and the weakest direction (0 for the dead) come from the other columns, so
-    the condition number measures what the data do constrain, and the dead parameters have
-    their own warning. Only a fit with no column left is an error."""
-    k = len(params)
+def _covariance(J: np.ndarray, norms: np.ndarray, whitening: Whitening | None, dead: np.ndarray):
+    """(covariance, noise factors or None, singular values, weakest direction) from the
+    Jacobian at the optimum and its column ``norms``, with the parameters ``dead``
+    (:func:`_insensitive`) undetermined: an infinite variance and no correlations. The others'
+    covariance, the singular values and the weakest direction (0 for the dead) come from the
+    other columns, so the condition number measures what the data do constrain, and the dead
+    parameters have their own warning. At least one parameter must be live (``fit`` checks)."""
+    k = J.shape[1]
     live = ~dead
-    if not live.any():
-        raise FitError(
-            "the data depend on none of the parameters at the fitted point (zero sensitivity "
-            f"to {', '.join(p.name for p in params)}); fix some or add data that constrain them"
-        )
     # equilibrate the columns: the singular values then measure identifiability in relative
     # units, independent of the parameters' scales
     Jl = J if live.all() else J[:, live]  # not a copy when all live: the same bits as before
-    nl = np.linalg.norm(Jl, axis=0)
+    nl = norms[live]
     _, s, Vt = np.linalg.svd(Jl / nl, full_matrices=False)
     if s[-1] <= s[0] * 1e-13:
         cov_live = np.full((s.size, s.size), np.inf)
@@ -480,8 +480,7 @@ def _covariance(
     cov[~live, ~live] = np.inf
     weakest = np.zeros(k)
     weakest[live] = Vt[-1] * np.sign(Vt[-1][np.argmax(np.abs(Vt[-1]))])
-    insensitive = tuple(p.name for p, d in zip(params, dead, strict=True) if d)
-    return cov, noise, s, weakest, insensitive
+    return cov, noise, s, weakest
 
 
 def multi_start(
