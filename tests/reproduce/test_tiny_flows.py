@@ -36,17 +36,32 @@ TINY = (
 )
 
 
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    """``reproduced(contact_stress)``: (the output folder, the CLI result) of the tiny flow's
+    `reproduce --quick`, run once per setting for the module's tests."""
+    runs = {}
+
+    def run(contact_stress: bool):
+        if contact_stress not in runs:
+            out = tmp_path_factory.mktemp("tiny") / "r"
+            sets = [*TINY, *(["profile.contact_stress=true"] if contact_stress else [])]
+            args = ["reproduce", "--quick", "-o", str(out)]
+            for s in sets:
+                args += ["--set", s]
+            runs[contact_stress] = (out, CliRunner().invoke(main, args))
+        return runs[contact_stress]
+
+    return run
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("contact_stress", [False, True])
-def test_a_tiny_lammps_flow_gets_a_report(tmp_path, contact_stress):
-    sets = [*TINY, *(["profile.contact_stress=true"] if contact_stress else [])]
-    args = ["reproduce", "--quick", "-o", str(tmp_path / "r")]
-    for s in sets:
-        args += ["--set", s]
-    result = CliRunner().invoke(main, args)
+def test_a_tiny_lammps_flow_gets_a_report(reproduced, contact_stress):
+    out, result = reproduced(contact_stress)
     assert result.exit_code == 0, result.output
-    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
-    report = (tmp_path / "r" / "report.md").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    report = (out / "report.md").read_text()
     assert "Traceback" not in result.output
     # every variant is either fitted (its numbers in the summary) or named in the report with
     # the reason it could not be, never both, never neither
@@ -57,21 +72,19 @@ def test_a_tiny_lammps_flow_gets_a_report(tmp_path, contact_stress):
 
 
 @pytest.mark.slow
-def test_the_tiny_flows_micropolar_verdict_does_not_depend_on_round_off(tmp_path):
+def test_the_tiny_flows_micropolar_verdict_does_not_depend_on_round_off(reproduced):
     import warnings
 
     from granflow.comparison import density_for, fit_with_density
     from granflow.reproduce.analysis import _models
     from granflow.schema import read_profiles
 
-    args = ["reproduce", "--quick", "-o", str(tmp_path / "r")]
-    for s in TINY:
-        args += ["--set", s]
-    assert CliRunner().invoke(main, args).exit_code == 0
+    out, result = reproduced(False)
+    assert result.exit_code == 0
     keys = ("alpha", "beta", "alpha_over_beta", "mu_over_rho0")
     verdicts = []
     for seed in range(5):
-        ps = read_profiles(tmp_path / "r" / "profiles.h5")
+        ps = read_profiles(out / "profiles.h5")
         rng = np.random.default_rng(seed)
         if seed:  # the data changed in their last bits (1e-13 relative)
             for f in ps.fields.values():
