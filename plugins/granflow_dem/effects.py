@@ -1,6 +1,6 @@
 """The DEM engine's effects table: every constant compiled into the time loop, and its state.
 
-One row per constant of the generated flag block (``FRICTION``, ``CLIP``, ``THREADS``, ...).
+One row per constant of the generated flag block (``FRICTION``, ``THREADS``, ...).
 Everything else is derived from this table, nowhere written out again:
 
 - the kernel flags of a scene (:func:`kernel_flags`, the :class:`KernelFlags` it returns);
@@ -89,6 +89,11 @@ CORE_STATE = (
     StateArray("f", (PARTICLES, 2), "contact forces of the current positions"),
 )
 
+#: The contact law's conventions (``contact.clip_normal_force``, ``damping_convention``,
+#: ``onset_quadrature``) are not rows: they are numbers of the law (``_layout.Params``, read in
+#: each contact and screen as a loop-invariant switch), so scenes that differ only in them run
+#: one compiled kernel. They need no state, and measured against compiled flags they cost
+#: nothing (docs/performance.md, "The test suite's compiles").
 TABLE: tuple[Row, ...] = (
     Row("GRAVITY", "g (sin θ, −cos θ) in every kick", effect="gravity"),
     Row(
@@ -143,21 +148,6 @@ TABLE: tuple[Row, ...] = (
         "periodic x with length L, image counters for the unwrapped x",
         effect="periodic_x",
         state=(StateArray("image", (PARTICLES,), "periodic images crossed", np.int64),),
-    ),
-    Row(
-        "CLIP",
-        "contact.clip_normal_force: F_n >= 0",
-        rule=lambda config, n_flow: config.contact.clip_normal_force,
-    ),
-    Row(
-        "LAMMPS",
-        "contact.damping_convention = 'lammps': one damping rate, friction capped with |F_n|",
-        rule=lambda config, n_flow: config.contact.damping_convention == "lammps",
-    ),
-    Row(
-        "ONSET",
-        "contact.onset_quadrature: the dashpot and spring weighted by the time in contact",
-        rule=lambda config, n_flow: config.contact.onset_quadrature,
     ),
     Row(
         "THREADS",

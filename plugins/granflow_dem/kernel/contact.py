@@ -2,7 +2,7 @@
 
 n is the unit normal towards particle i, t = z x n:
   F_n = k_n delta - gamma_n v_n            v_n = (v_i - v_j) . n (negative when approaching)
-  xi += v_t dt (ONSET: only the part of dt in contact), F_t = -k_t xi - gamma_t v_t,
+  xi += v_t dt (onset quadrature: only the part of dt in contact), F_t = -k_t xi - gamma_t v_t,
   |F_t| <= mu F_n (spring rescaled to the cap); torque on each partner: -r F_t.
 The tangential spring is a scalar along t: in 2D that is the stored spring rotated with the
 contact plane, keeping its length (LAMMPS' rotate-and-rescale).
@@ -15,13 +15,22 @@ from numba import njit
 from granflow_dem._flags import INNER_FLAGS
 from granflow_dem._layout import Law
 
-from .flags import CLIP, FRICTION, LAMMPS, ONSET
+from .flags import FRICTION
 
 
 @njit(inline="always")
 def law_of(params):
     """The contact law's numbers out of the scene's (Params)."""
-    return Law(params.k_n, params.k_t, params.mu, params.gamma_coef, params.gamma_t_ratio)
+    return Law(
+        params.k_n,
+        params.k_t,
+        params.mu,
+        params.gamma_coef,
+        params.gamma_t_ratio,
+        params.clip_normal_force,
+        params.lammps_damping,
+        params.onset_quadrature,
+    )
 
 
 @njit(**INNER_FLAGS)
@@ -34,14 +43,14 @@ def contact_law(delta, vn, vt_half, vt_pred, xi_old, meff, law, dt, spring_dt):
     clipped spring work, spring energy lost in a slip), so it is never negative for
     gamma_t = 0.
     """
-    if LAMMPS:
+    if law.lammps:
         gamma_n = law.gamma_coef * meff  # one damping rate for every pair, scaled by m_eff
     else:
         gamma_n = law.gamma_coef * math.sqrt(meff)  # every pair type gets the configured e_n
-    weight = 1.0  # the part of this force sample's time in contact (ONSET)
-    touched = 1.0  # the part of the last step in contact: the time the spring slips (ONSET)
-    spring_weight = 1.0  # the weight of the spring force (ONSET: the dashpot's as it parts)
-    if ONSET:
+    weight = 1.0  # the part of this force sample's time in contact (onset)
+    touched = 1.0  # the part of the last step in contact: the time the spring slips (onset)
+    spring_weight = 1.0  # the weight of the spring force (onset: the dashpot's as it parts)
+    if law.onset:
         # The dashpot force jumps where a contact starts and ends. A force sample stands for the
         # time from half a step before to half a step after it, so each sample's dashpot is
         # weighted by the part of that time in contact: a ramp 1/2 + delta / (|v_n| dt) clipped
@@ -67,7 +76,7 @@ def contact_law(delta, vn, vt_half, vt_pred, xi_old, meff, law, dt, spring_dt):
                 spring_weight = weight
     spring = law.k_n * delta if delta > 0.0 else 0.0
     fn = spring - gamma_n * vn
-    if CLIP:
+    if law.clip:
         if fn < 0.0:
             fn = 0.0
     dissipated = (spring - fn) * vn * dt
@@ -79,7 +88,7 @@ def contact_law(delta, vn, vt_half, vt_pred, xi_old, meff, law, dt, spring_dt):
         gamma_t = law.gamma_t_ratio * gamma_n
         xi = xi_old + vt_half * (touched * spring_dt)
         ft = -kt * xi * spring_weight - gamma_t * vt_pred
-        if LAMMPS:
+        if law.lammps:
             cap = law.mu * abs(fn)
         else:
             cap = law.mu * max(fn, 0.0)
