@@ -36,7 +36,6 @@ Law = namedtuple(
         "gamma_t_ratio",  # gamma_t / gamma_n
         "clip",  # contact.clip_normal_force: F_n >= 0
         "lammps",  # damping_convention = "lammps": gamma_coef m_eff, friction capped with |F_n|
-        "onset",  # contact.onset_quadrature: dashpot and spring weighted by the time in contact
     ],
     module=__name__,
 )
@@ -55,12 +54,10 @@ Params = namedtuple(
         "mu",  # Coulomb friction coefficient
         "gamma_coef",  # gamma_n = gamma_coef sqrt(m_eff) (per_pair) or gamma_coef m_eff (LAMMPS)
         "gamma_t_ratio",  # gamma_t / gamma_n
-        # the contact law's options: numbers of the law read in each contact, not compiled
-        # flags (docs/dem.md, "The effects table"), so that a scene's conventions share one
-        # compiled kernel
+        # two of the contact law's conventions: switches read in each contact, not compiled
+        # flags (granflow_dem.effects), so that scenes differing in them share one kernel
         "clip_normal_force",
         "lammps_damping",
-        "onset_quadrature",
         "skin",  # Verlet skin, sigma
         "max_speed",  # a speed above this stops the run (not finite / runaway)
         "kick_block",  # velocity components per block of the kick-drift loops (even)
@@ -86,7 +83,7 @@ Params = namedtuple(
 
 #: one force evaluation: the dashpots' velocities are predicted ``pred`` ahead (dt/2 in a step,
 #: 0 when priming the forces of the initial state), the springs grow over ``spring_dt`` (dt,
-#: or 0), and ``band`` bounds dt |v_n| / 2 of every contact (the onset quadrature's band)
+#: or 0), and ``band`` bounds dt |v_n| / 2 of every contact (the ONSET band's reach)
 Sample = namedtuple("Sample", ["pred", "spring_dt", "band"], module=__name__)
 
 #: the force buffers of a step: the forces and torques of the current positions (the kick

@@ -89,11 +89,12 @@ CORE_STATE = (
     StateArray("f", (PARTICLES, 2), "contact forces of the current positions"),
 )
 
-#: The contact law's conventions (``contact.clip_normal_force``, ``damping_convention``,
-#: ``onset_quadrature``) are not rows: they are numbers of the law (``_layout.Params``, read in
-#: each contact and screen as a loop-invariant switch), so scenes that differ only in them run
-#: one compiled kernel. They need no state, and measured against compiled flags they cost
-#: nothing (docs/performance.md, "The test suite's compiles").
+#: Two of the contact law's conventions, ``contact.clip_normal_force`` and
+#: ``damping_convention``, are not rows: they are switches of the law (``_layout.Params``,
+#: read in each contact), so scenes that differ only in them run one compiled kernel. They need
+#: no state and touch a few dozen contacts a step. The onset quadrature stays a row: it also
+#: widens every pair's and base disk's screen (docs/performance.md, "The test suite's
+#: compiles", has both measured).
 TABLE: tuple[Row, ...] = (
     Row("GRAVITY", "g (sin θ, −cos θ) in every kick", effect="gravity"),
     Row(
@@ -148,6 +149,11 @@ TABLE: tuple[Row, ...] = (
         "periodic x with length L, image counters for the unwrapped x",
         effect="periodic_x",
         state=(StateArray("image", (PARTICLES,), "periodic images crossed", np.int64),),
+    ),
+    Row(
+        "ONSET",
+        "contact.onset_quadrature: the dashpot and spring weighted by the time in contact",
+        rule=lambda config, n_flow: config.contact.onset_quadrature,
     ),
     Row(
         "THREADS",

@@ -345,7 +345,6 @@ class Simulation:
             gamma_t_ratio=n.gamma_t_ratio,
             clip_normal_force=cfg.contact.clip_normal_force,
             lammps_damping=cfg.contact.damping_convention == "lammps",
-            onset_quadrature=cfg.contact.onset_quadrature,
             skin=cfg.numerics.skin,
             max_speed=cfg.numerics.max_speed,
             kick_block=kick_block(self.n_flow),

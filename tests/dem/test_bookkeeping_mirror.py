@@ -53,7 +53,7 @@ def mirror_params(sim):
         "rotation": fl.rotation,
         "clip": prm.clip_normal_force,
         "lammps": prm.lammps_damping,
-        "onset": prm.onset_quadrature,
+        "onset": fl.onset,
         "base": fl.base,
         "wall": fl.wall,
         "wall_y": prm.wall_y,

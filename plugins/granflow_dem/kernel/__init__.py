@@ -21,7 +21,7 @@ forces). Dissipative forces need the velocity at the end of the step, which velo
 does not have yet; they use the second-order prediction v(t+dt) ~ v(t) + dt a(t), and the
 tangential spring grows with the half-step (drift) velocity, the midpoint rule. Both keep the
 scheme second order where the forces are smooth; where they jump or start (a contact's start
-and end) the onset quadrature of ``contact.contact_law`` keeps it second order
+and end) the ONSET quadrature of ``contact.contact_law`` keeps it second order
 (tests/dem/test_collisions.py and test_oblique.py measure the order against exact results and
 an independent integration). docs/dem.md has the physics and the measurements.
 """

@@ -24,6 +24,7 @@ from .flags import (
     FRICTION,
     GRAVITY,
     LID,
+    ONSET,
     PERIODIC,
     ROTATION,
     SPARSE_FORCES,
@@ -72,8 +73,7 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
     # a particle in contact (or holding a spring) is within the skin: a spring is always
     # cleared before its particle can leave these bands, as no step moves half a skin
     near_base, near_wall, near_lid = _bands(params, 0.5 * params.skin)
-    onset = params.onset_quadrature
-    band = sample.band  # bounds dt |v_n| / 2 of every contact (onset only)
+    band = sample.band  # bounds dt |v_n| / 2 of every contact (ONSET only)
     inv_spacing = 1.0 / params.base_spacing if BASE else 1.0
     acc = (0.0, 0.0, 0.0, 0.0, 0, 0.0)  # fx, fy, torque (per particle); elastic, contacts, ...
     status = OK
@@ -112,9 +112,9 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
             reach_base = _base_within_reach(x[i, 0], yi, ri, params, band, inv_spacing)
         reach_any = reach_base
         if WALL:
-            reach_any = reach_any or params.wall_y + ri - yi > (-band if onset else 0.0)
+            reach_any = reach_any or params.wall_y + ri - yi > (-band if ONSET else 0.0)
         if LID:
-            reach_any = reach_any or yi + ri - params.lid_y > (-band if onset else 0.0)
+            reach_any = reach_any or yi + ri - params.lid_y > (-band if ONSET else 0.0)
         if not reach_any:
             if FRICTION:  # out of reach: any contact has ended, and its history goes with it
                 if BASE and base_j[i, 0] >= 0:  # slot 0 holds a spring whenever any slot does
@@ -145,16 +145,14 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
                 # the base disks within reach; each one's spring is kept in a slot of
                 # particle i (its own if it has one, else a free one not taken this step)
                 reach = ri + params.base_radius
-                screen = reach + band if onset else reach  # onset: the dashpot band too
+                screen = reach + band if ONSET else reach  # ONSET: the dashpot band too
                 jlo, jhi = _base_range(kin[0], screen, params, inv_spacing)
                 for jj in range(jlo, jhi + 1):
                     jb = _base_disk(jj, params.base_count)
                     if jb < 0:
                         continue
                     dx = kin[0] - (params.base_x0 + jj * params.base_spacing)
-                    hit, normal = _disk_normal(
-                        dx, yi - params.base_y, reach, screen, kin, dt, onset
-                    )
+                    hit, normal = _disk_normal(dx, yi - params.base_y, reach, screen, kin, dt)
                     if not hit:
                         continue
                     slot = -1
@@ -233,7 +231,7 @@ def _base_within_reach(xi, yi, ri, params, band, inv_spacing):
     base disks sit at one height, so the nearest in x is the nearest of all, and out of its
     reach is out of every disk's (most particles in the first layer)."""
     dyb = yi - params.base_y
-    screen_b = ri + params.base_radius + (band if params.onset_quadrature else 0.0)
+    screen_b = ri + params.base_radius + (band if ONSET else 0.0)
     if dyb < screen_b:
         # (a float floor: no round trip through an integer)
         jn = np.floor((xi - params.base_x0) * inv_spacing + 0.5)
@@ -276,10 +274,9 @@ def _base_range(x, screen, params, inv_spacing):
 
 
 @njit(**LLVM_INLINED_FLAGS)
-def _disk_normal(dx, dy, reach, screen, kin, dt, onset):
+def _disk_normal(dx, dy, reach, screen, kin, dt):
     """A particle at (dx, dy) from a base disk's centre, ``reach`` the sum of the radii:
-    (whether they touch or are within the dashpot's onset band (``onset``: the onset
-    quadrature), (n, overlap, v_n))."""
+    (whether they touch or are within the dashpot's onset band, (n, overlap, v_n))."""
     r2 = dx * dx + dy * dy
     if r2 >= screen * screen:
         return False, (0.0, 0.0, 0.0, 0.0)
@@ -292,7 +289,7 @@ def _disk_normal(dx, dy, reach, screen, kin, dt, onset):
         ny = 1.0
     delta = reach - r
     vn = kin[5] * nx + kin[6] * ny
-    if delta <= 0.0 and (not onset or delta <= -0.5 * abs(vn) * dt):
+    if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
         return False, (0.0, 0.0, 0.0, 0.0)
     return True, (nx, ny, delta, vn)
 
@@ -363,7 +360,7 @@ def _flat_contact(xi_old, delta, ny, kin, law, dt, sample, acc):
     fx, fy, torque, elastic, contacts, dissipated = acc
     # n = (0, ny), t = z x n = (-ny, 0)
     vn = vpy * ny
-    if delta <= 0.0 and (not law.onset or delta <= -0.5 * abs(vn) * dt):
+    if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
         return acc, 0.0, (0.0, 0.0, 0.0, False)
     vt_h = 0.0
     vt_p = 0.0
@@ -447,7 +444,7 @@ def _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit, 
     the lid, or holding a spring to drop (a held base spring is always in slot 0). Small
     scenes, whose state is in L1, visit every particle (cheaper there)."""
     near_base, near_wall, near_lid = near
-    band_or_0 = band if params.onset_quadrature else 0.0
+    band_or_0 = band if ONSET else 0.0
     inv_spacing = 1.0 / params.base_spacing if BASE else 1.0
     n_near = 0
     # the candidates: the listed particles of [lo, hi) (a sorted run of the list), else all

@@ -2,7 +2,7 @@
 
 n is the unit normal towards particle i, t = z x n:
   F_n = k_n delta - gamma_n v_n            v_n = (v_i - v_j) . n (negative when approaching)
-  xi += v_t dt (onset quadrature: only the part of dt in contact), F_t = -k_t xi - gamma_t v_t,
+  xi += v_t dt (ONSET: only the part of dt in contact), F_t = -k_t xi - gamma_t v_t,
   |F_t| <= mu F_n (spring rescaled to the cap); torque on each partner: -r F_t.
 The tangential spring is a scalar along t: in 2D that is the stored spring rotated with the
 contact plane, keeping its length (LAMMPS' rotate-and-rescale).
@@ -15,7 +15,7 @@ from numba import njit
 from granflow_dem._flags import INNER_FLAGS
 from granflow_dem._layout import Law
 
-from .flags import FRICTION
+from .flags import FRICTION, ONSET
 
 
 @njit(inline="always")
@@ -29,7 +29,6 @@ def law_of(params):
         params.gamma_t_ratio,
         params.clip_normal_force,
         params.lammps_damping,
-        params.onset_quadrature,
     )
 
 
@@ -47,10 +46,10 @@ def contact_law(delta, vn, vt_half, vt_pred, xi_old, meff, law, dt, spring_dt):
         gamma_n = law.gamma_coef * meff  # one damping rate for every pair, scaled by m_eff
     else:
         gamma_n = law.gamma_coef * math.sqrt(meff)  # every pair type gets the configured e_n
-    weight = 1.0  # the part of this force sample's time in contact (onset)
-    touched = 1.0  # the part of the last step in contact: the time the spring slips (onset)
-    spring_weight = 1.0  # the weight of the spring force (onset: the dashpot's as it parts)
-    if law.onset:
+    weight = 1.0  # the part of this force sample's time in contact (ONSET)
+    touched = 1.0  # the part of the last step in contact: the time the spring slips (ONSET)
+    spring_weight = 1.0  # the weight of the spring force (ONSET: the dashpot's as it parts)
+    if ONSET:
         # The dashpot force jumps where a contact starts and ends. A force sample stands for the
         # time from half a step before to half a step after it, so each sample's dashpot is
         # weighted by the part of that time in contact: a ramp 1/2 + delta / (|v_n| dt) clipped

@@ -12,6 +12,7 @@ BASE = True
 WALL = False
 LID = False
 PERIODIC = True
+ONSET = True
 THREADS = False
 SPARSE_FORCES = False
 FUSED_BLOCK = 1024

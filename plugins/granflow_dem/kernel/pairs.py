@@ -13,6 +13,7 @@ from .flags import (
     CONTACT_STRESS,
     FRICTION,
     GRAVITY,
+    ONSET,
     PERIODIC,
     ROTATION,
     SPARSE_FORCES,
@@ -62,8 +63,7 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
     n_flow = params.n_flow
     length = params.length
     half = 0.5 * length
-    onset = params.onset_quadrature
-    band = sample.band  # no pair's onset band reaches further (onset only)
+    band = sample.band  # no pair's onset band reaches further (ONSET only)
     j_lo, j_hi = partners
     elastic = 0.0
     dissipated = 0.0
@@ -83,7 +83,7 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
         dy = x[i, 1] - x[j, 1]
         reach = rad[i] + rad[j]
         r2 = dx * dx + dy * dy
-        screen = reach + band if onset else reach  # onset: the dashpot band, see contact_law
+        screen = reach + band if ONSET else reach  # ONSET: the dashpot band, see contact_law
         if r2 >= screen * screen:
             if FRICTION:
                 if pair_xi[p] != 0.0:
@@ -110,7 +110,7 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
             vhx -= v[j, 0]
             vhy -= v[j, 1]
         vn = vpx * nx + vpy * ny
-        if delta <= 0.0 and (not onset or delta <= -0.5 * abs(vn) * dt):
+        if delta <= 0.0 and (not ONSET or delta <= -0.5 * abs(vn) * dt):
             if FRICTION:
                 if pair_xi[p] != 0.0:
                     pair_xi[p] = 0.0

@@ -32,6 +32,7 @@ from .flags import (
     FRICTION,
     FUSED_BLOCK,
     LID,
+    ONSET,
     PERIODIC,
     ROTATION,
     SPARSE_FORCES,
@@ -155,7 +156,7 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 bad = worst_speed(n_flow, arrays.v)
                 break
         moved += dt * speed_new
-        if params.onset_quadrature:
+        if ONSET:
             # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
             # (capped at half the skin, the margin of the list and of the base / wall screens).
             # The predicted velocity v + dt/2 a = 1.5 v_new - 0.5 v_old is bounded by the
