@@ -76,6 +76,28 @@ def test_a_scene_without_an_effect_compiles_without_its_row():
         assert getattr(flags, row.flag.lower()) is False, row.flag
 
 
+def test_the_laws_clip_and_damping_conventions_share_one_kernel():
+    """clip_normal_force and damping_convention are switches of the law (Params), not flags:
+    scenes that differ only in them have the same flags, so one compiled kernel. (That the
+    kernel follows each switch is physics: tests/dem/test_collisions.py measures the clipped
+    restitution and the lammps convention's 0.60 on the base, now with that one kernel.)"""
+    from granflow_dem.simulation import Simulation
+
+    flags = set()
+    params = set()
+    for clip in (False, True):
+        for convention in ("per_pair", "lammps"):
+            contact = {"clip_normal_force": clip, "damping_convention": convention}
+            config = SceneConfig.model_validate({"contact": contact})
+            flags.add(kernel_flags(config, config.particles.count))
+            prm = Simulation(config, seed=1).params
+            params.add((prm.clip_normal_force, prm.lammps_damping))
+    assert len(flags) == 1
+    assert params == {(c, lam) for c in (False, True) for lam in (False, True)}
+    onset_off = SceneConfig.model_validate({"contact": {"onset_quadrature": False}})
+    assert kernel_flags(onset_off, onset_off.particles.count) not in flags  # still a flag
+
+
 def test_only_the_kernels_python_calls_keep_numbas_cpython_wrapper():
     """A kernel compiled without numba's CPython wrapper (``INNER_FLAGS``, granflow_dem/_flags.py)
     takes a null entry point when Python calls it, which kills the process, so each kernel
