@@ -1,5 +1,4 @@
-"""Whether this machine's cores are independent: the same DEM step alone, then in two processes
-at once.
+"""Whether this machine's cores are independent: a DEM step alone, then two at once.
 
     .venv/bin/python benchmarks/core_sharing.py                # N = 500, per-pair, 5 rounds
     .venv/bin/python benchmarks/core_sharing.py --n 1000 --convention lammps
