@@ -477,7 +477,8 @@ def _covariance(J: np.ndarray, norms: np.ndarray, whitening: Whitening | None, d
             noise[live] = noise_live
     cov = np.zeros((k, k))
     cov[np.ix_(live, live)] = cov_live
-    cov[~live, ~live] = np.inf
+    undetermined = np.flatnonzero(dead)
+    cov[undetermined, undetermined] = np.inf  # their diagonal; no correlations
     weakest = np.zeros(k)
     weakest[live] = Vt[-1] * np.sign(Vt[-1][np.argmax(np.abs(Vt[-1]))])
     return cov, noise, s, weakest

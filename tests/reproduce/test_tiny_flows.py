@@ -82,14 +82,14 @@ def test_the_tiny_flows_micropolar_verdict_does_not_depend_on_round_off(reproduc
     out, result = reproduced(False)
     assert result.exit_code == 0
     keys = ("alpha", "beta", "alpha_over_beta", "mu_over_rho0")
+    (_, _, ns_cfg), (_, cls, cfg) = _models()
     verdicts = []
     for seed in range(5):
-        ps = read_profiles(out / "profiles.h5")
+        ps = read_profiles(out / "profiles.h5")  # (a fresh copy of the data each time)
         rng = np.random.default_rng(seed)
         if seed:  # the data changed in their last bits (1e-13 relative)
             for f in ps.fields.values():
                 f.mean[...] = f.mean * (1 + 1e-13 * rng.standard_normal(f.mean.shape))
-        (_, _, ns_cfg), (_, cls, cfg) = _models()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             fit = fit_with_density(cls(), ps, cfg, density_for(ps, ns_cfg))
