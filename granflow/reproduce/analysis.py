@@ -34,7 +34,9 @@ VARIANTS = {"centre": {"measurement": "centre"}, "diagonal": {"covariance": "dia
 VARIANT_QUANTITIES = ("alpha", "beta", "alpha_over_beta", "mu_over_rho0", "domega0", "omega0")
 
 
-def _models(changes: dict | None = None):
+def reproduction_models(changes: dict | None = None):
+    """The reproduction's models as ``compare`` takes them, ``(name, plugin class, config)``:
+    :data:`MODEL_SETTINGS`, with ``changes`` applied to every model's settings."""
     from granflow.plugin import resolve_plugin_section
 
     chosen = []
@@ -56,7 +58,7 @@ def variants(ps) -> dict[str, Any]:
     out = {}
     for name, changes in VARIANTS.items():
         try:
-            cmp = compare(ps, _models(changes), variants=False, maps=False)
+            cmp = compare(ps, reproduction_models(changes), variants=False, maps=False)
         except FitError as exc:  # a variant is context: the report says why it is missing
             out[name] = {"error": str(exc)}
             continue
@@ -274,7 +276,7 @@ def analyse(profiles_path: Path, figures_dir: Path, frame=None) -> dict[str, Any
     from granflow.schema import add_fit, read_profiles
 
     ps = read_profiles(profiles_path)
-    cmp = compare(ps, _models(), variants=True, maps=True, figures_dir=figures_dir)
+    cmp = compare(ps, reproduction_models(), variants=True, maps=True, figures_dir=figures_dir)
     add_fit(profiles_path, cmp.density)
     for f in cmp.fits:
         if f.label in ("navier-stokes", "micropolar"):

@@ -94,7 +94,7 @@ class BasisCache:
         self._grid: tuple[np.ndarray, np.ndarray] | None = None
 
     def get(self, alpha: float, b_eps2: float):
-        from granflow_model_micropolar.solution import _grid_with_base, basis_on_grid
+        from granflow_model_micropolar.solution import basis_on_grid, grid_with_base
 
         key = (float(alpha), float(b_eps2))
         hit = self._cache.get(key)
@@ -102,7 +102,7 @@ class BasisCache:
             self._cache.move_to_end(key)
             return hit
         if self._grid is None:  # (the sorted grid with Y = 0, made once: np.unique)
-            self._grid = _grid_with_base(self.Y)
+            self._grid = grid_with_base(self.Y)
         grid, index = self._grid
         basis = basis_on_grid(
             alpha,

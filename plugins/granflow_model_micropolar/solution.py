@@ -134,7 +134,7 @@ def _choose(alpha: float, b_eps2: float):
     )
 
 
-def _grid_with_base(Y) -> tuple[np.ndarray, np.ndarray]:
+def grid_with_base(Y) -> tuple[np.ndarray, np.ndarray]:
     """Sorted unique grid starting at 0, and the index of each requested point in it."""
     Y = np.asarray(Y, float)
     if Y.size and (np.any(~np.isfinite(Y)) or Y.min() < 0):
@@ -157,7 +157,7 @@ def spin_basis(
 
     ``solver``: 'auto' (choice recorded in ``basis.reason``), 'series' (``order`` = K truncates
     to the paper's finite series), or 'stable'."""
-    grid, index = _grid_with_base(Y)
+    grid, index = grid_with_base(Y)
     return basis_on_grid(alpha, b_eps2, grid, solver=solver, order=order, rtol=rtol), index
 
 
@@ -165,7 +165,7 @@ def basis_on_grid(
     alpha: float, b_eps2: float, grid: np.ndarray, *, solver: str, order: int | None, rtol: float
 ) -> SpinBasis:
     """:func:`spin_basis` on a grid that is already sorted, unique and starts at 0 (as
-    ``_grid_with_base`` makes it): a fit's cache makes its grid once and calls this for each
+    ``grid_with_base`` makes it): a fit's cache makes its grid once and calls this for each
     (α, βε²)."""
     from granflow_model_micropolar import series, stable
 

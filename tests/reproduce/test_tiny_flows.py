@@ -76,13 +76,13 @@ def test_the_tiny_flows_micropolar_verdict_does_not_depend_on_round_off(reproduc
     import warnings
 
     from granflow.comparison import density_for, fit_with_density
-    from granflow.reproduce.analysis import _models
+    from granflow.reproduce.analysis import reproduction_models
     from granflow.schema import read_profiles
 
     out, result = reproduced(False)
     assert result.exit_code == 0
     keys = ("alpha", "beta", "alpha_over_beta", "mu_over_rho0")
-    (_, _, ns_cfg), (_, cls, cfg) = _models()
+    (_, _, ns_cfg), (_, cls, cfg) = reproduction_models()
     verdicts = []
     for seed in range(5):
         ps = read_profiles(out / "profiles.h5")  # (a fresh copy of the data each time)
