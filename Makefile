@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.granflow-installed
 PLUGIN_PACKAGES := $(wildcard plugins/*/__init__.py)
 
-.PHONY: install demo test test-slow lint format bench clean
+.PHONY: install demo test test-slow test-portable lint format bench clean
 
 # The scenes whose kernels an install compiles ahead of time (`granflow compile`), so that the
 # first `granflow reproduce` or `granflow simulate examples/mn01.toml` does not wait for numba:
@@ -42,6 +42,16 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest $(XDIST) -m slow
+
+# The fast tier as another x86_64 machine would run it: numba compiling for a generic x86-64
+# CPU (no AVX) into empty caches, and OpenBLAS's kernels of another CPU (no FMA), so that a
+# test whose outcome depends on the CPU or the BLAS fails here (README, "The test tiers").
+test-portable: $(STAMP)
+	@cache=$$(mktemp -d) && trap 'rm -rf "$$cache"' EXIT && \
+	mkdir "$$cache/kernels" "$$cache/numba" && \
+	NUMBA_CPU_NAME=generic OPENBLAS_CORETYPE=Sandybridge \
+	GRANFLOW_KERNEL_CACHE="$$cache/kernels" NUMBA_CACHE_DIR="$$cache/numba" \
+	$(PY) -m pytest $(XDIST) -p no:cacheprovider
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check granflow plugins tests benchmarks examples
