@@ -91,15 +91,14 @@ def short_scene(folder: Path) -> Path:
 
 #: floors, run as ``python -c`` in the run folder (the same rounds, the tree's version only):
 #: the libraries a CLI command with a config and a table imports, those ``plugins`` needs (click,
-#: the entry points, rich's table), those a run imports (numba and h5py besides the config's;
-#: and the same without numba),
-#: and a process that only imports numba and calls one cached ``@njit`` function (numba's own
-#: cache load, and granflow's without the registry refresh, granflow.numba_loading)
+#: the entry points, rich's table), those a run imports (numba and h5py besides the config's),
+#: the same without numba (what an engine compiled ahead of time would import), and a process
+#: that only imports numba and calls one cached ``@njit`` function (numba's own cache load, and
+#: granflow's without the registry refresh, granflow.numba_loading)
 FLOORS = {
     "floor: libraries": "import click, pydantic, numpy, importlib.metadata, rich.table",
     "floor: plugins' libraries": "import click, importlib.metadata, rich.table",
     "floor: a run's libraries": "import click, pydantic, numpy, numba, h5py, importlib.metadata",
-    # what an engine compiled ahead of time (no JIT) would still import
     "floor: a run's libraries but numba": "import click, pydantic, numpy, h5py, importlib.metadata",
     "floor: numba cached call": "import numpy, numba, cached_one; cached_one.add_one(1.0)",
     "floor: numba cached call, granflow's load": (
