@@ -77,6 +77,13 @@ P_AGREE = 0.01
 # --------------------------------------------------------------------------- granflow's side
 
 
+def granflow_skin() -> float:
+    """granflow's default Verlet skin (numerics.skin), which its side of the comparison runs."""
+    from granflow.scene import NumericsConfig
+
+    return NumericsConfig().skin
+
+
 def granflow_config(scene: lm.Scene, particle_file: Path, *, onset: bool = False):
     """granflow's SceneConfig for ``scene``: the same physics, time step and particles."""
     from granflow_dem.config import SceneConfig
@@ -378,6 +385,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=2002)
     parser.add_argument(
+        "--lammps-skin",
+        type=float,
+        help="LAMMPS's neighbour skin, sigma; default granflow's numerics.skin, which granflow "
+        "runs (0.1: LAMMPS's own fastest here, docs/performance.md)",
+    )
+    parser.add_argument(
         "--min-count",
         type=float,
         default=100.0,
@@ -407,6 +420,7 @@ def main(argv: list[str] | None = None) -> int:
             gamma_t_over_gamma_n=args.gamma_t_ratio,
             seed=args.seed,
             convention=CONVENTIONS[args.convention],
+            neighbor_skin=args.lammps_skin if args.lammps_skin is not None else granflow_skin(),
         )
         plan = lm.RunPlan(
             t_end=args.t_end, window=tuple(args.window), dump_interval=args.dump_interval
@@ -425,6 +439,10 @@ def main(argv: list[str] | None = None) -> int:
         f"dt = t_c/{scene.n_c} = {scene.dt:.6g}; t = 0 .. {plan.t_end:g} ({n_steps} steps); "
         f"profiles over {plan.window[0]:g} <= t < {plan.window[1]:g}, a frame every "
         f"{plan.dump_interval:g}; {args.replicas} replica(s) per engine"
+    )
+    print(
+        f"Verlet skins (time only, not the trajectory): granflow {granflow_skin():g} "
+        f"(its default), LAMMPS {scene.neighbor_skin:g}"
     )
     load_before = os.getloadavg()[0]
     print(f"load average before: {load_before:.2f} (2 cores shared; timings move with it)")
@@ -550,6 +568,7 @@ def write_json(args, scene, plan, results, extra) -> None:
         return
     record = {
         "scene": asdict(scene),
+        "granflow_skin": granflow_skin(),
         "plan": {
             "t_end": plan.t_end,
             "window": list(plan.window),

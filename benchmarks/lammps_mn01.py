@@ -133,6 +133,9 @@ class Scene:
     perturbation: float = 0.0
     perturbation_stream: int = 1  # which noise: replicas of one scene use different streams
     convention: str = "gran/hooke/history"
+    # LAMMPS's neighbour skin (``neighbor SKIN bin``), sigma: 0.2, a careful user's setting;
+    # a numerical choice, not the physics (the trajectory does not depend on it)
+    neighbor_skin: float = 0.2
 
     def __post_init__(self) -> None:
         checks = [
@@ -150,6 +153,7 @@ class Scene:
             (self.initial_temperature >= 0, "initial_temperature must be >= 0"),
             (self.perturbation >= 0, "perturbation must be >= 0"),
             (self.convention in CONVENTIONS, f"convention must be one of {CONVENTIONS}"),
+            (self.neighbor_skin > 0, "neighbor_skin must be > 0"),
         ]
         for ok, message in checks:
             if not ok:
@@ -405,7 +409,7 @@ def write_lammps_input(scene: Scene, plan: RunPlan, workdir: str | os.PathLike) 
         "group flow type 1",
         "group base type 2",
         *scene.pair_commands(),
-        "neighbor 0.2 bin",
+        f"neighbor {scene.neighbor_skin:g} bin",
         "neigh_modify delay 0 every 1 check yes",
         # base disks never move: no base-base pairs in the list (a careful user's setting)
         "neigh_modify exclude type 2 2",
@@ -770,7 +774,7 @@ def measure_restitution(scene: Scene, *, base: bool, speed: float = 1.0) -> floa
                 "group mover id 1",
                 "group target id 2",
                 *scene.pair_commands(),
-                "neighbor 0.2 bin",
+                f"neighbor {scene.neighbor_skin:g} bin",
                 "neigh_modify delay 0",
                 f"timestep {scene.dt:.17g}",
                 f"fix integrate {'mover' if base else 'all'} nve/sphere disc",

@@ -244,7 +244,12 @@ class NumericsConfig(StrictModel):
         "any pair type (MN01 silent; 50 as LAMMPS users do). Warning below 20, error below 5",
     )
     dt: float | None = Field(None, gt=0, description="explicit time step (overrides n_c)")
-    skin: float = Field(0.3, gt=0, description="Verlet-list skin, sigma")
+    skin: float = Field(
+        0.1,
+        gt=0,
+        description="Verlet-list skin, sigma: time only, never the trajectory "
+        "(docs/accuracy.md has the measured minimum)",
+    )
     max_speed: float = Field(
         1e6, gt=0, description="a particle faster than this stops the run with an error"
     )

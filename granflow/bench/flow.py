@@ -49,10 +49,12 @@ MN01_ENGINE = {
         "clip_normal_force": False, "damping_convention": "per_pair",
     },
     "base": {"layout": "regular", "diameter": 1.0, "spacing": 1.0, "y": 0.0},
-    "numerics": {"steps_per_contact": 50, "skin": 0.3},
+    "numerics": {"steps_per_contact": 50, "skin": 0.1},
 }  # fmt: skip
+#: the defaults of granflow.scene.NumericsConfig (tests/bench/test_bench_quick.py checks it),
+#: written out here: listing the knobs imports no pydantic
 DEFAULT_N_C = 50.0
-DEFAULT_SKIN = 0.3
+DEFAULT_SKIN = 0.1
 #: the seed of every bench run
 SEED = 1
 

@@ -64,6 +64,17 @@ def test_every_knob_is_installed():
     assert set(bench.load_knobs()) == ALL_KNOBS
 
 
+def test_the_dem_knobs_defaults_are_the_scenes_defaults():
+    # the bench marks its defaults in every table and plot; they must be what a scene gets
+    from granflow.bench.flow import DEFAULT_N_C, DEFAULT_SKIN
+    from granflow.scene import NumericsConfig
+
+    assert (DEFAULT_N_C, DEFAULT_SKIN) == (
+        NumericsConfig().steps_per_contact,
+        NumericsConfig().skin,
+    )
+
+
 def test_list_names_every_knob():
     result = CliRunner().invoke(cli, ["bench", "--list"])
     assert result.exit_code == 0

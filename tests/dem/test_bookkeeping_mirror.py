@@ -129,7 +129,10 @@ def test_kernels_match_their_numpy_mirror(c):
             "damping_convention": "lammps" if lammps else "per_pair",
         },
         particles={"initial_overlap": "allow"},
-        numerics={"steps_per_contact": 20},
+        # (a skin of 0.3: the overlapping start can throw these soft disks faster than the
+        # default skin's half a step allows at this dt, 0.05 / 9.5e-4 = 53 sigma/tau, which
+        # stops a run; the skin changes no number)
+        numerics={"steps_per_contact": 20, "skin": 0.3},
     )
     sim = Simulation(cfg, particles=particles(x, v, omega, d), contact_stress=clip)
     if clip:  # (measuring never moves a particle: tests/stress/test_dem_contact_stress.py)
