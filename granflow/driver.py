@@ -257,13 +257,16 @@ class RunDriver:
             )
         now = self.config.model_dump(mode="json")
         if ck.engine_config != now:
-            saved = ck.engine_config
-            diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+            changes = _config_changes(ck.engine_config, now)
+            shown = "; ".join(
+                f"engine.{key}: {was!r} there, {is_now!r} here" for key, was, is_now in changes[:3]
+            ) + (f"; and {len(changes) - 3} more" if len(changes) > 3 else "")
             raise ConfigError(
-                f"the engine config differs from the one {path} was run with (sections "
-                f"{', '.join(diff)}); a resumed run must simulate the same scene",
+                f"the engine config differs from the one {path} was run with ({shown}); a "
+                "resumed run must simulate the same scene: give the values it was run with "
+                "(--set engine.KEY=VALUE)",
                 source=self.source,
-                key="engine",
+                key=f"engine.{changes[0][0]}" if changes else "engine",
             )
         self._check_contact_stress_resume(ck)
         # t_end at the checkpoint: a complete file has nothing left to do (execute says so),
@@ -723,3 +726,14 @@ def _measured(every: int, dt: float) -> str:
     if every == 0:
         return "in the sampled states alone"
     return f"integrated over every {every}th step ({every * dt:g} tau)"
+
+
+def _config_changes(saved: Any, now: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """The leaves where two config dumps differ: (dotted key, saved value, current value),
+    sorted; a key only one side has shows as None on the other."""
+    if isinstance(saved, dict) and isinstance(now, dict):
+        out = []
+        for key in sorted(set(saved) | set(now)):
+            out += _config_changes(saved.get(key), now.get(key), f"{prefix}{key}.")
+        return out
+    return [] if saved == now else [(prefix.rstrip("."), saved, now)]

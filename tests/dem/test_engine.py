@@ -175,8 +175,17 @@ def test_resume_is_bit_for_bit_identical_to_an_uninterrupted_run(tmp_path):
 def test_resume_refuses_a_different_scene(tmp_path):
     out = tmp_path / "run.h5"
     simulate(small(), out, run=RunSettings(t_end=0.05, seed=1))
-    with pytest.raises(ConfigError, match="contact"):
+    before = out.read_bytes()
+    with pytest.raises(ConfigError, match="contact") as err:
         simulate(small(contact={"k_n": 3e4}), out, run=RunSettings(t_end=0.1), resume=out)
+    # the message names the field and both values, and the file is untouched
+    k_n = small().contact.k_n
+    assert f"engine.contact.k_n: {k_n!r} there, 30000.0 here" in str(err.value)
+    assert err.value.key == "engine.contact.k_n"
+    assert out.read_bytes() == before
+    # (a changed skin too, though it changes no number: a resumed run is the same scene)
+    with pytest.raises(ConfigError, match=r"engine\.numerics\.skin: 0\.1 there, 0\.3 here"):
+        simulate(small(numerics={"skin": 0.3}), out, run=RunSettings(t_end=0.1), resume=out)
     with pytest.raises(ConfigError, match="t_end"):
         simulate(small(), out, run=RunSettings(t_end=0.01), resume=out)
 
