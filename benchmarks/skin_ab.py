@@ -20,18 +20,16 @@ from __future__ import annotations
 import argparse
 import time
 import tomllib
-from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def scene_data(args) -> dict:
     """The scene as plain data, without its skin."""
     if args.preset:
-        data = tomllib.loads((ROOT / "granflow" / "presets" / "mn01_paper.toml").read_text())
-        data = data["engine"]
+        from granflow.reproduce.pipeline import preset_path
+
+        data = tomllib.loads(preset_path("paper").read_text())["engine"]
         data.pop("kind", None)
         return data
     from dem_ab import scene  # this folder

@@ -36,7 +36,8 @@ if TYPE_CHECKING:
 
 #: the engine the bench's flow runs on (found through the registry)
 ENGINE = "dem"
-#: MN01's engine section (examples/mn01.toml), minus the box size and particle count
+#: MN01's engine section (examples/mn01.toml), minus the box size, the particle count and the
+#: numerics, which scene_config sets (the knobs' settings, by default DEFAULT_N_C / DEFAULT_SKIN)
 MN01_ENGINE = {
     "effects": [
         "gravity", "normal_contact", "tangential_friction", "rotation", "bumpy_base", "periodic_x",
@@ -49,7 +50,6 @@ MN01_ENGINE = {
         "clip_normal_force": False, "damping_convention": "per_pair",
     },
     "base": {"layout": "regular", "diameter": 1.0, "spacing": 1.0, "y": 0.0},
-    "numerics": {"steps_per_contact": 50, "skin": 0.1},
 }  # fmt: skip
 #: the defaults of granflow.scene.NumericsConfig (tests/bench/test_bench_quick.py checks it),
 #: written out here: listing the knobs imports no pydantic
