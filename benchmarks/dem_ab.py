@@ -5,6 +5,7 @@
     .venv/bin/python benchmarks/dem_ab.py --rev HEAD --n 100000 --warm 20000 --steps 256 --rounds 16
     .venv/bin/python benchmarks/dem_ab.py --rev 763b326 --contact-stress    # the measurement's cost
     .venv/bin/python benchmarks/dem_ab.py --rev HEAD --stress-every 10 --stress-every 100
+    .venv/bin/python benchmarks/dem_ab.py --rev HEAD~1 --rev HEAD --preset --warm 10000000
 
 Each revision's whole engine, ``plugins/granflow_dem`` (its config, ``Simulation``, kernels),
 is imported beside the working tree's under a name of its own (benchmarks/dem_revision.py;
@@ -53,6 +54,17 @@ def scene(n: int, convention: str) -> dict:
     return mn01(n, contact=lammps if convention == "lammps" else None).model_dump()
 
 
+def paper_preset() -> dict:
+    """The engine section of ``granflow reproduce``'s paper preset, as plain data."""
+    import tomllib
+
+    from granflow.reproduce.pipeline import preset_path
+
+    data = tomllib.loads(preset_path("paper").read_text())["engine"]
+    data.pop("kind", None)
+    return data
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rev", action="append", default=[], help="git revision (repeatable)")
@@ -62,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=1000, help="steps per round")
     parser.add_argument("--rounds", type=int, default=100)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--preset", action="store_true", help="the paper preset instead")
     parser.add_argument(
         "--clock",
         choices=("wall", "cpu"),
@@ -96,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         versions.append((f"+stress every {k}", None))
         every[f"+stress every {k}"] = k
     versions += [(rev, rev) for rev in args.rev]
-    data = scene(args.n, args.convention)
+    data = paper_preset() if args.preset else scene(args.n, args.convention)
     sims = []
     measuring = []
     for name, rev in versions:
@@ -124,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
             times[r, k] = clock() - t0
     n = sims[0].n_flow
     rng = np.random.default_rng(0)
+    what = "the paper preset" if args.preset else f"MN01-type scene, {args.convention} convention"
     print(
-        f"\nMN01-type scene, N = {n}, {args.convention} convention, from step {args.warm}: "
+        f"\n{what}, N = {n}, from step {args.warm}: "
         f"{args.rounds} rounds of {args.steps} steps (ABBA), {args.clock} clock"
     )
     print(

@@ -2,17 +2,19 @@
 
     .venv/bin/python benchmarks/dem_parts.py                       # MN01, N = 1000, per-pair
     .venv/bin/python benchmarks/dem_parts.py --convention lammps --warm 100000
+    .venv/bin/python benchmarks/dem_parts.py --preset --warm 10000000    # the paper's steady flow
 
-The scene (dem_ab.py's) runs ``--warm`` steps; then, on that state, the passes of a step are
-called over and over inside compiled loops (so no Python call is timed): the kick pass, its
-kick-drift and spin-kick parts, the boundary (base) pass (over the particles listed near the
-base at the state's last list build, as the loop runs it), the screen of every particle alone
-(near the base? within reach of the nearest disk?: what the pass did before it had the list),
-and the pair pass; and the whole step loop (``Simulation.advance``) for comparison. The probes
-are compiled into a copy of the kernel template with one more module (``PROBES``), so they call
-the same specialised, inlined passes as the time loop. The passes run on a copy of the state;
-the kick's copy drifts with zero forces (its time does not depend on where the disks are or on
-the forces' values), the force passes add into scratch buffers.
+The scene (dem_ab.py's, or with ``--preset`` the paper preset of ``granflow reproduce``) runs
+``--warm`` steps; then, on that state, the passes of a step are called over and over inside
+compiled loops (so no Python call is timed): the kick pass, its kick-drift and spin-kick parts,
+the boundary (base) pass (over the particles listed near the base at the state's last list
+build, as the loop runs it), the screen of every particle alone (near the base? within reach of
+the nearest disk?: what the pass did before it had the list), and the pair pass; and the whole
+step loop (``Simulation.advance``) for comparison. The probes are compiled into a copy of the
+kernel template with one more module (``PROBES``), so they call the same specialised, inlined
+passes as the time loop. The passes run on a copy of the state; the kick's copy drifts with
+zero forces (its time does not depend on where the disks are or on the forces' values), the
+force passes add into scratch buffers.
 
 Timed by this thread's CPU time, rounds alternating between the probes; the median round in
 microseconds per call (per step), and per particle. A pass timed alone runs with its arrays in
@@ -80,6 +82,7 @@ def base_screen(reps, arrays, bodies, params):
 
 @njit(**NUMBA_FLAGS)
 def pairs(reps, arrays, bodies, pairs, params, forces, sample):
+    """The pair pass over every list pair."""
     acc = 0.0
     for _ in range(reps):
         t = pair_forces(
@@ -134,10 +137,10 @@ def probes_for(sim, folder: Path):
 
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(Path(__file__).parent))
-    from dem_ab import scene  # this folder
     from granflow_dem._layout import Forces, Sample
     from granflow_dem.config import SceneConfig
     from granflow_dem.simulation import Simulation
+    from skin_ab import scene_data  # this folder
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=1000, help="flowing disks (L = 1.002 N)")
@@ -145,9 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--warm", type=int, default=100000, help="steps before timing")
     parser.add_argument("--reps", type=int, default=500, help="calls per round")
     parser.add_argument("--rounds", type=int, default=40)
+    parser.add_argument("--preset", action="store_true", help="the paper preset instead")
     args = parser.parse_args(argv)
 
-    sim = Simulation(SceneConfig.model_validate(scene(args.n, args.convention)), seed=1)
+    sim = Simulation(SceneConfig.model_validate(scene_data(args)), seed=1)
     sim.advance(args.warm)
     if sim.flags.threads or not (sim.flags.base and sim.flags.contact):
         parser.error("the probes are written for the one-thread MN01 kernel (N <= 8192)")
@@ -202,8 +206,9 @@ def main(argv: list[str] | None = None) -> int:
                 fn(args.reps)
                 times[r, k] = (time.thread_time() - t0) / args.reps
     pairs_now = s.pair_i.size
+    what = "the paper preset" if args.preset else f"MN01-type scene, {args.convention} convention"
     print(
-        f"MN01-type scene, N = {n}, {args.convention} convention, from step {args.warm} "
+        f"{what}, N = {n}, from step {args.warm} "
         f"({pairs_now} list pairs); median of {args.rounds} rounds of {args.reps} calls, "
         "thread CPU time"
     )

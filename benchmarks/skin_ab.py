@@ -19,22 +19,15 @@ from __future__ import annotations
 
 import argparse
 import time
-import tomllib
 
 import numpy as np
 
 
 def scene_data(args) -> dict:
     """The scene as plain data, without its skin."""
-    if args.preset:
-        from granflow.reproduce.pipeline import preset_path
+    from dem_ab import paper_preset, scene  # this folder
 
-        data = tomllib.loads(preset_path("paper").read_text())["engine"]
-        data.pop("kind", None)
-        return data
-    from dem_ab import scene  # this folder
-
-    return scene(args.n, args.convention)
+    return paper_preset() if args.preset else scene(args.n, args.convention)
 
 
 def main(argv: list[str] | None = None) -> int:
