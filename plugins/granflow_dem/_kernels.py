@@ -30,39 +30,19 @@ def _lower_bound(a, lo, hi, value):
     return lo
 
 
-@njit(**INNER_FLAGS)
-def _first_at_least(a, lo, hi, value):
-    """First index in a[lo:hi] (sorted) with a[k] >= value: a linear scan in the short
-    columns of a flow (a few disks; a binary search's unpredictable branches cost more),
-    bisection in tall ones."""
-    if hi - lo > 16:
-        return _lower_bound(a, lo, hi, value)
-    while lo < hi and a[lo] < value:
-        lo += 1
-    return lo
-
-
-@njit(**INNER_FLAGS)
-def _neighbour_column(c_own, dc, ncols, ncx, periodic):
-    """Column number ``dc`` of the (up to) three around ``c_own``, wrapped when periodic;
-    -1 past the edge of a bounded box."""
-    c = c_own + dc - 1 if ncols == 3 else dc
-    if periodic:
-        if c < 0:
-            c += ncx
-        elif c >= ncx:
-            c -= ncx
-    elif c < 0 or c >= ncx:
-        return -1
-    return c
-
-
 @njit(**NUMBA_FLAGS)
 def build_pairs(x, rad, n_flow, skin, length, periodic):
     """All pairs (i, j), i < j, i a flowing particle, whose gap is below ``skin``.
 
     Returns ``(pair_i, pair_j)`` sorted by (i, j), or two empty arrays and ``ok = False`` when a
     position is not finite or beyond ``MAX_COORD``.
+
+    Each pair is found once (a half shell): the particles are binned into columns in x at
+    least one reach wide and sorted by y in each, and each particle is paired with those
+    above it in its own column and those within one reach in y in the next column (two
+    sorted lists walked together), then the pairs are sorted by (i, j). Every candidate is
+    within one reach in y of its partner, so every pair within reach is a candidate
+    (``_scan``), and whether it is a pair is decided as the brute-force test decides it.
     """
     n = x.shape[0]
     empty = np.empty(0, np.int64)
@@ -89,13 +69,39 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
         ncx = max(min(int(span // cell), n), 1)
         x0 = xmin
         cell_x = span / ncx if span > 0.0 else 1.0
-    inv_cx = 1.0 / cell_x
+    columns = _columns(x, ncx, x0, 1.0 / cell_x, periodic)
+    box = (n_flow, skin, length, periodic)
+    # the output is allocated before the scan, which only counts the pairs past its end, and
+    # is scanned again into arrays of the size counted (a flow has a few pairs a particle):
+    # an array reassigned inside the scan would cost numba reference counting on every access
+    cap = 4 * n + 1024
+    found_i = np.empty(cap, np.int64)
+    found_j = np.empty(cap, np.int64)
+    count = _scan(x, rad, box, rmax, columns, found_i, found_j)
+    if count > cap:
+        found_i = np.empty(count, np.int64)
+        found_j = np.empty(count, np.int64)
+        _scan(x, rad, box, rmax, columns, found_i, found_j)
+    return _sorted_pairs(found_i, found_j, count, n_flow)
+
+
+@njit(**INNER_FLAGS)
+def _columns(x, ncx, x0, inv_cx, periodic):
+    """The particles binned into ``ncx`` columns in x and sorted by y in each: (the particles
+    in that order, their y, each column's first entry and, last, the end)."""
+    n = x.shape[0]
     col = np.empty(n, np.int64)
     start = np.zeros(ncx + 1, np.int64)
     for i in range(n):
         c = int(math.floor((x[i, 0] - x0) * inv_cx))
         if periodic:
-            c %= ncx
+            # x is in [0, L) but for rounding: one add or subtract, not an integer division
+            if c >= ncx:
+                c -= ncx
+            elif c < 0:
+                c += ncx
+            if c < 0 or c >= ncx:
+                c %= ncx
         elif c >= ncx:
             c = ncx - 1
         col[i] = c
@@ -134,77 +140,100 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
                     m -= 1
                 ys[m] = yj
                 order[m] = j
-    half = 0.5 * length
-    ncols = 3 if ncx >= 3 else ncx
-    # pass 1: an upper bound on the pairs, so the output is allocated once and never grown
-    # inside the loop (a reassigned array costs numba reference counting on every access):
-    # every disk of the neighbour columns, a few loads per particle; where that is large
-    # (tall columns), their y-windows, which cost two searches per column (a third of a
-    # flow's rebuild at N = 10^3)
-    cap = 0
-    for i in range(n_flow):
-        for dc in range(ncols):
-            c = _neighbour_column(col[i], dc, ncols, ncx, periodic)
-            if c >= 0:
-                cap += start[c + 1] - start[c]
-    if cap > 16 * n + 1024:
-        cap = _window_count(x, rad, n_flow, skin, rmax, col, start, ys, ncx, ncols, periodic)
-    out_i = np.empty(cap, np.int64)
-    out_j = np.empty(cap, np.int64)
-    n_out = 0
-    for i in range(n_flow):
-        xi = x[i, 0]
-        yi = x[i, 1]
-        ri = rad[i]
-        reach_max = ri + rmax + skin
-        first = n_out
-        for dc in range(ncols):
-            c = _neighbour_column(col[i], dc, ncols, ncx, periodic)
-            if c < 0:
-                continue
-            k = _first_at_least(ys, start[c], start[c + 1], yi - reach_max)
-            end = start[c + 1]
-            ytop = yi + reach_max
-            while k < end and ys[k] < ytop:
-                j = order[k]
-                k += 1
-                if j <= i:
-                    continue
-                dx = xi - x[j, 0]
-                if periodic:
-                    if dx > half:
-                        dx -= length
-                    elif dx < -half:
-                        dx += length
-                dy = yi - x[j, 1]
-                reach = ri + rad[j] + skin
-                if dx * dx + dy * dy < reach * reach:
-                    # insertion keeps this particle's js sorted: pairs come out by (i, j)
-                    m = n_out
-                    while m > first and out_j[m - 1] > j:
-                        out_j[m] = out_j[m - 1]
-                        m -= 1
-                    out_j[m] = j
-                    out_i[n_out] = i
-                    n_out += 1
-    return out_i[:n_out].copy(), out_j[:n_out].copy(), True
+    return order, ys, start
 
 
 @njit(**INNER_FLAGS)
-def _window_count(x, rad, n_flow, skin, rmax, col, start, ys, ncx, ncols, periodic):
-    """The disks in the y-windows of every flowing particle's neighbour columns (build_pairs'
-    bound on the pairs where the columns are tall)."""
-    cap = 0
+def _scan(x, rad, box, rmax, columns, found_i, found_j):
+    """The pairs (i, j), i < j, i flowing, within reach, each once and in no particular
+    order, into ``found_i`` / ``found_j`` as far as they go; returns how many there are.
+    ``box``: (n_flow, skin, length, periodic); ``columns``: ``_columns``' result.
+
+    A pair within reach is within ``window`` (the largest reach) in y, as computed: |dy| <
+    reach <= window in floating point too (rounding is monotonic), and the walks below test
+    ``dy`` itself. So each particle k of a column pairs with the particles above it in the
+    column while their dy is below the window, and with the next column's (periodic: the
+    first after the last, if there are three or more) from the first whose dy is above
+    -window on: that first one only moves up as k does, so the two columns are walked
+    together."""
+    order, ys, start = columns
+    periodic = box[3]
+    ncx = start.size - 1
+    window = (rmax + rmax) + box[1]
+    count = 0
+    for c in range(ncx):
+        a1 = start[c + 1]
+        c2 = c + 1  # the next column, -1 for none
+        if c2 == ncx:
+            c2 = 0 if periodic and ncx > 2 else -1
+        b0 = start[c2] if c2 >= 0 else 0
+        b1 = start[c2 + 1] if c2 >= 0 else 0
+        for k in range(start[c], a1):
+            yk = ys[k]
+            p = order[k]
+            m = k + 1
+            while m < a1 and ys[m] - yk < window:
+                count = _pair(x, rad, box, p, order[m], count, found_i, found_j)
+                m += 1
+            while b0 < b1 and yk - ys[b0] >= window:
+                b0 += 1
+            m = b0
+            while m < b1 and ys[m] - yk < window:
+                count = _pair(x, rad, box, p, order[m], count, found_i, found_j)
+                m += 1
+    return count
+
+
+@njit(inline="always")
+def _pair(x, rad, box, a, b, count, found_i, found_j):
+    """Particles a and b as a candidate: written (as i < j) when i is flowing and they are
+    within reach + skin (``box``: n_flow, skin, length, periodic); returns the count of pairs
+    found so far."""
+    n_flow, skin, length, periodic = box
+    half = 0.5 * length
+    i = a if a < b else b
+    j = b if a < b else a
+    if i >= n_flow:
+        return count
+    dx = x[i, 0] - x[j, 0]
+    if periodic:
+        if dx > half:
+            dx -= length
+        elif dx < -half:
+            dx += length
+    dy = x[i, 1] - x[j, 1]
+    reach = rad[i] + rad[j] + skin
+    if dx * dx + dy * dy < reach * reach:
+        if count < found_i.size:
+            found_i[count] = i
+            found_j[count] = j
+        count += 1
+    return count
+
+
+@njit(**INNER_FLAGS)
+def _sorted_pairs(found_i, found_j, count, n_flow):
+    """The first ``count`` pairs found, sorted by (i, j): counted by i, and each particle's
+    js kept sorted by insertion (a particle has a few). Returns (pair_i, pair_j, True)."""
+    first = np.zeros(n_flow + 1, np.int64)
+    for k in range(count):
+        first[found_i[k] + 1] += 1
     for i in range(n_flow):
-        yi = x[i, 1]
-        reach_max = rad[i] + rmax + skin
-        for dc in range(ncols):
-            c = _neighbour_column(col[i], dc, ncols, ncx, periodic)
-            if c < 0:
-                continue
-            lo = _first_at_least(ys, start[c], start[c + 1], yi - reach_max)
-            cap += _first_at_least(ys, lo, start[c + 1], yi + reach_max) - lo
-    return cap
+        first[i + 1] += first[i]
+    pair_i = np.empty(count, np.int64)
+    pair_j = np.empty(count, np.int64)
+    fill = first.copy()
+    for k in range(count):
+        i = found_i[k]
+        j = found_j[k]
+        q = fill[i]
+        fill[i] = q + 1
+        pair_i[q] = i
+        while q > first[i] and pair_j[q - 1] > j:
+            pair_j[q] = pair_j[q - 1]
+            q -= 1
+        pair_j[q] = j
+    return pair_i, pair_j, True
 
 
 @njit(**INNER_FLAGS)

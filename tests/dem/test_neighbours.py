@@ -63,3 +63,17 @@ def test_build_pairs_spread_far_in_x_without_periodicity():
     pi, pj, ok = build_pairs(x, rad, 4, 0.3, 1.0, False)
     assert ok
     assert list(zip(pi.tolist(), pj.tolist(), strict=True)) == [(0, 1)]
+
+
+def test_build_pairs_with_more_pairs_than_its_first_allocation():
+    # 60 disks in a 3 x 3 patch with a skin of 4: every one of the 1770 pairs is within reach,
+    # more than the 4 n + 1024 entries the scan is given first, so it counts and scans again
+    rng = np.random.default_rng(3)
+    n = 60
+    x = rng.uniform(0.0, 3.0, (n, 2))
+    rad = np.full(n, 0.5)
+    pi, pj, ok = build_pairs(x, rad, n, 4.0, 100.0, False)
+    assert ok
+    got = list(zip(pi.tolist(), pj.tolist(), strict=True))
+    assert len(got) == n * (n - 1) // 2 > 4 * n + 1024
+    assert got == brute_force_pairs(x, rad, n, 4.0, 100.0, False)
