@@ -567,6 +567,12 @@ class RunDriver:
             self.writer.append_observables(step, self.stepper.time, self.stepper.observables())
         wants_frame = s.frame_due(step)
         wants_sample = self.accumulator is not None and s.due(s.sample_every, step)
+        if wants_sample and self.accumulator.skip(self.stepper.time):
+            # a sample outside the profile window: counted without a frame (and the contact
+            # sums integrated since the last sample are dropped, as they would be with it)
+            wants_sample = False
+            if self.profile.contact_stress:
+                self.stepper.contact_sums()
         if wants_frame or wants_sample:
             frame = frame if frame is not None else self.stepper.frame()
             if wants_frame:

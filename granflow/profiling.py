@@ -503,14 +503,27 @@ class LayerAccumulator:
                 "finite box length"
             )
 
+    def skip(self, t: float) -> bool:
+        """Count a frame at time ``t`` that lies outside [t_start, t_end) as ``add`` counts it,
+        without the frame (returns True); returns False, counting nothing, for a time inside
+        the window, whose frame ``add`` needs. A run makes no frame it does not use."""
+        t = float(t)
+        if self._in_window(t):
+            return False
+        self._seen(t)
+        self._n_skipped += 1
+        return True
+
+    def _seen(self, t: float) -> None:
+        if math.isfinite(t):
+            self._t_seen = (min(self._t_seen[0], t), max(self._t_seen[1], t))
+
     def add(self, frame: Frame) -> bool:
         """Add one frame; frames outside [t_start, t_end) are skipped (returns False)."""
         t = float(frame.time)
-        if math.isfinite(t):
-            self._t_seen = (min(self._t_seen[0], t), max(self._t_seen[1], t))
-        if not self._in_window(t):
-            self._n_skipped += 1
+        if self.skip(t):
             return False
+        self._seen(t)
         if self._has_omega is None:
             if frame.n_particles == 0:
                 # a file written before the first insertion (MercuryDPM's Chute, LAMMPS with

@@ -440,6 +440,36 @@ def test_bad_particle_files_name_file_line_and_column(tmp_path):
 
 
 @pytest.mark.filterwarnings("ignore::granflow.profiling.ProfileWarning")
+def test_on_the_fly_profiles_of_a_window_equal_the_run_frames_profiled_afterwards(tmp_path):
+    """A sample outside the profile window is counted without making its frame (a run makes
+    none it does not use). The run's own frames, stored at every sample and profiled
+    afterwards, frames outside the window included, give the same profiles and the same
+    account of what was left out."""
+    from granflow.profiling import LayerAccumulator, ProfileSettings
+    from granflow.schema import read_profiles
+
+    settings = ProfileSettings(layer_width=1.0, t_start=0.2, t_end=0.3)
+    out = tmp_path / "run.h5"
+    run = RunSettings(t_end=0.4, frame_interval=0.02, seed=1)
+    profile = OnTheFlyProfile(sample_interval=0.02, settings=settings)
+    simulate(small(), out, run=run, profile=profile)
+    on_the_fly = read_profiles(out)
+    frames = list(iter_frames(out))
+    assert len(frames) == 21
+    later = LayerAccumulator(settings, on_the_fly.scene)
+    for frame in frames:
+        later.add(frame)
+    afterwards = later.result(on_the_fly.source)
+    assert on_the_fly.n_frames == afterwards.n_frames == 5
+    for name in ("n", "u", "T", "omega"):
+        np.testing.assert_array_equal(on_the_fly.fields[name].mean, afterwards.fields[name].mean)
+    with h5py.File(out, "r") as f:  # the run's account of the samples outside the window
+        assert f["checkpoint/profile"].attrs["n_skipped"] == later.state()["n_skipped"] == 16
+        np.testing.assert_array_equal(f["checkpoint/profile/t_seen"][()], later.state()["t_seen"])
+    assert later.state()["t_seen"][0] == 0.0 and later.state()["t_seen"][1] > 0.39
+
+
+@pytest.mark.filterwarnings("ignore::granflow.profiling.ProfileWarning")
 def test_resumed_on_the_fly_profiles_equal_uninterrupted_ones(tmp_path):
     from granflow.profiling import ProfileSettings
     from granflow.schema import read_profiles
