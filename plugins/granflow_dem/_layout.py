@@ -132,6 +132,16 @@ Work = namedtuple(
     module=__name__,
 )
 
+#: the particles a one-thread boundary pass visits (kernel/admission.py): each listed
+#: particle's bucket of gap at the list build, the particles grouped by bucket from ``starts``
+#: (``fill``: the sort's scratch), a bit per admitted particle, the admitted ones in
+#: increasing order, and ``count``: [how many are admitted, the next bucket to admit]
+Admission = namedtuple(
+    "Admission",
+    ["bucket_of", "by_bucket", "starts", "fill", "bits", "order", "count"],
+    module=__name__,
+)
+
 #: what a force evaluation found: elastic energy, contacts, energy dissipated
 Tally = namedtuple("Tally", ["elastic", "contacts", "dissipated"], module=__name__)
 

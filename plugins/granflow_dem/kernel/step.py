@@ -24,7 +24,8 @@ from granflow_dem._layout import (
     Totals,
 )
 
-from .boundaries import BOUNDARY_LIST, external_forces, near_boundaries
+from .admission import admit, new_admission, sort_listed
+from .boundaries import BOUNDARY_LIST, LISTED, external_forces, near_boundaries
 from .flags import (
     BASE,
     CONTACT,
@@ -105,6 +106,14 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # every list build (valid for the list in hand: a first step whose particles have moved
     # too far rebuilds it); the threaded step's parts read the count from the workspace
     n_listed = _list_near_boundaries(arrays, bodies, params, work) if BOUNDARY_LIST else 0
+    # LISTED (one thread): of the listed particles, those the pass visits, admitted by their
+    # gap at the build as the list ages (kernel/admission.py); made once for the call
+    # (its order out of the tuple once: see serial_step; ``due``: the reach at which admit has
+    # more to admit, so the loop calls it, and pays its reference counts, only then)
+    near = new_admission(n_flow if LISTED else 0)
+    near_order = near.order
+    n_near = 0
+    due = sort_listed(near, arrays, bodies.radius, params, visit, n_listed) if LISTED else 0.0
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
     speed_old = speed_bound(work.v_bits, work.n_components, bits)
@@ -178,6 +187,9 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 moved = 0.0
                 if BOUNDARY_LIST:
                     n_listed = _list_near_boundaries(arrays, bodies, params, work)
+                if LISTED:
+                    due = sort_listed(near, arrays, bodies.radius, params, visit, n_listed)
+                    n_near = 0
         sample = Sample(0.5 * dt, dt, band)
         # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
         # samples, the last step of the call, or every stress_every-th step (integrated)
@@ -215,18 +227,23 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
             if fuse and status == OK:
                 kicked = True
                 dense[cur] = not SPARSE_FORCES
-        elif CONTACT_STRESS and measure:
-            tally, status, bad = serial_step(
-                arrays, bodies, pairs, params, measured, sample, visit, n_listed
-            )
-        elif cur == 0:
-            tally, status, bad = serial_step(
-                arrays, bodies, pairs, params, even, sample, visit, n_listed
-            )
         else:
-            tally, status, bad = serial_step(
-                arrays, bodies, pairs, params, odd, sample, visit, n_listed
-            )
+            # the particles near a boundary the pass visits: those a gap may have closed for
+            reach = moved + (band if ONSET else 0.0)
+            if LISTED and reach > due:
+                n_near, due = admit(near, reach, params.skin)
+            if CONTACT_STRESS and measure:
+                tally, status, bad = serial_step(
+                    arrays, bodies, pairs, params, measured, sample, near_order, n_near
+                )
+            elif cur == 0:
+                tally, status, bad = serial_step(
+                    arrays, bodies, pairs, params, even, sample, near_order, n_near
+                )
+            else:
+                tally, status, bad = serial_step(
+                    arrays, bodies, pairs, params, odd, sample, near_order, n_near
+                )
         cur = new
         dissipated += tally.dissipated
         elastic = tally.elastic
