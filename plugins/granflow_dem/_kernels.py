@@ -30,6 +30,17 @@ def _lower_bound(a, lo, hi, value):
     return lo
 
 
+@njit(inline="always")
+def minimum_image(dx, length, half):
+    """A periodic x difference brought within half a box of zero, by one length at most
+    (positions are wrapped into [0, L), so one suffices)."""
+    if dx > half:
+        return dx - length
+    if dx < -half:
+        return dx + length
+    return dx
+
+
 @njit(**NUMBA_FLAGS)
 def build_pairs(x, rad, n_flow, skin, length, periodic):
     """All pairs (i, j), i < j, i a flowing particle, whose gap is below ``skin``.
@@ -197,10 +208,7 @@ def _pair(x, rad, box, a, b, count, found_i, found_j):
         return count
     dx = x[i, 0] - x[j, 0]
     if periodic:
-        if dx > half:
-            dx -= length
-        elif dx < -half:
-            dx += length
+        dx = minimum_image(dx, length, half)
     dy = x[i, 1] - x[j, 1]
     reach = rad[i] + rad[j] + skin
     if dx * dx + dy * dy < reach * reach:

@@ -6,6 +6,7 @@ import numpy as np
 from numba import njit
 
 from granflow_dem._flags import INNER_FLAGS
+from granflow_dem._kernels import minimum_image
 from granflow_dem._layout import Tally
 
 from .contact import contact_law, law_of
@@ -76,10 +77,7 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
                 continue
         dx = x[i, 0] - x[j, 0]
         if PERIODIC:
-            if dx > half:
-                dx -= length
-            elif dx < -half:
-                dx += length
+            dx = minimum_image(dx, length, half)
         dy = x[i, 1] - x[j, 1]
         reach = rad[i] + rad[j]
         r2 = dx * dx + dy * dy
