@@ -7,8 +7,9 @@
 The scene (dem_ab.py's, or with ``--preset`` the paper preset of ``granflow reproduce``) runs
 ``--warm`` steps; then, on that state, the passes of a step are called over and over inside
 compiled loops (so no Python call is timed): the kick pass, its kick-drift and spin-kick parts,
-the boundary (base) pass (over the particles listed near the base at the state's last list
-build, as the loop runs it), the screen of every particle alone (near the base? within reach of
+the boundary (base) pass (over every particle listed near the base at the state's last
+list build; the loop visits only those of them kernel/admission.py admits, about half in
+MN01's young flow), the screen of every particle alone (near the base? within reach of
 the nearest disk?: what the pass did before it had the list), and the pair pass; and the whole
 step loop (``Simulation.advance``) for comparison. The probes are compiled into a copy of the
 kernel template with one more module (``PROBES``), so they call the same specialised, inlined

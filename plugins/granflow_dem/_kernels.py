@@ -69,7 +69,8 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
         rmax = max(rmax, rad[i])
         xmin = min(xmin, xi)
         xmax = max(xmax, xi)
-    cell = 2.0 * rmax + skin  # any pair within reach sits in the same or a neighbouring column
+    # the largest reach: any pair within reach sits in the same or a neighbouring column
+    cell = 2.0 * rmax + skin
     if periodic:
         ncx = max(int(length // cell), 1)
         x0 = 0.0
@@ -88,11 +89,11 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
     cap = 4 * n + 1024
     found_i = np.empty(cap, np.int64)
     found_j = np.empty(cap, np.int64)
-    count = _scan(x, rad, box, rmax, columns, found_i, found_j)
+    count = _scan(x, rad, box, cell, columns, found_i, found_j)
     if count > cap:
         found_i = np.empty(count, np.int64)
         found_j = np.empty(count, np.int64)
-        _scan(x, rad, box, rmax, columns, found_i, found_j)
+        _scan(x, rad, box, cell, columns, found_i, found_j)
     return _sorted_pairs(found_i, found_j, count, n_flow)
 
 
@@ -155,13 +156,14 @@ def _columns(x, ncx, x0, inv_cx, periodic):
 
 
 @njit(**INNER_FLAGS)
-def _scan(x, rad, box, rmax, columns, found_i, found_j):
+def _scan(x, rad, box, window, columns, found_i, found_j):
     """The pairs (i, j), i < j, i flowing, within reach, each once and in no particular
     order, into ``found_i`` / ``found_j`` as far as they go; returns how many there are.
     ``box``: (n_flow, skin, length, periodic); ``columns``: ``_columns``' result.
 
-    A pair within reach is within ``window`` (the largest reach) in y, as computed: |dy| <
-    reach <= window in floating point too (rounding is monotonic), and the walks below test
+    A pair within reach is within ``window`` (the largest reach, 2 rmax + skin: the column
+    width) in y, as computed: |dy| < reach <= window in floating point too (r_i + r_j <=
+    rmax + rmax, and rounding is monotonic), and the walks below test
     ``dy`` itself. So each particle k of a column pairs with the particles above it in the
     column while their dy is below the window, and with the next column's (periodic: the
     first after the last, if there are three or more) from the first whose dy is above
@@ -170,7 +172,6 @@ def _scan(x, rad, box, rmax, columns, found_i, found_j):
     order, ys, start = columns
     periodic = box[3]
     ncx = start.size - 1
-    window = (rmax + rmax) + box[1]
     count = 0
     for c in range(ncx):
         a1 = start[c + 1]

@@ -27,6 +27,7 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 from granflow_dem._flags import INNER_BORROWING_FLAGS, INNER_FLAGS
 from granflow_dem._layout import Admission
 
+from .boundaries import nearest_base_dx
 from .flags import BASE, FRICTION, LID, WALL
 from .marks import mark
 
@@ -90,10 +91,7 @@ def sort_listed(adm, arrays, rad, params, listed, n_listed):
         gap = math.inf
         held = False
         if BASE:
-            # the base disks' centres lie on one line at the spacing: the nearest in x is the
-            # nearest of all (a lattice point past the ends of a bounded base is only nearer)
-            jn = np.floor((xi - params.base_x0) * inv_spacing + 0.5)
-            dxn = xi - (params.base_x0 + jn * params.base_spacing)
+            dxn = nearest_base_dx(xi, params, inv_spacing)
             dyb = yi - params.base_y
             gap = math.sqrt(dxn * dxn + dyb * dyb) - (ri + params.base_radius)
             held = FRICTION and base_j[i, 0] >= 0  # slot 0 holds a spring whenever any does

@@ -226,6 +226,15 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
 
 
 @njit(inline="always")
+def nearest_base_dx(xi, params, inv_spacing):
+    """x less the x of the nearest base disk: the disks' centres lie on one line at the
+    spacing, so the nearest in x is the nearest of all (a lattice point past the ends of a
+    bounded base is only nearer). A float floor: no round trip through an integer."""
+    jn = np.floor((xi - params.base_x0) * inv_spacing + 0.5)
+    return xi - (params.base_x0 + jn * params.base_spacing)
+
+
+@njit(inline="always")
 def _base_within_reach(xi, yi, ri, params, band, inv_spacing):
     """Whether the nearest base disk (or its dashpot's onset band) reaches the particle: all
     base disks sit at one height, so the nearest in x is the nearest of all, and out of its
@@ -233,9 +242,7 @@ def _base_within_reach(xi, yi, ri, params, band, inv_spacing):
     dyb = yi - params.base_y
     screen_b = ri + params.base_radius + (band if ONSET else 0.0)
     if dyb < screen_b:
-        # (a float floor: no round trip through an integer)
-        jn = np.floor((xi - params.base_x0) * inv_spacing + 0.5)
-        dxn = xi - (params.base_x0 + jn * params.base_spacing)
+        dxn = nearest_base_dx(xi, params, inv_spacing)
         return dxn * dxn + dyb * dyb < screen_b * screen_b
     return False
 
@@ -473,8 +480,7 @@ def _screen(x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit, 
         if BASE:
             dyb = yi - params.base_y
             screen_b = ri + params.base_radius + band_or_0
-            jn = np.floor((x[i, 0] - params.base_x0) * inv_spacing + 0.5)
-            dxn = x[i, 0] - (params.base_x0 + jn * params.base_spacing)
+            dxn = nearest_base_dx(x[i, 0], params, inv_spacing)
             take = dxn * dxn + dyb * dyb < screen_b * screen_b
             if FRICTION:
                 take = take | (base_j[i, 0] >= 0)
