@@ -107,9 +107,10 @@ def plan(
     config: StrictModel,
     run: RunSettings | None = None,
     profile: OnTheFlyProfile | None = None,
+    source: str = "scene",
 ) -> list[str]:
     """What a run would do, for ``--dry-run``: the engine's description of the scene and the
-    schedule. Nothing is compiled or started."""
+    schedule. Nothing is compiled or started. ``source``: the scene file, for errors."""
     seed = run.seed if run is not None and run.seed is not None else 0
     lines = list(engine.plan(config, seed))
     if run is None:
@@ -119,7 +120,7 @@ def plan(
     except NotImplementedError:
         lines.append(f"run to t = {run.t_end:g}")
         return lines
-    schedule = Schedule.of(run, profile, dt)
+    schedule = Schedule.of(run, profile, dt, source)
     lines += schedule.plan_lines(run)
     if engine.whole_run(config):
         lines.append("the engine runs this scene in one piece: no checkpoints, no --resume")
@@ -347,7 +348,7 @@ class RunDriver:
         engine, config = self.engine, self.config
         if engine.whole_run(config):
             dt = engine.time_step(config, seed)
-            self.schedule = Schedule.of(self.settings, self.profile, dt)
+            self.schedule = Schedule.of(self.settings, self.profile, dt, self.source)
             t0 = time.perf_counter()
             stepper = engine.run_whole(
                 config,
@@ -362,14 +363,18 @@ class RunDriver:
         measured = self.profile is not None and self.profile.contact_stress
         measures = frozenset({"contact_stress"}) if measured else frozenset()
         stepper = engine.start_measuring(config, seed, measures, workdir=workdir)
-        if checkpoint is not None:
-            stepper.restore(checkpoint.state)
-            if stepper.step != checkpoint.step:
-                raise GranflowError(
-                    f"the {engine.name} engine restored step {stepper.step}, the checkpoint "
-                    f"holds step {checkpoint.step} (an engine bug)"
-                )
-        self.schedule = Schedule.of(self.settings, self.profile, stepper.dt)
+        try:
+            if checkpoint is not None:
+                stepper.restore(checkpoint.state)
+                if stepper.step != checkpoint.step:
+                    raise GranflowError(
+                        f"the {engine.name} engine restored step {stepper.step}, the checkpoint "
+                        f"holds step {checkpoint.step} (an engine bug)"
+                    )
+            self.schedule = Schedule.of(self.settings, self.profile, stepper.dt, self.source)
+        except BaseException:
+            stepper.close()
+            raise
         return stepper
 
     @contextlib.contextmanager

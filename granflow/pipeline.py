@@ -76,6 +76,7 @@ def simulate(
         resume=resume,
         progress=progress,
         provenance=provenance(scene, command_line=command_line),
+        source=scene.source,
     )
 
 

@@ -23,6 +23,30 @@ def end_step(t_end: float, dt: float) -> int:
     return int(math.ceil(t_end / dt - 1e-9))
 
 
+#: the most steps a run may take: 2^40 ≈ 1.1e12, 64 days of a core at the 2e5 steps/s of a
+#: 1000-disk scene here, a day at the ~1e7 steps/s of a few disks. A run beyond it is almost
+#: always a stiffness in the wrong units (k_n = 1e30 gives dt ≈ 4e-17 and 3e19 steps to
+#: t = 1500, more than a 64-bit step counter holds, and steps whose times float64 cannot tell
+#: apart from 2^53 steps on), and it would never end: it is refused before anything runs
+MAX_RUN_STEPS = 2**40
+
+
+def check_run_length(t_end: float, dt: float, *, source: str = "scene") -> None:
+    """Refuse a run to ``t_end`` of more than MAX_RUN_STEPS steps of ``dt`` (a ConfigError
+    naming run.t_end, the step count and what sets dt)."""
+    steps = t_end / dt
+    if steps <= MAX_RUN_STEPS:
+        return
+    raise ConfigError(
+        f"a run to t = {t_end:g} with dt = {dt:.4g} would take {steps:.3g} steps, more than "
+        f"the {MAX_RUN_STEPS:.3g} a run may take (2^40: two months of a core at the speed of "
+        "a 1000-disk scene); the time step is set by the stiffest contact: lower "
+        "engine.contact.k_n (or raise its t_c), or set engine.numerics.dt, or lower run.t_end",
+        source=source,
+        key="run.t_end",
+    )
+
+
 #: ``[profile] contact_stress_interval`` unset, for an engine that can integrate the contact
 #: sums: every this much time (tau), about one contact duration of MN01's disks, the knee of
 #: the `granflow bench contact_stress_interval` curve (docs/profiles.md, "Integrated contact
@@ -202,7 +226,12 @@ class Schedule:
     frame_start_step: int = 0
 
     @classmethod
-    def of(cls, run: RunSettings, profile: OnTheFlyProfile | None, dt: float) -> Schedule:
+    def of(
+        cls, run: RunSettings, profile: OnTheFlyProfile | None, dt: float, source: str = "scene"
+    ) -> Schedule:
+        """The schedule of a run with time step ``dt``; a ConfigError for a run of more
+        than MAX_RUN_STEPS steps (check_run_length)."""
+        check_run_length(run.t_end, dt, source=source)
         return cls(
             dt=dt,
             end_step=end_step(run.t_end, dt),

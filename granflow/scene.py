@@ -315,6 +315,8 @@ class ResolvedScene:
     run: RunSettings
     profile: OnTheFlyProfile | None
     resolved: dict[str, Any]
+    #: the scene file, as errors found later (by the run driver) name it
+    source: str = "scene"
 
     def __iter__(self):  # (engine_cls, engine_cfg, run, profile, resolved) = resolve_scene(...)
         return iter((self.engine_cls, self.engine_cfg, self.run, self.profile, self.resolved))
@@ -361,4 +363,4 @@ def resolve_scene(scene: str | Path, overrides: tuple[str, ...] = ()) -> Resolve
     }
     if profile is not None:
         resolved["profile"] = profile.to_section()
-    return ResolvedScene(engine_cls, engine_cfg, run, profile, resolved)
+    return ResolvedScene(engine_cls, engine_cfg, run, profile, resolved, source)

@@ -71,7 +71,10 @@ def command(
         resolved = resolve_scene(scene, overrides)
         check_output_file(output)
         if dry_run:
-            lines = plan(resolved.engine_cls(), resolved.engine_cfg, resolved.run, resolved.profile)
+            lines = plan(
+                resolved.engine_cls(), resolved.engine_cfg, resolved.run, resolved.profile,
+                source=resolved.source,
+            )  # fmt: skip
             lines.append(f"write {output}" + (f" continuing {resume}" if resume else ""))
             dry_run_exit(resolved.resolved, lines)
         try:

@@ -76,6 +76,35 @@ def test_bad_override_names_the_key(tmp_path):
     assert not (tmp_path / "run.h5").exists()
 
 
+@pytest.mark.parametrize("dry_run", [False, True], ids=["run", "dry-run"])
+def test_a_run_too_long_to_end_is_refused(tmp_path, dry_run):
+    """A stiffness in the wrong units: k_n = 1e30 gives dt = 4.5e-17 and 3.4e19 steps to
+    t = 1500, more than a 64-bit step counter holds. Refused before any step, naming the
+    step count and what sets dt (it used to start a run that never ends)."""
+    out = tmp_path / "run.h5"
+    result = simulate(
+        EXAMPLE, "-o", out, "--set", "engine.contact.k_n=1e30", "--set", "run.t_end=1500.0",
+        *(["--dry-run"] if dry_run else []),
+    )  # fmt: skip
+    assert result.exit_code == 2, result.output
+    message = " ".join(result.output.split())
+    for fragment in (str(EXAMPLE), "run.t_end", "3.35e+19 steps", "engine.contact.k_n"):
+        assert fragment in message, (fragment, message)
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_longest_run_allowed():
+    """MAX_RUN_STEPS steps are allowed, one more step's worth of time is not."""
+    from granflow.errors import ConfigError
+    from granflow.run import MAX_RUN_STEPS, check_run_length
+
+    dt = 1e-4
+    check_run_length(MAX_RUN_STEPS * dt, dt)
+    with pytest.raises(ConfigError, match="run.t_end"):
+        check_run_length((MAX_RUN_STEPS + 1) * dt, dt)
+
+
 def test_dry_run_prints_resolved_toml_with_a_drawn_seed(tmp_path):
     result = CliRunner().invoke(
         main,
