@@ -96,9 +96,11 @@ def pairs(reps, arrays, bodies, pairs, params, forces, sample):
 @njit(**NUMBA_FLAGS)
 def kick(reps, arrays, bodies, params, forces, span):
     work = make_workspace(arrays, bodies, params, span)
+    f_kick = forces.f_old.reshape(-1)
+    f_zero = forces.f_new.reshape(-1)
     top = np.int64(0)
     for _ in range(reps):
-        _, t = kick_pass(work, arrays, bodies, forces, True, True, params)
+        _, t = kick_pass(work, arrays, bodies, forces, f_kick, f_zero, True, True, params)
         top = max(top, t)
     return top
 

@@ -125,7 +125,6 @@ Work = namedtuple(
         "n_blocks",
         "block_outside",  # each block's results: any x outside [0, L), the max of |v_k|'s bits
         "block_top",
-        "bits",  # one int64: a scalar bit cast through memory
         "visit",  # the boundary pass's particles to visit (THREADS: a step's; else a build's)
         "listed_count",  # one int64: how many particles the build's boundary list holds
     ],

@@ -36,6 +36,18 @@ def _float_bits(typingctx, value):
     return types.int64(types.float64), codegen
 
 
+@intrinsic
+def _bits_float(typingctx, value):
+    """The float64 whose bits are the int64 ``value`` (a register cast, no memory)."""
+    if value != types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.float64))
+
+    return types.float64(types.int64), codegen
+
+
 @njit(**INNER_FLAGS)
 def make_workspace(arrays, bodies, params, span):
     """The workspace of a time loop call; ``span``: the components a kick may take at once."""
@@ -82,7 +94,6 @@ def make_workspace(arrays, bodies, params, span):
         n_blocks,
         np.zeros(n_blocks, np.bool_),
         np.zeros(n_blocks, np.int64),
-        np.empty(1, np.int64),
         # THREADS: n_flow of scratch, then the boundary list (boundaries.near_boundaries)
         np.empty(2 * n_flow if THREADS else (n_flow if LISTED else 0), np.int32),
         np.zeros(1, np.int64),
@@ -156,7 +167,7 @@ def spin_kick(w, tq, inv_I, tq_zero, i0, i1, zero, dt):
 # numba's pass would keep two atomic counts per array it takes, per step (docs/dem.md, "The
 # kernel's parts"); threaded: a parallel kernel
 @njit(**(INNER_PARALLEL_FLAGS if THREADS else INNER_BORROWING_FLAGS))
-def kick_pass(work, arrays, bodies, forces, dense_old, dense_new, params):
+def kick_pass(work, arrays, bodies, forces, f_kick, f_zero, dense_old, dense_new, params):
     """A whole step's kick (the half kicks of two steps at once), the drift, the speed bound
     and zeroing the next forces where they are dense, block by block (with THREADS the blocks
     in parallel: each writes its own components and result slots); the marked spin kicks
@@ -168,8 +179,6 @@ def kick_pass(work, arrays, bodies, forces, dense_old, dense_new, params):
     inv_I = bodies.inv_I
     n_flow = params.n_flow
     dt = params.dt
-    f_kick = forces.f_old.reshape(-1)
-    f_zero = forces.f_new.reshape(-1)
     tc = forces.tq_old
     tn = forces.tq_new
     zero_dense = dense_new
@@ -205,7 +214,7 @@ def kick_pass(work, arrays, bodies, forces, dense_old, dense_new, params):
 
 
 @njit(**INNER_FLAGS)
-def speed_bound(v_bits, nf2, bits):
+def speed_bound(v_bits, nf2):
     """sqrt(2) max_k |v_k| over the velocity components (bounds every particle's speed), or
     inf when a component is NaN or infinite. The max runs on the float bits as integers:
     for magnitudes the integer order is the float order, and an integer max vectorizes where a
@@ -214,16 +223,16 @@ def speed_bound(v_bits, nf2, bits):
     for k in range(nf2):
         b = v_bits[k] & _ABS_BITS
         top = b if b > top else top
-    return bits_to_speed(top, bits)
+    return bits_to_speed(top)
 
 
 @njit(**INNER_FLAGS)
-def bits_to_speed(top, bits):
-    """sqrt(2) times the float whose magnitude bits are ``top``; inf for a NaN or inf."""
+def bits_to_speed(top):
+    """sqrt(2) times the float whose magnitude bits are ``top``; inf for a NaN or inf. (A
+    register cast: a view of a scratch array cost the loop two reference counts a step.)"""
     if top >= _INF_BITS:
         return math.inf
-    bits[0] = top
-    return bits.view(np.float64)[0] * _SQRT2_UP
+    return _bits_float(top) * _SQRT2_UP
 
 
 @njit(**INNER_FLAGS)

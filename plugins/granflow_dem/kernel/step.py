@@ -99,8 +99,11 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # reference counts per array per step (docs/dem.md, "The kernel's parts").
     even = Forces(arrays.f, arrays.tq, f2, tq2, marks[0], marks[1], None, 0)
     odd = Forces(f2, tq2, arrays.f, arrays.tq, marks[1], marks[0], None, 0)
+    # the force buffers as flat arrays for the kick, made once (a reshape in the kick pass
+    # cost two calls of numba's reshape helper a step)
+    f_flat = arrays.f.reshape(-1)
+    f2_flat = f2.reshape(-1)
     cur = 0
-    bits = work.bits
     visit = work.visit
     # BOUNDARY_LIST: the particles the boundary pass visits (THREADS: screens), refreshed at
     # every list build (valid for the list in hand: a first step whose particles have moved
@@ -116,7 +119,7 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     due = sort_listed(near, arrays, bodies.radius, params, visit, n_listed) if LISTED else 0.0
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
-    speed_old = speed_bound(work.v_bits, work.n_components, bits)
+    speed_old = speed_bound(work.v_bits, work.n_components)
     # how far any particle may have moved since the list was built: the true distance now,
     # then grown by each step's bound on the longest step, so the loop needs no per-particle
     # distance test (a rebuild never changes a force: pairs beyond reach add nothing, and the
@@ -150,15 +153,19 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
         new = 1 - cur
         if not kicked:
             if cur == 0:
-                outside, top = kick_pass(work, arrays, bodies, even, dense[0], dense[1], params)
+                outside, top = kick_pass(
+                    work, arrays, bodies, even, f_flat, f2_flat, dense[0], dense[1], params
+                )
             else:
-                outside, top = kick_pass(work, arrays, bodies, odd, dense[1], dense[0], params)
+                outside, top = kick_pass(
+                    work, arrays, bodies, odd, f2_flat, f_flat, dense[1], dense[0], params
+                )
             dense[new] = not SPARSE_FORCES
         kicked = False
         if PERIODIC and outside:
             _wrap(arrays, params)
         # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
-        speed_new = bits_to_speed(top, bits)
+        speed_new = bits_to_speed(top)
         if speed_new >= speed_check:
             status = _check_speeds(arrays.v, n_flow, vmax2, half_skin2, dt)
             if status != OK:
