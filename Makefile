@@ -26,7 +26,8 @@ install: $(STAMP)
 
 # The full reproduction took 80-117 s on 2 cores here on 2026-12-17 (93-117 s at 17:51-17:58 UTC,
 # 108.8 s at 19:40, 80.5 s at 22:20, 81.2 s at 22:55), and 73.3 s on 2026-12-18 at 00:01 with the
-# Verlet skin's new default of 0.1 sigma; 64-100 s of it the simulation (README). `granflow
+# Verlet skin's new default of 0.1 sigma, and 69.7 s at 04:03 (the simulation 58.7 s); 59-100 s
+# of it the simulation (README). `granflow
 # reproduce --quick` is the short version.
 demo: $(STAMP)
 	$(VENV)/bin/granflow $(DEMO_ARGS) reproduce -o results

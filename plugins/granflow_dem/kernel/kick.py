@@ -24,28 +24,25 @@ _INF_BITS = np.int64(0x7FF0000000000000)  # +inf; a NaN's magnitude bits are abo
 _SQRT2_UP = math.sqrt(2.0) * (1.0 + 1e-12)  # sqrt(2) with a margin for rounding
 
 
-@intrinsic
-def _float_bits(typingctx, value):
-    """The bits of a float64 as an int64 (a register cast, no memory: LLVM vectorizes it)."""
-    if value != types.float64:
-        return None
+def _bit_cast(source, target):
+    """An intrinsic that reads a ``source`` number's bits as a ``target`` number (a register
+    cast, no memory: LLVM vectorizes it)."""
 
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(types.int64))
+    @intrinsic
+    def cast(typingctx, value):
+        if value != source:
+            return None
 
-    return types.int64(types.float64), codegen
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], context.get_value_type(target))
+
+        return target(source), codegen
+
+    return cast
 
 
-@intrinsic
-def _bits_float(typingctx, value):
-    """The float64 whose bits are the int64 ``value`` (a register cast, no memory)."""
-    if value != types.int64:
-        return None
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(types.float64))
-
-    return types.float64(types.int64), codegen
+_float_bits = _bit_cast(types.float64, types.int64)  # a float64's bits as an int64
+_bits_float = _bit_cast(types.int64, types.float64)  # the float64 of an int64's bits
 
 
 @njit(**INNER_FLAGS)
