@@ -168,9 +168,10 @@ def kick_pass(work, arrays, bodies, forces, f_kick, f_zero, dense_old, dense_new
     """A whole step's kick (the half kicks of two steps at once), the drift, the speed bound
     and zeroing the next forces where they are dense, block by block (with THREADS the blocks
     in parallel: each writes its own components and result slots); the marked spin kicks
-    and zeroing of a sparse buffer after it; ``dense_old`` / ``dense_new``: whether the
-    buffers of ``forces`` are to be treated as dense. Returns (any x outside [0, L), the max
-    of |v_k|'s bits)."""
+    and zeroing of a sparse buffer after it; ``f_kick`` / ``f_zero``: ``forces.f_old`` /
+    ``f_new`` as flat arrays (made once per call by the caller); ``dense_old`` /
+    ``dense_new``: whether the buffers of ``forces`` are to be treated as dense. Returns (any
+    x outside [0, L), the max of |v_k|'s bits)."""
     spin = ROTATION and FRICTION
     w = arrays.w
     inv_I = bodies.inv_I
