@@ -28,7 +28,7 @@ import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -173,6 +173,17 @@ def _require(engine: Engine, capability: str, key: str, source: str) -> None:
 
 
 # ---------------------------------------------------------------------------- the driver
+class _StressMeasure(NamedTuple):
+    """How a run measures its contact stress: on ``grid``, integrated over every ``every``-th
+    step (None: the sampled states alone), from step ``from_step`` on; ``measuring`` once the
+    engine was asked to."""
+
+    grid: Any
+    every: int | None
+    from_step: int
+    measuring: bool = False
+
+
 class RunDriver:
     """Runs one scene with one engine and writes its run file (see the module docstring)."""
 
@@ -223,6 +234,7 @@ class RunDriver:
         self.advance_s = 0.0
         self.n_flow = 0
         self.last_checkpoint = 0.0  # wall clock (perf_counter) of the last periodic checkpoint
+        self._stress: _StressMeasure | None = None  # with profile.contact_stress
 
     # ------------------------------------------------------------------ checks
     def _refuse_unresumable(self, resume: Path | None) -> None:
@@ -483,10 +495,44 @@ class RunDriver:
         if self.profile.contact_stress:  # the engine splits contacts on the profile's grid
             grid = self.accumulator.layer_grid(frame)
             every = self._contact_stress_every(self.stepper.dt, self.schedule.sample_every)
-            if every is None:
-                self.stepper.measure_contacts(grid)
-            else:
-                self.stepper.measure_contacts(grid, every)
+            self._stress = _StressMeasure(grid, every, self._measure_from(checkpoint, every))
+            if self.stepper.step >= self._stress.from_step:
+                self._start_measuring()
+
+    def _measure_from(self, checkpoint: Checkpoint | None, every: int | None) -> int:
+        """The step from which the engine integrates the contact sums: a fresh run's sample
+        two before the profile window's first (its sums until the sample before the window
+        are dropped there; two, so that no rounding of a sample's time can make the first
+        sample in the window come before the measurement); else, a resumed run, or the sampled
+        states alone, from the start. A measurement nobody reads costs nothing: the paper's
+        preset measured 2 % of its steps' time before t = 1000 for nothing."""
+        if checkpoint is not None or every is None:
+            return 0
+        se, dt = self.schedule.sample_every, self.schedule.dt
+        k = 0
+        while k * se < self.schedule.end_step and not self.accumulator.in_window(k * se * dt):
+            k += 1
+        return max(0, (k - 2) * se)
+
+    def _start_measuring(self) -> None:
+        m = self._stress
+        if m.every is None:
+            self.stepper.measure_contacts(m.grid)
+        else:
+            self.stepper.measure_contacts(m.grid, m.every)
+        self._stress = m._replace(measuring=True)
+
+    def _skipped_sample(self, step: int) -> None:
+        """A sample outside the profile window, with the contact stress measured: the sums
+        integrated since the last sample are dropped, as they would be with it; before the
+        window, the measurement starts at its step (_measure_from). A snapshot engine's
+        sums need no dropping."""
+        m = self._stress
+        if not m.measuring:
+            if step >= m.from_step:
+                self._start_measuring()
+        elif m.every is not None:
+            self.stepper.contact_sums()
 
     def _contact_stress_every(self, dt: float, sample_every: int) -> int | None:
         """Steps between the states whose contact sums the engine integrates, or None for the
@@ -577,7 +623,7 @@ class RunDriver:
             # sums integrated since the last sample are dropped, as they would be with it)
             wants_sample = False
             if self.profile.contact_stress:
-                self.stepper.contact_sums()
+                self._skipped_sample(step)
         if wants_frame or wants_sample:
             frame = frame if frame is not None else self.stepper.frame()
             if wants_frame:

@@ -503,6 +503,10 @@ class LayerAccumulator:
                 "finite box length"
             )
 
+    def in_window(self, t: float) -> bool:
+        """Whether a frame at time ``t`` lies in [t_start, t_end) (counting nothing)."""
+        return self._in_window(float(t))
+
     def skip(self, t: float) -> bool:
         """Count a frame at time ``t`` that lies outside [t_start, t_end) as ``add`` counts it,
         without the frame (returns True); returns False, counting nothing, for a time inside

@@ -39,6 +39,8 @@ from granflow_dem.state import Start, State, allocate, compact_base_slots, names
 
 #: the time loop's ``carried`` when the contact sums are not integrated (it reads none)
 _NO_SUMS = np.zeros((L.STRESS_WRITERS, 0, N_CONTACT))
+#: a stress_every no call reaches: the CONTACT_STRESS kernel then measures no step
+_NEVER_MEASURED = 2**62
 
 
 @dataclass(frozen=True)
@@ -217,7 +219,8 @@ class Simulation:
         ``contact_stress``: the run will measure the contact stress (measure_contacts), so the
         simulation is built on the CONTACT_STRESS kernel from the start: its prime runs that
         kernel's force passes (the same numbers), and the kernel without the flag is never
-        compiled or loaded (docs/performance.md, "First runs compile")."""
+        compiled or loaded (docs/performance.md, "First runs compile"). Until
+        measure_contacts gives it a grid, it steps without measuring."""
         self.config = config
         self.seed = seed
         self.source = source
@@ -449,11 +452,6 @@ class Simulation:
 
         A large scene is renumbered (``reorder``) whenever it stands at a multiple of
         ``REORDER_EVERY`` steps, before stepping on."""
-        if self.flags.contact_stress and self._grid is None:
-            raise RuntimeError(
-                "a simulation built with contact_stress measures it on a grid: call "
-                "measure_contacts(grid) before advance"
-            )
         every = reorder.REORDER_EVERY
         while n_steps > 0:
             chunk = n_steps
@@ -508,6 +506,10 @@ class Simulation:
         params, carried = self.params, self._carried
         if carried is not None:  # the first measured step of the call, counted from s.step
             params = params._replace(stress_phase=s.step % params.stress_every)
+        elif self.flags.contact_stress and self._grid is None:
+            # built for the contact stress, not measuring it yet (the run driver starts at the
+            # sample before the profile window): the kernel measures no step of the call
+            params = params._replace(stress_every=_NEVER_MEASURED)
         result = self.kernels.run_steps(
             n_steps,
             s.kernel_arrays(),

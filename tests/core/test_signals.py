@@ -188,6 +188,36 @@ def test_a_signal_at_any_moment_leaves_a_file_that_resumes_to_the_whole_run(
     assert landed in (where_in_time(seen), where_in_time(seen + 0.5)), (moment, seen, landed)
 
 
+@pytest.fixture(scope="module")
+def uninterrupted_with_stress(tmp_path_factory):
+    """The same scene with the contact stress measured, and its uninterrupted run: the
+    engine integrates the sums only from the sample two before the window (driver,
+    ``_measure_from``), a resumed run from where it resumes."""
+    folder = tmp_path_factory.mktemp("signals-stress")
+    scene, whole = folder / "scene.toml", folder / "whole.h5"
+    scene.write_text(SCENE + "contact_stress = true\n")
+    run = granflow("simulate", scene, "-o", whole, *OVERRIDES)
+    subprocess.run(run, check=True, timeout=600, capture_output=True)
+    return scene, whole
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "moment",
+    [Moment("time", signal.SIGINT, 1.0), Moment("time", signal.SIGTERM, 3.6),
+     Moment("time", signal.SIGINT, 6.0)],
+    ids=str,
+)  # fmt: skip
+def test_a_run_measuring_the_contact_stress_resumes_to_the_whole_run(
+    uninterrupted_with_stress, tmp_path, moment
+):
+    """Stopped before the measurement starts (t = 3.5 here), between it and the window, and
+    inside the window: the continued run is the uninterrupted one, its contact-stress
+    profiles and the checkpoint's sums included, bit for bit."""
+    landed, _ = interrupt_and_resume(uninterrupted_with_stress, tmp_path, moment)
+    assert landed in ("before the window", "inside the window"), (moment, landed)
+
+
 def slow_moments(n: int = 24, seed: int = 18) -> list[Moment]:
     rng = random.Random(seed)
     kinds = ["start", "time", "time", "time", "time", "publish", "repeat", "end"]

@@ -139,28 +139,39 @@ def test_integrated_sums_are_the_contacts_of_every_measured_state_added_up():
 def test_measuring_never_moves_a_particle():
     """A dissipative scene with and without the measurement, cut into calls alike; and built
     for it from the start (``contact_stress``, as a run that measures it is: its prime runs
-    the measuring kernel), with the same sums as the one switched to it after its prime."""
+    the measuring kernel), with the same sums as the one switched to it after its prime. One
+    more is built for it but steps without a grid first, as a run does until the sample
+    before its profile window: from the call it is given one, its integrated sums are those
+    of the simulation that integrated from the start (whose sums are taken after each call)."""
     cfg = elastic(e_n=0.7)
     off, on, integrated = (Simulation(cfg, seed=5) for _ in range(3))
-    built = Simulation(cfg, seed=5, contact_stress=True)
+    built, late = (Simulation(cfg, seed=5, contact_stress=True) for _ in range(2))
     with pytest.raises(RuntimeError, match="measure_contacts"):  # (it has no grid yet)
-        built.advance(1)
+        late.contact_sums()
     for sim in (on, built):
         sim.measure_contacts(GRID)
     integrated.measure_contacts(GRID, 7)
     assert on.flags.contact_stress and built.flags.contact_stress and not off.flags.contact_stress
     np.testing.assert_array_equal(built.contact_sums().sums, on.contact_sums().sums)  # step 0
-    measured = 0
-    for steps in (1, 13, 400, 3000, 3000, 9000, 9000):
-        for sim in (off, on, integrated, built):
+    measured = late_compared = 0
+    for call, steps in enumerate((1, 13, 400, 3000, 3000, 9000, 9000)):
+        if call == 3:
+            late.measure_contacts(GRID, 7)
+        for sim in (off, on, integrated, built, late):
             sim.advance(steps)
         sums = on.contact_sums().sums
         measured += np.abs(sums).max() > 0
         np.testing.assert_array_equal(built.contact_sums().sums, sums)
         if steps >= 7:
-            measured += np.abs(integrated.contact_sums().sums).max() > 0
-    assert measured >= 6
-    for sim in (on, integrated, built):
+            expected = integrated.contact_sums()
+            measured += np.abs(expected.sums).max() > 0
+            if call >= 3:
+                given = late.contact_sums()
+                np.testing.assert_array_equal(given.sums, expected.sums)
+                assert given.duration == expected.duration > 0
+                late_compared += 1
+    assert measured >= 6 and late_compared == 4
+    for sim in (on, integrated, built, late):
         for name, arr in off.state.arrays().items():
             np.testing.assert_array_equal(sim.state.arrays()[name], arr, err_msg=name)
         assert sim.state.totals == off.state.totals and sim.contact_count > 0
