@@ -65,6 +65,15 @@ def paper_preset() -> dict:
     return data
 
 
+def measure_contact_stress(sim, every: int) -> None:
+    """Have ``sim`` measure the contact stress on 40 one-diameter layers from the base's top
+    (``every`` > 0: integrated over every ``every``-th step; 0: a snapshot per call)."""
+    from granflow.stress import LayerGrid
+
+    top = sim.regular_base.top if sim.regular_base is not None else 0.0
+    sim.measure_contacts(LayerGrid(top, 1.0, 40), every)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rev", action="append", default=[], help="git revision (repeatable)")
@@ -117,10 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         sim = simulation(config.model_validate(data), seed=args.seed, source="dem_ab.py")
         if name in every:
-            from granflow.stress import LayerGrid
-
-            top = sim.regular_base.top if sim.regular_base is not None else 0.0
-            sim.measure_contacts(LayerGrid(top, 1.0, 40), every[name])
+            measure_contact_stress(sim, every[name])
             measuring.append(len(sims))
         sim.advance(args.warm)
         print(f"{name}: set up and {args.warm} warm-up steps in {time.perf_counter() - t0:.1f} s")

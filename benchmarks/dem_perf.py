@@ -32,7 +32,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-from dem_ab import paper_preset, scene  # this folder
+from dem_ab import measure_contact_stress, paper_preset, scene  # this folder
 from dem_revision import simulation_class
 
 
@@ -118,10 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     data = paper_preset() if args.preset else scene(args.n, args.convention)
     sim = simulation(config.model_validate(data), seed=1, source="dem_perf.py")
     if args.contact_stress:
-        from granflow.stress import LayerGrid
-
-        top = sim.regular_base.top if sim.regular_base is not None else 0.0
-        sim.measure_contacts(LayerGrid(top, 1.0, 40), 50)
+        measure_contact_stress(sim, 50)
     sim.advance(args.warm)
     functions = loaded_functions()
     with open(f"/tmp/perf-{os.getpid()}.map", "w") as f:
