@@ -100,7 +100,7 @@ def kick(reps, arrays, bodies, params, forces, span):
     f_zero = forces.f_new.reshape(-1)
     top = np.int64(0)
     for _ in range(reps):
-        _, t = kick_pass(work, arrays, bodies, forces, f_kick, f_zero, True, True, params)
+        t = kick_pass(work, arrays, bodies, forces, f_kick, f_zero, True, True, params)
         top = max(top, t)
     return top
 
@@ -112,7 +112,7 @@ def kick_drift_only(reps, arrays, bodies, params, forces, span):
     f_zero = forces.f_new.reshape(-1)
     top = np.int64(0)
     for _ in range(reps):
-        _, t = kick_drift(work, f_kick, f_zero, 0, work.n_components, False, params.dt)
+        t = kick_drift(work, f_kick, f_zero, 0, work.n_components, False, params.dt)
         top = max(top, t)
     return top
 

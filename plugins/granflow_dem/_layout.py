@@ -119,14 +119,12 @@ Work = namedtuple(
         "inv_m",  # 1/m per component; one block's worth when ``uniform_mass``
         "uniform_mass",
         "g",  # gravity per component (period 2: one block's worth)
-        "lo",  # the periodic range per component: [0, L) for x, all of y
-        "hi",
         "block",  # components per block of the kick
         "n_blocks",
-        "block_outside",  # each block's results: any x outside [0, L), the max of |v_k|'s bits
-        "block_top",
+        "block_top",  # each block's result: the max of |v_k|'s bits
         "visit",  # the boundary pass's particles to visit (THREADS: a step's; else a build's)
         "listed_count",  # one int64: how many particles the build's boundary list holds
+        "edge",  # PERIODIC: the particles near an edge of [0, L) (kernel/periodic.py)
     ],
     module=__name__,
 )

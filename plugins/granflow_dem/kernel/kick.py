@@ -63,17 +63,11 @@ def make_workspace(arrays, bodies, params, span):
         for i in range(n_flow):
             inv_m2[2 * i] = inv_m[i]
             inv_m2[2 * i + 1] = inv_m[i]
-    # per-component constants repeat with period 2: one block's worth serves every block
+    # gravity per component repeats with period 2: one block's worth serves every block
     g2 = np.empty(span)
-    lo2 = np.empty(span)
-    hi2 = np.empty(span)
     for k in range(0, span, 2):
         g2[k] = params.gx
         g2[k + 1] = params.gy
-        lo2[k] = 0.0
-        hi2[k] = params.length
-        lo2[k + 1] = -math.inf
-        hi2[k + 1] = math.inf
     blk = params.kick_block
     n_blocks = (nf2 + blk - 1) // blk
     vf = arrays.v.reshape(-1)
@@ -85,15 +79,13 @@ def make_workspace(arrays, bodies, params, span):
         inv_m2,
         uniform_mass,
         g2,
-        lo2,
-        hi2,
         blk,
         n_blocks,
-        np.zeros(n_blocks, np.bool_),
         np.zeros(n_blocks, np.int64),
         # THREADS: n_flow of scratch, then the boundary list (boundaries.near_boundaries)
         np.empty(2 * n_flow if THREADS else (n_flow if LISTED else 0), np.int32),
         np.zeros(1, np.int64),
+        np.empty(n_flow if PERIODIC else 0, np.int32),  # the particles near an edge (periodic.py)
     )
 
 
@@ -103,8 +95,10 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     ``f_kick`` (flat), the integer max of |v_k|'s bits (see ``speed_bound``) and, when
     ``zero``, zeroing the same components of the next forces ``f_zero`` (flat). One flat
     loop without branches, which LLVM vectorizes (fusing its former four passes over the
-    components gave MN01 at N = 10^3 +4 %, docs/performance.md). Returns (any x outside
-    [0, L), the max of the magnitude bits).
+    components gave MN01 at N = 10^3 +4 %, docs/performance.md). Returns the max of the
+    magnitude bits. (Which particles left [0, L) is not asked here: a test of every x cost a
+    quarter of the loop, where the loop's list of the particles near an edge costs a few
+    tests a step: kernel/periodic.py.)
 
     It takes whole arrays and slices them itself, and is compiled without reference counts
     (BORROWING_FLAGS), so the slices cost nothing here, where in the caller each would cost
@@ -121,13 +115,10 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     mb = work.inv_m[m0 : m0 + (k1 - k0)]
     im0 = mb[0] if uniform and k1 > k0 else 0.0
     g2 = work.g
-    lo2 = work.lo
-    hi2 = work.hi
     m = vb.size
     # the kick, the drift and the speed bound's max in one loop (the new velocity straight
     # from its register, its bits by a cast); with one mass, 1/m as a number, not an array
     # (LLVM unswitches the loop on ``uniform``): three streams fewer, the same numbers
-    outside = False
     top = np.int64(0)
     for k in range(m):
         im = im0 if uniform else mb[k]
@@ -138,13 +129,11 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
         vb[k] = vn
         xn = xb[k] + dt * vn
         xb[k] = xn
-        if PERIODIC:
-            outside |= (xn >= hi2[k]) | (xn < lo2[k])
         bk = _float_bits(vn) & _ABS_BITS
         top = bk if bk > top else top
         if zero:  # (LLVM unswitches the loop on it)
             zb[k] = 0.0
-    return outside, top
+    return top
 
 
 @njit(**INNER_BORROWING_FLAGS)
@@ -170,8 +159,8 @@ def kick_pass(work, arrays, bodies, forces, f_kick, f_zero, dense_old, dense_new
     in parallel: each writes its own components and result slots); the marked spin kicks
     and zeroing of a sparse buffer after it; ``f_kick`` / ``f_zero``: ``forces.f_old`` /
     ``f_new`` as flat arrays (made once per call by the caller); ``dense_old`` /
-    ``dense_new``: whether the buffers of ``forces`` are to be treated as dense. Returns (any
-    x outside [0, L), the max of |v_k|'s bits)."""
+    ``dense_new``: whether the buffers of ``forces`` are to be treated as dense. Returns the
+    max of |v_k|'s bits."""
     spin = ROTATION and FRICTION
     w = arrays.w
     inv_I = bodies.inv_I
@@ -183,14 +172,11 @@ def kick_pass(work, arrays, bodies, forces, f_kick, f_zero, dense_old, dense_new
     spin_dense = dense_old
     nf2 = work.n_components
     blk = work.block
-    block_outside = work.block_outside
     block_top = work.block_top
     for b in prange(work.n_blocks):
         k0 = b * blk
         k1 = min(k0 + blk, nf2)
-        out_b, top_b = kick_drift(work, f_kick, f_zero, k0, k1, zero_dense, dt)
-        block_outside[b] = out_b
-        block_top[b] = top_b
+        block_top[b] = kick_drift(work, f_kick, f_zero, k0, k1, zero_dense, dt)
         if spin:
             i0 = k0 // 2
             i1 = k1 // 2
@@ -198,17 +184,15 @@ def kick_pass(work, arrays, bodies, forces, f_kick, f_zero, dense_old, dense_new
                 spin_kick(w, tc, inv_I, tn, i0, i1, zero_dense, dt)
             elif zero_dense:
                 tn[i0:i1] = 0.0
-    outside = False
     top = np.int64(0)
     for b in range(work.n_blocks):
-        outside |= block_outside[b]
         top = top if top > block_top[b] else block_top[b]
     if SPARSE_FORCES:
         if spin and not spin_dense:
             spin_marked(w, tc, inv_I, forces.mark_old, 0, n_flow, dt)
         if not zero_dense:
             retire_marked(forces.f_new, tn, forces.mark_new, 0, n_flow)
-    return outside, top
+    return top
 
 
 @njit(**INNER_FLAGS)

@@ -52,6 +52,7 @@ from .kick import (
 )
 from .marks import retire_marked, spin_marked
 from .pairs import NO_END, pair_forces
+from .periodic import edge_reach, near_edges, wrap_near_edges
 from .stress import N_SUMS, for_part, grown_sums, measuring, new_sums
 
 
@@ -138,8 +139,13 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # block, while the block is in L2; only the first step of a call runs them as a pass of
     # their own
     kicked = False
-    outside = False  # any x outside [0, L): only then look for particles to wrap
     top = np.int64(0)  # the max of |v_k|'s bits after the kick
+    # PERIODIC: the particles near an edge, the only ones a drift can take out of [0, L),
+    # and how far any particle may have moved since they were listed (kernel/periodic.py)
+    edge_limit = edge_reach(params)
+    edge = work.edge
+    n_edge = near_edges(arrays.x, n_flow, params.length, 2.0 * edge_limit, edge) if PERIODIC else 0
+    edge_moved = 0.0
     # CONTACT_STRESS: the contact sums (kernel/stress.py), a snapshot of the call's last step,
     # or, integrated (stress_every > 0), ``carried`` and each measured step's added to them;
     # None without the flag
@@ -153,19 +159,25 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
         new = 1 - cur
         if not kicked:
             if cur == 0:
-                outside, top = kick_pass(
+                top = kick_pass(
                     work, arrays, bodies, even, f_flat, f2_flat, dense[0], dense[1], params
                 )
             else:
-                outside, top = kick_pass(
+                top = kick_pass(
                     work, arrays, bodies, odd, f2_flat, f_flat, dense[1], dense[0], params
                 )
             dense[new] = not SPARSE_FORCES
         kicked = False
-        if PERIODIC and outside:
-            _wrap(arrays, params)
         # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
         speed_new = bits_to_speed(top)
+        if PERIODIC:
+            # the drift moved no particle more than dt speed_new; listed afresh when the
+            # list may be out of date (``not <=``: also after a NaN)
+            edge_moved += dt * speed_new
+            if not edge_moved <= edge_limit:
+                n_edge = near_edges(arrays.x, n_flow, params.length, 2.0 * edge_limit, edge)
+                edge_moved = 0.0
+            wrap_near_edges(arrays, params.length, edge, n_edge)
         if speed_new >= speed_check:
             status = _check_speeds(arrays.v, n_flow, vmax2, half_skin2, dt)
             if status != OK:
@@ -220,15 +232,15 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
         if THREADS:
             fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
             if CONTACT_STRESS and measure:
-                tally, status, bad, outside, top = threaded_step(
+                tally, status, bad, top = threaded_step(
                     arrays, bodies, pairs, params, measured, dense[cur], sample, work, fuse
                 )
             elif cur == 0:
-                tally, status, bad, outside, top = threaded_step(
+                tally, status, bad, top = threaded_step(
                     arrays, bodies, pairs, params, even, dense[0], sample, work, fuse
                 )
             else:
-                tally, status, bad, outside, top = threaded_step(
+                tally, status, bad, top = threaded_step(
                     arrays, bodies, pairs, params, odd, dense[1], sample, work, fuse
                 )
             if fuse and status == OK:
@@ -291,25 +303,6 @@ def _copy_back(arrays, f2, tq2):
 
 
 @njit(**INNER_FLAGS)
-def _wrap(arrays, params):
-    """Periodic x: particles that left [0, L) come back in, counting the images crossed."""
-    x, x_build, image = arrays.x, arrays.x_build, arrays.image
-    length = params.length
-    for i in range(params.n_flow):
-        xn = x[i, 0]
-        if xn >= length:
-            x[i, 0] = xn - length
-            if CONTACT:
-                x_build[i, 0] -= length
-            image[i] += 1
-        elif xn < 0.0:
-            x[i, 0] = xn + length
-            if CONTACT:
-                x_build[i, 0] += length
-            image[i] -= 1
-
-
-@njit(**INNER_FLAGS)
 def _check_speeds(v, n_flow, vmax2, half_skin2, dt):
     """Near a limit (or not finite): the exact fastest speed decides. Returns the status."""
     max_speed2 = 0.0
@@ -363,7 +356,7 @@ def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed):
 def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work, fuse):
     """The force passes of a step split between threads, with the next step's kick (when
     ``fuse``; ``dense_old``: whether the current forces are to be treated as dense). Returns
-    (Tally, status, bad particle, any x outside [0, L), max |v_k| bits).
+    (Tally, status, bad particle, max |v_k| bits).
 
     Two parts, each on one thread: particles [0, half) and [half, n_flow) (half a multiple
     of 64: the parts never share a word of the force marks). The pairs between the parts come
@@ -381,10 +374,9 @@ def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work
     part_d = np.zeros(2)
     part_status = np.zeros(2, np.int64)
     part_bad = np.zeros(2, np.int64)
-    part_outside = np.zeros(2, np.bool_)
     part_top = np.zeros(2, np.int64)
     for t in prange(2):
-        tally, st, b, out_t, top_t = _part(
+        tally, st, b, top_t = _part(
             t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sample, work, fuse
         )
         part_e[t] = tally.elastic
@@ -392,7 +384,6 @@ def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work
         part_d[t] = tally.dissipated
         part_status[t] = st
         part_bad[t] = b
-        part_outside[t] = out_t
         part_top[t] = top_t
     status = OK
     bad = -1
@@ -406,7 +397,7 @@ def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work
         part_d[0] + part_d[1] + cross.dissipated,
     )
     top = part_top[0] if part_top[0] > part_top[1] else part_top[1]
-    return tally, status, bad, part_outside[0] | part_outside[1], top
+    return tally, status, bad, top
 
 
 @njit(**INNER_FLAGS)
@@ -417,7 +408,7 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
     i' < i, so it came in this block or an earlier one), the next step's kick and drift of the
     block (when ``fuse``), while what the force passes read of it is still in L2. After the
     part's last block its spins are kicked and its old forces zeroed (nothing reads them
-    again this step). Returns (Tally, status, bad particle, any x outside [0, L), max bits)."""
+    again this step). Returns (Tally, status, bad particle, the max of |v_k|'s bits)."""
     if CONTACT_STRESS:
         forces = for_part(forces, t)  # the part's own contact sums
     i0 = 0 if t == 0 else half
@@ -432,7 +423,6 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
     dissipated = 0.0
     status = OK
     bad = -1
-    outside = False
     top = np.int64(0)
     for b0 in range(i0, i1, FUSED_BLOCK):
         b1 = min(b0 + FUSED_BLOCK, i1)
@@ -455,12 +445,11 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
         # (after a failed base pass nothing more is kicked: the run stops with an error after
         # this step, and its state is not kept)
         if fuse and status == OK:
-            out_b, top_b = kick_drift(work, f_kick, f_none, 2 * b0, 2 * b1, False, params.dt)
-            outside |= out_b
+            top_b = kick_drift(work, f_kick, f_none, 2 * b0, 2 * b1, False, params.dt)
             top = top if top > top_b else top_b
     if fuse and status == OK:
         _finish_part(arrays, bodies, params, forces, dense_old, i0, i1)
-    return Tally(elastic, contacts, dissipated), status, bad, outside, top
+    return Tally(elastic, contacts, dissipated), status, bad, top
 
 
 @njit(**INNER_FLAGS)
