@@ -164,11 +164,14 @@ TABLE: tuple[Row, ...] = (
             StateArray("order", (PARTICLES,), "the input particle in each slot", np.int64, "order"),
         ),
     ),
-    # tuning of the large scenes' loop, never changing a number (tests/dem/test_sparse_forces)
+    # tuning of the loop, never changing a number (tests/dem/test_sparse_forces): on for every
+    # scene since the nineteenth session, when it made N = 10^3 4-13 % faster
+    # (docs/performance.md, "The force marks for every scene"); off, the dense passes are the
+    # reference the tests hold the marks to
     Row(
         "SPARSE_FORCES",
         "zero forces and kick spins only where a force was written (marks)",
-        rule=_large,
+        rule=lambda config, n_flow: True,
     ),
     Row(
         "FUSED_BLOCK",

@@ -1,9 +1,10 @@
-"""The large-scene loop (THREADS kernel) zeroes forces and kicks spins only for the particles
-whose force a step wrote (a bit set per force buffer), and kicks each block of particles as
-soon as its forces are whole. Neither may change a number: marking against the dense passes
-must agree bit for bit, and so must a run cut into calls of any length (the first step of a
-call kicks in a pass of its own, the last one does not kick). Blocks of 16 particles make a
-160-disk pile cross many block and part boundaries."""
+"""Both time loops zero forces and kick spins only for the particles whose force a step wrote
+(a bit set per force buffer, SPARSE_FORCES), and the large-scene loop (THREADS kernel) kicks
+each block of particles as soon as its forces are whole. Neither may change a number: marking
+against the dense passes must agree bit for bit, in both loops, and so must a run cut into
+calls of any length (the first step of a call kicks in a pass of its own, the last one does
+not kick). Blocks of 16 particles make a 160-disk pile cross many block and part
+boundaries."""
 
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ STEPS = 16000  # landed: a pile with lasting base and pair contacts
 STATE = ("x", "v", "w", "f", "tq", "pair_xi", "base_xi")
 
 # two more threaded kernels compiled from edited templates (the costliest compiles of the
-# suite, a quarter of its empty-cache time) and 16000 steps each: `make test-slow`
+# suite, a quarter of its empty-cache time), a dense one-thread kernel, and 16000 steps each:
+# `make test-slow`
 pytestmark = pytest.mark.slow
 
 
@@ -76,3 +78,23 @@ def test_small_blocks_match_the_one_thread_loop(monkeypatch):
     serial.state.order = np.arange(serial.n_total)  # the same renumbering on both sides
     serial.advance(STEPS)
     assert_same_to_round_off(serial, blocks)
+
+
+def test_the_one_thread_loop_marks_as_the_dense_passes_compute_bit_for_bit(monkeypatch):
+    # the small scenes' loop marks too (SPARSE_FORCES is on for every scene): against its
+    # dense passes, in calls of uneven length, with base and pair contacts and rotation
+    def one_thread(sparse: bool, chunks: list[int]) -> Simulation:
+        monkeypatch.setattr(R, "REORDER_MIN_FLOW", 10**9)
+        flags = functools.partial(effects.kernel_flags, sparse_forces=sparse)
+        monkeypatch.setattr(sim_module, "kernel_flags", flags)
+        sim = Simulation(SceneConfig.model_validate(PILE), seed=8)
+        assert not sim.flags.threads and sim.flags.sparse_forces == sparse
+        for n in chunks:
+            sim.advance(n)
+        monkeypatch.undo()
+        return sim
+
+    marked = one_thread(True, [1, 2, 3] * 40 + [STEPS - 240])
+    dense = one_thread(False, [997] * (STEPS // 997) + [STEPS % 997])
+    assert marked.contact_count > 10 and marked.state.step == dense.state.step == STEPS
+    assert_same_state(marked, dense)

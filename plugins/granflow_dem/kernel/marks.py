@@ -1,8 +1,8 @@
-"""Bit sets of the particles whose force a step wrote (SPARSE_FORCES, the large scenes).
+"""Bit sets of the particles whose force a step wrote (SPARSE_FORCES, every scene's loop).
 
 Contact forces are sparse: in a dilute flow a particle touches something a few steps in a
 hundred. So the force passes mark each particle whose force (and torque) they write, and the
-large scenes' loop zeroes a buffer, and kicks the spins, only where a mark is set: elsewhere
+loop zeroes a buffer, and kicks the spins, only where a mark is set: elsewhere
 the torque is exactly zero and the kick would add +0.0 to a spin that is never -0.0 after the
 first kick. 64 particles a word.
 """

@@ -87,8 +87,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # At N = 10^5 that saves streaming, every step, the two arrays zeroed and the spin kick's
     # four (spins, torques, 1/I). A buffer whose contents came from outside this call
     # (``dense``), or any buffer of a kernel without SPARSE_FORCES, is zeroed and spin-kicked
-    # whole. (Small scenes keep the dense passes, SIMD loops over L1 there: marks made MN01 at
-    # N = 10^3 5 % slower.)
+    # whole. (Every scene's kernel marks: at N = 10^3 too it is 4-13 % faster than the dense
+    # passes, docs/performance.md, "The force marks for every scene".)
     marks = np.zeros((2, (n_flow + 63) // 64), np.uint64)
     dense = np.ones(2, np.bool_)
     # zeros, not empty: the passes write and zero the flowing particles' rows only, and the
