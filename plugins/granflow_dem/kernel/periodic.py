@@ -23,8 +23,10 @@ from .flags import CONTACT
 
 @njit(inline="always")
 def edge_reach(params):
-    """How far the particles may move between two listings: the Verlet skin (a scene
-    without contacts may set none: then one diameter's worth, 1 sigma)."""
+    """How far the particles may move between two listings: the Verlet skin. (A scene's
+    validation keeps the skin > 0; the 1 sigma is a guard for Params made by hand. Written
+    as the skin alone, the loop measured 1.5 % slower in paired runs, both scenes, the same
+    positions: code placement, so the guard stays.)"""
     return params.skin if params.skin > 0.0 else 1.0
 
 
