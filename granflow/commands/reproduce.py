@@ -47,8 +47,9 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
         from granflow.driver import plan as run_plan
 
         engine_cls, engine_cfg, run, profile, resolved = resolve_preset(preset, overrides)
-        plan = [f"preset {preset}: {preset_path(preset)}"]
-        plan += run_plan(engine_cls(), engine_cfg, run, profile)
+        source = str(preset_path(preset))  # errors name the preset's file, as a run's do
+        plan = [f"preset {preset}: {source}"]
+        plan += run_plan(engine_cls(), engine_cfg, run, profile, source=source)
         plan += [
             f"simulate -> {output / 'run.h5'} (profiles on the fly, resumed if unfinished)",
             f"profiles -> {output / 'profiles.h5'}, {output / 'profiles.csv'}",

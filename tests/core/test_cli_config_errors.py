@@ -94,6 +94,22 @@ def test_a_run_too_long_to_end_is_refused(tmp_path, dry_run):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_reproduction_too_long_to_end_is_refused_naming_the_preset(tmp_path):
+    """The same refusal in `reproduce --dry-run`: it names the preset's scene file, as the
+    run itself does, and writes nothing."""
+    from granflow.reproduce.pipeline import preset_path
+
+    out = tmp_path / "results"
+    result = CliRunner().invoke(
+        main, ["reproduce", "-o", str(out), "--set", "engine.contact.k_n=1e30", "--dry-run"]
+    )
+    assert result.exit_code == 2, result.output
+    message = " ".join(result.output.split())
+    for fragment in (str(preset_path("paper")), "run.t_end", "3.35e+19 steps"):
+        assert fragment in message, (fragment, message)
+    assert not out.exists()
+
+
 def test_the_longest_run_allowed():
     """MAX_RUN_STEPS steps are allowed, one more step's worth of time is not."""
     from granflow.errors import ConfigError
