@@ -35,15 +35,21 @@ STATE = ("x", "v", "w", "f", "tq", "pair_xi", "base_xi")
 pytestmark = pytest.mark.slow
 
 
-def run(monkeypatch, sparse: bool, block: int, chunks: list[int], threads: int = 1) -> Simulation:
-    """The pile stepped by the THREADS kernel with the force marks on or off and ``block``
-    particles a block (effects-table rows SPARSE_FORCES and FUSED_BLOCK)."""
-    monkeypatch.setattr(R, "REORDER_MIN_FLOW", 1)
-    flags = functools.partial(effects.kernel_flags, sparse_forces=sparse, fused_block=block)
-    monkeypatch.setattr(sim_module, "kernel_flags", flags)
-    cfg = SceneConfig.model_validate({**PILE, "numerics": {"threads": threads}})
-    sim = Simulation(cfg, seed=8)
-    assert sim.flags.threads and sim.flags.sparse_forces == sparse
+def run(
+    monkeypatch, sparse: bool, block: int | None, chunks: list[int], threads: int = 1
+) -> Simulation:
+    """The pile stepped with the force marks on or off (effects-table row SPARSE_FORCES): by
+    the THREADS kernel with ``block`` particles a block (row FUSED_BLOCK), or, ``block``
+    None, by the one-thread loop."""
+    threaded = block is not None
+    monkeypatch.setattr(R, "REORDER_MIN_FLOW", 1 if threaded else 10**9)
+    tuning = {"sparse_forces": sparse, **({"fused_block": block} if threaded else {})}
+    monkeypatch.setattr(
+        sim_module, "kernel_flags", functools.partial(effects.kernel_flags, **tuning)
+    )
+    numerics = {"numerics": {"threads": threads}} if threaded else {}
+    sim = Simulation(SceneConfig.model_validate({**PILE, **numerics}), seed=8)
+    assert sim.flags.threads == threaded and sim.flags.sparse_forces == sparse
     for n in chunks:
         sim.advance(n)
     monkeypatch.undo()
@@ -83,18 +89,7 @@ def test_small_blocks_match_the_one_thread_loop(monkeypatch):
 def test_the_one_thread_loop_marks_as_the_dense_passes_compute_bit_for_bit(monkeypatch):
     # the small scenes' loop marks too (SPARSE_FORCES is on for every scene): against its
     # dense passes, in calls of uneven length, with base and pair contacts and rotation
-    def one_thread(sparse: bool, chunks: list[int]) -> Simulation:
-        monkeypatch.setattr(R, "REORDER_MIN_FLOW", 10**9)
-        flags = functools.partial(effects.kernel_flags, sparse_forces=sparse)
-        monkeypatch.setattr(sim_module, "kernel_flags", flags)
-        sim = Simulation(SceneConfig.model_validate(PILE), seed=8)
-        assert not sim.flags.threads and sim.flags.sparse_forces == sparse
-        for n in chunks:
-            sim.advance(n)
-        monkeypatch.undo()
-        return sim
-
-    marked = one_thread(True, [1, 2, 3] * 40 + [STEPS - 240])
-    dense = one_thread(False, [997] * (STEPS // 997) + [STEPS % 997])
+    marked = run(monkeypatch, True, None, [1, 2, 3] * 40 + [STEPS - 240])
+    dense = run(monkeypatch, False, None, [997] * (STEPS // 997) + [STEPS % 997])
     assert marked.contact_count > 10 and marked.state.step == dense.state.step == STEPS
     assert_same_state(marked, dense)

@@ -8,8 +8,9 @@ again from the positions of the moment once the particles may have moved ``reach
 last listing: until then no particle off the list can be within ``reach`` of an edge, let
 alone past one. The slack of ``reach`` is far larger than the rounding of the bound's sum.
 
-A test of every x in the kick cost a quarter of the kick, a ninth of a step of the paper's
-flow (docs/performance.md). The list holds a few particles at the paper's L = 1002, and is
+A test of every x in the kick cost a quarter of the kick (a timed copy of its loop); without
+it the paper preset's step ran 1.11x faster in paired runs (docs/performance.md, "The
+periodic edges"). The list holds a few particles at the paper's L = 1002, and is
 made again every few hundred steps. The numbers are those of a test of every x: the same
 particles are wrapped, in the same step, with the same arithmetic.
 """
