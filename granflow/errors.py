@@ -21,9 +21,25 @@ code  meaning
 
 
 class GranflowError(Exception):
-    """A failure the user can act on. ``exit_code`` is what the CLI returns."""
+    """A failure the user can act on. ``exit_code`` is what the CLI returns.
+
+    It crosses process boundaries whole (a figure worker, a sweep's Dask workers): pickled,
+    it comes back as the same class with the same message and attributes, though a subclass's
+    ``__init__`` takes other arguments than the message (``Exception`` would call it again
+    with the message alone, and fail or lose the attributes)."""
 
     exit_code = 1
+
+    def __reduce__(self):
+        return _rebuilt, (type(self), self.args, self.__dict__)
+
+
+def _rebuilt(cls: type[GranflowError], args: tuple, state: dict) -> GranflowError:
+    """A pickled error as it was raised, without calling its ``__init__`` again."""
+    err = cls.__new__(cls)
+    err.args = args
+    err.__dict__.update(state)
+    return err
 
 
 class ConfigError(GranflowError):
