@@ -39,17 +39,18 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
     Finished stages are reused (cached by a hash of their inputs) unless --force; an
     unfinished simulation is resumed from its checkpoint.
     """
-    from granflow.reproduce.pipeline import preset_path, resolve_preset, run_pipeline
+    from granflow.reproduce.pipeline import (
+        preset_path,
+        preset_plan,
+        resolve_preset,
+        run_pipeline,
+    )
 
     preset = "quick" if quick else "paper"
     check_output_dir(output)
     if dry_run:
-        from granflow.driver import plan as run_plan
-
-        engine_cls, engine_cfg, run, profile, resolved = resolve_preset(preset, overrides)
-        source = str(preset_path(preset))  # errors name the preset's file, as a run's do
-        plan = [f"preset {preset}: {source}"]
-        plan += run_plan(engine_cls(), engine_cfg, run, profile, source=source)
+        scene = resolve_preset(preset, overrides)
+        plan = [f"preset {preset}: {preset_path(preset)}", *preset_plan(preset, scene)]
         plan += [
             f"simulate -> {output / 'run.h5'} (profiles on the fly, resumed if unfinished)",
             f"profiles -> {output / 'profiles.h5'}, {output / 'profiles.csv'}",
@@ -57,7 +58,7 @@ def command(output: Path, quick: bool, force: bool, overrides, dry_run: bool):
             f"{output / 'figures'}",
             f"report -> {output / 'report.md'}, report.html, summary.json",
         ]
-        dry_run_exit(resolved, plan)
+        dry_run_exit(scene.resolved, plan)
     from granflow.driver import RunInterrupted
 
     with held_signals() as stop:

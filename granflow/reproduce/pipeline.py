@@ -79,6 +79,17 @@ def resolve_preset(preset: str, overrides: tuple[str, ...] = ()):
     return scene if measured == overrides else resolve_scene(path, measured)
 
 
+def preset_plan(preset: str, scene) -> list[str]:
+    """What the preset's simulation would do (granflow.driver.plan), for ``--dry-run`` and
+    before a run starts: a scene that cannot be run (a run too long to end, a profile window
+    outside it) is refused here, naming the preset's file as the run would, before any output
+    folder is made or kernel compiled."""
+    from granflow.driver import plan
+
+    source = str(preset_path(preset))
+    return plan(scene.engine_cls(), scene.engine_cfg, scene.run, scene.profile, source=source)
+
+
 #: the override that asks the engine for the contact parts of the stress
 CONTACT_STRESS = "profile.contact_stress"
 
@@ -115,11 +126,12 @@ def run_pipeline(
     from granflow.cache import StageCache
     from granflow.pipeline import run_profiles, simulate_stage
 
+    scene = resolve_preset(preset, overrides)
+    preset_plan(preset, scene)  # refused before any output exists
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cache = StageCache(out)
     outcome = Outcome(out, preset)
-    scene = resolve_preset(preset, overrides)
     scene_toml = scene.toml
     run_file = out / "run.h5"
     profiles_h5, profiles_csv = out / "profiles.h5", out / "profiles.csv"

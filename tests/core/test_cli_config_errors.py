@@ -94,14 +94,17 @@ def test_a_run_too_long_to_end_is_refused(tmp_path, dry_run):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_reproduction_too_long_to_end_is_refused_naming_the_preset(tmp_path):
-    """The same refusal in `reproduce --dry-run`: it names the preset's scene file, as the
-    run itself does, and writes nothing."""
+@pytest.mark.parametrize("dry_run", [False, True], ids=["run", "dry-run"])
+def test_a_reproduction_too_long_to_end_is_refused_naming_the_preset(tmp_path, dry_run):
+    """The same refusal in `reproduce`, run or dry run: it names the preset's scene file and
+    writes nothing, not even the output folder (the run made it before refusing)."""
     from granflow.reproduce.pipeline import preset_path
 
     out = tmp_path / "results"
     result = CliRunner().invoke(
-        main, ["reproduce", "-o", str(out), "--set", "engine.contact.k_n=1e30", "--dry-run"]
+        main,
+        ["reproduce", "-o", str(out), "--set", "engine.contact.k_n=1e30"]
+        + (["--dry-run"] if dry_run else []),
     )
     assert result.exit_code == 2, result.output
     message = " ".join(result.output.split())
