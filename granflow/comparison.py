@@ -188,6 +188,8 @@ def compare(
         n = r.info.get("n_data", r.dof + len(r.free))
         f.aic, f.bic = information_criteria(r.chi2, len(r.free), n)
     result = Comparison(profiles, density, fits)
+    if figures_dir is not None:  # before the maps, which a figure worker may overlap
+        result.figures = draw_profiles(result, figures_dir)
     if maps:
         for f in fits:
             draw_map = getattr(f.model, "chi2_map", None)
@@ -199,15 +201,26 @@ def compare(
             if m is not None:
                 result.maps[f.label] = m
     if figures_dir is not None:
-        result.figures = draw(result, figures_dir)
+        result.figures += draw_maps(result, figures_dir)
     return result
 
 
-def draw(cmp: Comparison, directory: str | Path) -> list[Path]:
-    """The paper's Fig. 1(a) and 1(b), u(y), n(y) and the χ² maps: each model as the
-    profiler measured it (a segment across each layer) and its point values on a fine grid
-    (a thin line), plus what the models add (``illustrations``)."""
-    from granflow.figures import Curve, comparison_figures, map_figure, save
+def draw_maps(cmp: Comparison, directory: str | Path) -> list[Path]:
+    """Each model's χ² map over α and β, with its Δχ² contours."""
+    from granflow.figures import map_figure, save
+
+    paths = []
+    for label, m in cmp.maps.items():
+        stem = "alpha_beta_map" if len(cmp.maps) == 1 else f"chi2_map_{_slug(label)}"
+        paths += save(map_figure(m, title=f"{label}: profile χ² over α, β"), directory, stem)
+    return paths
+
+
+def draw_profiles(cmp: Comparison, directory: str | Path) -> list[Path]:
+    """The paper's Fig. 1(a) and 1(b), u(y) and n(y): each model as the profiler measured it
+    (a segment across each layer) and its point values on a fine grid (a thin line), plus
+    what the models add (``illustrations``)."""
+    from granflow.figures import Curve, comparison_figures
 
     ps = cmp.profiles
     top = float(np.nanmax(ps.y)) + 0.5 * float(ps.layer_width if ps.layer_width > 0 else 1.0)
@@ -250,11 +263,7 @@ def draw(cmp: Comparison, directory: str | Path) -> list[Path]:
         {"color": "tab:purple", "lw": 1.4},
         measured={"n": np.asarray(cmp.density.curves.get("n", np.full(ps.y.size, np.nan)))},
     )
-    paths = comparison_figures(ps, curves, series, dens_curve, directory)
-    for label, m in cmp.maps.items():
-        stem = "alpha_beta_map" if len(cmp.maps) == 1 else f"chi2_map_{_slug(label)}"
-        paths += save(map_figure(m, title=f"{label}: profile χ² over α, β"), directory, stem)
-    return paths
+    return comparison_figures(ps, curves, series, dens_curve, directory)
 
 
 def _slug(text: str) -> str:

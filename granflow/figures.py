@@ -316,6 +316,20 @@ def save(fig, directory: str | Path, stem: str) -> list[Path]:
 
 def write_formats(fig, stem: Path, dpi: float = DPI) -> list[Path]:
     """Write ``fig`` as ``stem`` with each suffix of FORMATS (atomically); returns the paths.
+    Inside a ``granflow.background_figures`` block a worker process writes it, and the files
+    are in place once the block is left."""
+    from granflow.background_figures import active
+
+    worker = active()
+    if worker is None:
+        write_now(fig, stem, dpi)
+    else:
+        worker.submit(write_now, fig, stem, dpi)
+    return [stem.with_name(f"{stem.name}.{fmt}") for fmt in FORMATS]
+
+
+def write_now(fig, stem: Path, dpi: float = DPI) -> None:
+    """Lay ``fig`` out and write it as ``stem`` with each suffix of FORMATS (atomically).
 
     The figure is laid out once, then saved in each format with its layout engine removed:
     matplotlib would otherwise run the constrained layout twice per format (a dry draw, then
@@ -328,13 +342,9 @@ def write_formats(fig, stem: Path, dpi: float = DPI) -> list[Path]:
         engine.execute(fig)
         fig.dpi = dpi_before
         fig.set_layout_engine(None)
-    out = []
     for fmt in FORMATS:
-        path = stem.with_name(f"{stem.name}.{fmt}")
-        with atomic_output(path) as tmp:
+        with atomic_output(stem.with_name(f"{stem.name}.{fmt}")) as tmp:
             fig.savefig(tmp, format=fmt, dpi=dpi)
-        out.append(path)
-    return out
 
 
 def comparison_figures(

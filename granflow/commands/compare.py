@@ -104,6 +104,7 @@ def command(
     from rich.table import Table
 
     from granflow.atomic import atomic_output
+    from granflow.background_figures import background_figures
     from granflow.comparison import compare
     from granflow.errors import ConfigError
 
@@ -130,7 +131,7 @@ def command(
         dry_run_exit(resolved, plan)
 
     ps = read_for_fit(profiles, sin_theta)
-    with as_input_error(profiles):
+    with as_input_error(profiles), background_figures():  # figures written while maps are fitted
         cmp = compare(ps, chosen, variants=not no_kinetic, maps=not no_map, figures_dir=out_dir)
     table = Table(title=f"model comparison: {profiles}")
     for col in ("model", "free", "χ²/dof", "p", "error scale", "AIC", "BIC", "runs z (p)"):

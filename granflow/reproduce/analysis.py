@@ -271,17 +271,23 @@ def constitutive(
 
 def analyse(profiles_path: Path, figures_dir: Path, frame=None) -> dict[str, Any]:
     """Fit, store the fits in the profile file, draw, fit the variants, and return a JSON-able
-    record. ``frame``: a state of the run for the picture of the flow."""
+    record. ``frame``: a state of the run for the picture of the flow. The figures are written
+    by a second process while the fits go on (granflow.background_figures), the variants'
+    fits last, so that it has the time to finish."""
+    from granflow.background_figures import background_figures
     from granflow.density import DensitySettings, fit_density
     from granflow.schema import add_fit, read_profiles
 
     ps = read_profiles(profiles_path)
-    cmp = compare(ps, reproduction_models(), variants=True, maps=True, figures_dir=figures_dir)
-    add_fit(profiles_path, cmp.density)
-    for f in cmp.fits:
-        if f.label in ("navier-stokes", "micropolar"):
-            add_fit(profiles_path, f.result)
-    all_layers = fit_density(ps, DensitySettings())
+    with background_figures():
+        cmp = compare(ps, reproduction_models(), variants=True, maps=True, figures_dir=figures_dir)
+        add_fit(profiles_path, cmp.density)
+        for f in cmp.fits:
+            if f.label in ("navier-stokes", "micropolar"):
+                add_fit(profiles_path, f.result)
+        measured = constitutive(ps, cmp, figures_dir, frame, store=profiles_path)
+        variant_fits = variants(ps)
+        all_layers = fit_density(ps, DensitySettings())
     record = {
         "density": cmp.density.to_json(),
         "density_all_layers": all_layers.to_json(),
@@ -289,7 +295,7 @@ def analyse(profiles_path: Path, figures_dir: Path, frame=None) -> dict[str, Any
         "models": cmp.summary(),
         "info": {f.label: finite(jsonable(f.result.info, max_array=64)) for f in cmp.fits},
         "maps": cmp.map_records(),
-        "variants": finite(variants(ps)),
+        "variants": finite(variant_fits),
         "checks": finite(checks(cmp)),
         "steadiness": finite({k: v for k, v in ps.attrs.items() if k.startswith("stead")}),
         "covariance": (
@@ -300,6 +306,6 @@ def analyse(profiles_path: Path, figures_dir: Path, frame=None) -> dict[str, Any
         "n0": finite(cmp.density.parameters.get("n0", (math.nan, math.nan))[0]),
         "figures": sorted(p.name for p in cmp.figures),
         "notes": cmp.notes,
-        "constitutive": constitutive(ps, cmp, figures_dir, frame, store=profiles_path),
+        "constitutive": measured,
     }
     return record

@@ -4,6 +4,7 @@ status 130 / 143, and the same command again continues, the simulation from its 
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import time
@@ -67,23 +68,39 @@ def test_ctrl_c_in_the_simulation_and_the_same_command_continues_it(reference, t
 
 
 @pytest.mark.slow
-def test_sigterm_during_the_fits_stops_before_the_next_stage(reference, tmp_path):
-    """A stage is never cut (the fits run numba kernels): the pipeline stops before the next
-    one, and the same command reuses every finished stage."""
+@pytest.mark.parametrize(
+    "signum, group, moment",
+    [
+        (signal.SIGTERM, False, "fitted.h5"),  # the compare stage's first output: fits running
+        # Ctrl-C at a terminal: the whole process group, the figure worker too, once it has
+        # written a figure (granflow.background_figures)
+        (signal.SIGINT, True, "figures/spin.png"),
+    ],
+    ids=["SIGTERM during the fits", "SIGINT to the group while the figures are written"],
+)
+def test_a_signal_during_the_comparison_stops_before_the_next_stage(
+    reference, tmp_path, signum, group, moment
+):
+    """A stage is never cut (the fits run numba kernels, a second process writes figures):
+    the pipeline stops before the next one, and the same command reuses every finished
+    stage."""
     out = tmp_path / "results"
     process = Process(reproduce(out))
     process.wait_for_handlers()
-    fitting = out / "fitted.h5"  # the compare stage's first output: the fits are running
-    while process.alive and not fitting.exists():
+    while process.alive and not (out / moment).exists():
         time.sleep(0.01)
-    process.send(signal.SIGTERM)
+    process.send(signum, group=group)
     outcome = process.finish()
-    assert outcome.returncode == 143, outcome.stderr
+    assert outcome.returncode == 128 + signum, outcome.stderr
+    name = signal.Signals(signum).name
     assert outcome.interrupt_line(after_work=True) == (  # (the finished stages' warnings)
-        "interrupted by SIGTERM before the report stage (stages done: simulate, profiles, "
+        f"interrupted by {name} before the report stage (stages done: simulate, profiles, "
         "compare); run the same command again to continue"
     ), outcome.stderr
+    assert "Traceback" not in outcome.stderr
     assert (out / "comparison.json").is_file() and not (out / "report.md").exists()
+    figures = json.loads((out / "comparison.json").read_text())["figures"]
+    assert figures and all((out / "figures" / figure).is_file() for figure in figures)
     again = subprocess.run(reproduce(out), capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     for stage in ("simulate", "profiles", "compare"):
