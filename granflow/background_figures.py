@@ -2,24 +2,29 @@
 "The comparison's figures in a second process").
 
 Inside ``with background_figures():``, :func:`granflow.figures.write_formats` hands each
-figure, pickled before its layout, to one worker process and returns its paths at once; laying
-a figure out and writing its PNG and PDF is ~60 % of a figure's cost, and the comparison's
-fits keep this process busy meanwhile. Leaving the block waits for every file: first this
-process writes, newest first, the figures the worker has not begun (so the two finish
-together), then it waits for the worker's. The files are the same: the PNGs are the same
-bytes either way (tests/reproduce/test_background_figures.py).
+figure, pickled before its layout, to a worker process and returns its paths at once: laying
+a figure out and writing its PNG and PDF is most of its cost, and the comparison's fits keep
+this process busy meanwhile. The worker takes the figures oldest first, one at a time. Leaving
+the block waits for every file: this process writes the figures the worker has not taken,
+newest first, until none is left, then waits for the one it has. The PNGs are the same bytes
+either way (tests/reproduce/test_background_figures.py).
+
+The worker is ``python -m granflow.figure_worker`` with this process's ``sys.path``, talking
+over its standard input and output: not a ``multiprocessing`` child, which would run this
+process's main script again in the worker (a user's script without a ``__main__`` guard
+would start its work again there).
 
 What can go wrong stays this process's:
 
 - an error of the worker (a full disk, an unwritable folder) is raised here when the block is
-  left, as the same exception type, after the other figures are written;
+  left, as the same exception, after the other figures are written;
 - a worker that dies (killed, out of memory) or cannot start loses nothing: this process
   writes what it had not finished;
-- the worker ignores SIGINT: Ctrl-C reaches the whole process group, and the run's own
-  handler (granflow.signals) decides when to stop; a figure is never cut (each file is
-  written atomically, granflow.atomic);
-- with one CPU for this process, in a daemonic process (a pool's worker, which may not start
-  processes), or where no process can be started, the block writes in place, as without it.
+- Ctrl-C is the run's to handle (granflow.signals decides when to stop): the worker is in a
+  process group of its own, which a terminal's Ctrl-C does not reach, and ignores SIGINT
+  sent to it; a figure is never cut (each file is written atomically, granflow.atomic); a
+  worker whose parent has gone ends when its input does;
+- with one CPU for this process the block writes in place, as without it.
 """
 
 from __future__ import annotations
@@ -27,16 +32,23 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
-import signal
+import struct
+import subprocess
+import sys
+import threading
+from collections import deque
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 _ACTIVE: ContextVar[FigureWorker | None] = ContextVar("granflow_background_figures", default=None)
+
+#: a frame's length, before its bytes
+_LENGTH = struct.Struct("<Q")
+
+Write = Callable[[Any, Path, float], None]
 
 
 def usable_cpus() -> int:
@@ -51,79 +63,138 @@ def active() -> FigureWorker | None:
     return _ACTIVE.get()
 
 
+def send_frame(stream: BinaryIO, payload: bytes) -> None:
+    stream.write(_LENGTH.pack(len(payload)) + payload)
+    stream.flush()
+
+
+def read_frame(stream: BinaryIO) -> bytes | None:
+    """The next frame, None at the end of the stream (the other side has gone)."""
+    head = stream.read(_LENGTH.size)
+    if len(head) < _LENGTH.size:
+        return None
+    payload = stream.read(_LENGTH.unpack(head)[0])
+    return payload if len(payload) == _LENGTH.unpack(head)[0] else None
+
+
 @dataclass
-class _Pending:
-    future: Future | None
-    write: Callable[[Any, Path, float], None]
+class Job:
+    """One figure: ``write(fig, stem, dpi)`` writes it (a module-level function, which the
+    worker finds by its name). ``state``: waiting, taken (by the worker), done (by it), lost
+    (the worker died with it) or here (written by this process)."""
+
+    write: Write
     fig: Any
     stem: Path
     dpi: float
+    blob: bytes
+    state: str = "waiting"
+    error: BaseException | None = None
 
 
 @dataclass
 class FigureWorker:
-    """One worker process and the figures handed to it (see the module docstring)."""
+    """The worker process and the figures handed to it (see the module docstring)."""
 
-    pool: ProcessPoolExecutor
-    pending: list[_Pending] = field(default_factory=list)
+    process: subprocess.Popen
+    jobs: list[Job] = field(default_factory=list)
+    waiting: deque[Job] = field(default_factory=deque)
+    changed: threading.Condition = field(default_factory=threading.Condition)
+    closing: bool = False
 
-    def submit(self, write: Callable[[Any, Path, float], None], fig, stem: Path, dpi: float):
-        """Hand ``fig`` to the worker, which calls ``write(fig, stem, dpi)`` (a module-level
-        function: the worker finds it by its name)."""
+    def submit(self, write: Write, fig, stem: Path, dpi: float) -> None:
+        """Hand ``fig`` to the worker, to be written as ``stem`` with every format."""
+        job = Job(write, fig, stem, dpi, pickle.dumps((write, pickle.dumps(fig), str(stem), dpi)))
+        with self.changed:
+            self.jobs.append(job)
+            self.waiting.append(job)
+            self.changed.notify_all()
+
+    def feed(self) -> None:
+        """The thread that hands the worker its figures, oldest first, one at a time."""
+        while True:
+            with self.changed:
+                while not self.waiting and not self.closing:
+                    self.changed.wait()
+                if not self.waiting:
+                    return
+                job = self.waiting.popleft()
+                job.state = "taken"
+            state, error = self._have_written(job)
+            with self.changed:
+                job.state, job.error = state, error
+                self.changed.notify_all()
+            if state == "lost":
+                return
+
+    def _have_written(self, job: Job) -> tuple[str, BaseException | None]:
         try:
-            future = self.pool.submit(_write, write, pickle.dumps(fig), str(stem), dpi)
-        except BrokenProcessPool:  # the worker is gone: written here when the block ends
-            future = None
-        self.pending.append(_Pending(future, write, fig, stem, dpi))
+            send_frame(self.process.stdin, job.blob)
+            reply = read_frame(self.process.stdout)
+        except (OSError, ValueError):  # a closed pipe: the worker has gone
+            reply = None
+        if reply is None:
+            return "lost", None
+        return "done", pickle.loads(reply)
 
     def finish(self) -> None:
-        """Every figure written: the ones the worker has not begun by this process (newest
-        first), then the worker's awaited; the first error raised once all are done."""
-        errors: list[BaseException] = []
-        for item in reversed(self.pending):
-            if item.future is None or item.future.cancel():
-                _write_here(errors, item)
-        for item in self.pending:
-            if item.future is None or item.future.cancelled():
-                continue
-            try:
-                item.future.result()
-            except BrokenProcessPool:  # died mid-figure: its file was never put in place
-                _write_here(errors, item)
-            except Exception as exc:  # noqa: BLE001 (raised below, once all are written)
-                errors.append(exc)
-        self.pending.clear()
+        """Every figure written (module docstring); the first error raised once all are."""
+        while True:
+            with self.changed:
+                if not self.waiting:
+                    self.closing = True
+                    self.changed.notify_all()
+                    break
+                job = self.waiting.pop()  # the newest: the worker takes the oldest
+                job.state = "here"
+            job.error = _write_here(job)
+        with self.changed:
+            while any(job.state == "taken" for job in self.jobs):
+                self.changed.wait()
+        for job in self.jobs:
+            if job.state == "lost":
+                job.state, job.error = "here", _write_here(job)
+        errors = [job.error for job in self.jobs if job.error is not None]
         if errors:
             raise errors[0]
 
 
-def _write_here(errors: list[BaseException], item: _Pending) -> None:
+def _write_here(job: Job) -> BaseException | None:
     try:
-        item.write(item.fig, item.stem, item.dpi)
+        job.write(job.fig, job.stem, job.dpi)
     except Exception as exc:  # noqa: BLE001 (raised by finish, once all are written)
-        errors.append(exc)
+        return exc
+    return None
+
+
+def _start_worker() -> subprocess.Popen | None:
+    """``python -m granflow.figure_worker`` on this process's ``sys.path``, in a process
+    group of its own (a terminal's Ctrl-C reaches the foreground group: this process's);
+    None where no process can be started."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    command = [sys.executable, "-m", "granflow.figure_worker"]
+    group = {"process_group": 0} if os.name == "posix" else {}
+    try:
+        return subprocess.Popen(
+            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, **group
+        )
+    except OSError:
+        return None
 
 
 @contextlib.contextmanager
 def background_figures(enabled: bool | None = None) -> Iterator[FigureWorker | None]:
     """Figures written by a worker process inside the block (module docstring). ``enabled``:
     None for "when this process may use two CPUs"."""
-    import multiprocessing
-
-    if enabled is None:  # (a daemonic process, a pool's worker, may not start one)
-        enabled = usable_cpus() >= 2 and not multiprocessing.current_process().daemon
-    if not enabled:
+    if enabled is None:
+        enabled = usable_cpus() >= 2
+    process = _start_worker() if enabled else None
+    if process is None:
         yield None
         return
-    # spawn, not fork: this process may hold numba's worker threads and LLVM's state
-    pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), initializer=_start)
-    try:
-        pool.submit(os.getpid)  # started now, its imports while the fits run
-    except (BrokenProcessPool, OSError):  # no process to be had: written in place
-        pool.shutdown(wait=False, cancel_futures=True)
-        yield None
-        return
-    worker = FigureWorker(pool)
+    worker = FigureWorker(process)
+    feeder = threading.Thread(target=worker.feed, name="granflow figure worker", daemon=True)
+    feeder.start()
     token = _ACTIVE.set(worker)
     try:
         try:
@@ -131,17 +202,22 @@ def background_figures(enabled: bool | None = None) -> Iterator[FigureWorker | N
         finally:
             _ACTIVE.reset(token)
         worker.finish()
-    finally:  # after an error in the block, the figures not begun are not written
-        pool.shutdown(wait=True, cancel_futures=True)
+    finally:  # after an error in the block, the figures not taken are not written
+        with worker.changed:
+            worker.waiting.clear()
+            worker.closing = True
+            worker.changed.notify_all()
+        feeder.join()
+        _stop(process)
 
 
-def _start() -> None:
-    """The worker's first act: Ctrl-C is the run's to handle (module docstring); then
-    matplotlib's import (most of a worker's start), before the first figure comes."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import matplotlib.backends.backend_pdf  # noqa: F401
-
-
-def _write(write: Callable[[Any, Path, float], None], blob: bytes, stem: str, dpi: float):
-    write(pickle.loads(blob), Path(stem), dpi)
+def _stop(process: subprocess.Popen) -> None:
+    """The worker's end: its input closed, it ends after the figure it has."""
+    with contextlib.suppress(OSError):
+        process.stdin.close()
+    try:
+        process.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+    process.stdout.close()

@@ -1,10 +1,13 @@
 """Figures written by a second process (granflow.background_figures): the same files as in
 place, errors raised here, nothing lost to a worker killed by a real signal, Ctrl-C ignored by
-the worker."""
+the worker, and a script without a ``__main__`` guard run once."""
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import textwrap
 import time
 from signal import SIGINT, SIGKILL
 
@@ -19,7 +22,7 @@ TIMEOUT = 120.0
 
 
 def figure(seed: int):
-    """A laid-out figure like the comparison's: constrained layout, mathtext, a legend."""
+    """A figure like the comparison's: constrained layout, mathtext, a legend."""
     rng = np.random.default_rng(seed)
     fig = _figure()
     ax = fig.add_subplot()
@@ -35,12 +38,12 @@ def figure(seed: int):
 def wait_until(condition) -> None:
     deadline = time.monotonic() + TIMEOUT
     while not condition():
-        assert time.monotonic() < deadline, "the worker never finished"
-        time.sleep(0.02)
+        assert time.monotonic() < deadline, "the worker never got there"
+        time.sleep(0.01)
 
 
-def worker_pid(worker) -> int:
-    return worker.pool.submit(os.getpid).result(timeout=TIMEOUT)
+def names(folder) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
 
 
 def test_a_figure_of_the_worker_is_the_same_png_as_one_written_in_place(tmp_path):
@@ -53,24 +56,23 @@ def test_a_figure_of_the_worker_is_the_same_png_as_one_written_in_place(tmp_path
     with background_figures(True) as worker:
         paths = write_formats(figure(1), tmp_path / "there" / "f")
         assert paths == [tmp_path / "there" / f"f.{fmt}" for fmt in FORMATS]
-        job = worker.pending[0].future
-        wait_until(job.done)  # by the worker, not by this process at the block's end
-        assert not job.cancelled() and job.exception() is None
-        assert worker_pid(worker) != os.getpid()
+        job = worker.jobs[0]
+        wait_until(lambda: job.state == "done")  # by the worker, not here at the block's end
+        assert job.error is None and worker.process.pid != os.getpid()
     assert (tmp_path / "here" / "f.png").read_bytes() == (tmp_path / "there" / "f.png").read_bytes()
     assert (tmp_path / "there" / "f.pdf").read_bytes().startswith(b"%PDF")
-    assert sorted(p.name for p in tmp_path.rglob("*")) == sorted(
-        ["here", "there", "f.png", "f.pdf", "f.png", "f.pdf"]
-    )  # no temporary file left
+    assert names(tmp_path / "there") == ["f.pdf", "f.png"]  # no temporary file left
+    assert worker.process.returncode == 0
 
 
-def test_every_figure_is_in_place_when_the_block_ends(tmp_path):
-    with background_figures(True):
+def test_every_figure_is_in_place_when_the_block_ends_some_written_here(tmp_path):
+    with background_figures(True) as worker:
         for k in range(6):
             write_formats(figure(k), tmp_path / f"f{k}")
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        f"f{k}.{fmt}" for k in range(6) for fmt in FORMATS
-    )
+    assert names(tmp_path) == sorted(f"f{k}.{fmt}" for k in range(6) for fmt in FORMATS)
+    states = [job.state for job in worker.jobs]
+    assert set(states) <= {"done", "here"} and states[0] == "done", states
+    assert "here" in states, states  # six handed over at once: the block's end writes some
 
 
 def test_an_error_of_the_worker_is_raised_here_after_the_other_figures(tmp_path):
@@ -78,77 +80,80 @@ def test_an_error_of_the_worker_is_raised_here_after_the_other_figures(tmp_path)
     with pytest.raises(OutputPathError, match="a_file/f.png: cannot be written") as raised:
         with background_figures(True) as worker:
             write_formats(figure(0), tmp_path / "a_file" / "f")
-            job = worker.pending[0].future
-            wait_until(job.done)
-            assert isinstance(job.exception(), OutputPathError)  # the worker's, come back whole
+            job = worker.jobs[0]
+            wait_until(lambda: job.state == "done")
+            assert isinstance(job.error, OutputPathError)  # the worker's, come back whole
             write_formats(figure(1), tmp_path / "g")
     assert raised.value.exit_code == OutputPathError.exit_code
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "g.pdf", "g.png"]
+    assert names(tmp_path) == ["a_file", "g.pdf", "g.png"]
 
 
-@pytest.mark.parametrize("when", ["before the figures", "while writing them"])
+@pytest.mark.parametrize("when", ["before the figures", "while writing one"])
 def test_a_worker_killed_by_sigkill_loses_no_figure(tmp_path, when):
     with background_figures(True) as worker:
-        pid = worker_pid(worker)
         if when == "before the figures":
-            os.kill(pid, SIGKILL)
+            os.kill(worker.process.pid, SIGKILL)
         for k in range(3):
             write_formats(figure(k), tmp_path / f"f{k}")
-        if when == "while writing them":
-            wait_until(worker.pending[0].future.running)
-            os.kill(pid, SIGKILL)
-            wait_until(worker.pending[0].future.done)
-            assert not worker.pending[0].future.cancelled()  # failed: the pool is broken
-    assert len(list(tmp_path.iterdir())) == 3 * len(FORMATS)
+        if when == "while writing one":
+            wait_until(lambda: worker.jobs[0].state == "taken")
+            os.kill(worker.process.pid, SIGKILL)
+            wait_until(lambda: worker.jobs[0].state == "lost")
+    assert names(tmp_path) == sorted(f"f{k}.{fmt}" for k in range(3) for fmt in FORMATS)
+    assert worker.process.returncode == -SIGKILL
     reference = tmp_path / "reference"
     reference.mkdir()
-    write_formats(figure(2), reference / "f2")
-    assert (reference / "f2.png").read_bytes() == (tmp_path / "f2.png").read_bytes()
+    write_formats(figure(0), reference / "f0")
+    assert (reference / "f0.png").read_bytes() == (tmp_path / "f0.png").read_bytes()
 
 
-def test_the_worker_ignores_sigint(tmp_path):
+def test_the_worker_is_in_a_group_of_its_own_and_ignores_sigint(tmp_path):
     with background_figures(True) as worker:
-        os.kill(worker_pid(worker), SIGINT)
+        assert os.getpgid(worker.process.pid) == worker.process.pid != os.getpgid(0)
         write_formats(figure(0), tmp_path / "f")
-        job = worker.pending[0].future
-        wait_until(job.done)
-        assert not job.cancelled() and job.exception() is None  # still the worker's
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.pdf", "f.png"]
+        wait_until(lambda: worker.jobs[0].state == "done")  # past its start
+        os.kill(worker.process.pid, SIGINT)
+        write_formats(figure(1), tmp_path / "g")
+        wait_until(lambda: worker.jobs[1].state in ("done", "lost"))
+        assert worker.jobs[1].state == "done"  # it went on to the next one
+        assert [job.error for job in worker.jobs] == [None, None]
+    assert names(tmp_path) == ["f.pdf", "f.png", "g.pdf", "g.png"]
+    assert worker.process.returncode == 0
 
 
 def test_an_error_in_the_block_is_raised_and_the_worker_stopped(tmp_path):
     with pytest.raises(RuntimeError, match="a fit failed"):
         with background_figures(True) as worker:
-            pid = worker_pid(worker)
             raise RuntimeError("a fit failed")
-    wait_until(lambda: not _alive(pid))
+    assert worker.process.returncode == 0
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
+def test_a_script_without_a_main_guard_runs_once(tmp_path):
+    """A worker started by ``multiprocessing`` (spawn) would run the script again."""
+    script = tmp_path / "script.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            from pathlib import Path
+            from granflow.background_figures import background_figures
+            from granflow.figures import write_formats
+            from tests.reproduce.test_background_figures import figure
 
-
-def _in_a_daemon(folder: str) -> None:
-    from pathlib import Path
-
-    with background_figures() as worker:
-        assert worker is None
-        write_formats(figure(0), Path(folder) / "f")
-        assert (Path(folder) / "f.png").exists()  # written in place, at once
-
-
-def test_a_daemonic_process_writes_in_place(tmp_path):
-    """A pool's worker (a daemonic process) may not start processes of its own."""
-    import multiprocessing
-
-    process = multiprocessing.get_context("spawn").Process(
-        target=_in_a_daemon, args=(str(tmp_path),), daemon=True
+            with open({str(tmp_path / "ran")!r}, "a") as log:
+                log.write("ran\\n")
+            with background_figures(True):
+                write_formats(figure(0), Path({str(tmp_path / "f")!r}))
+            """
+        )
     )
-    process.start()
-    process.join(TIMEOUT)
-    assert process.exitcode == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.pdf", "f.png"]
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    done = subprocess.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+        env={**os.environ, "PYTHONPATH": root},
+    )
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert (tmp_path / "ran").read_text() == "ran\n"
+    assert (tmp_path / "f.png").is_file() and (tmp_path / "f.pdf").is_file()

@@ -72,8 +72,8 @@ def test_ctrl_c_in_the_simulation_and_the_same_command_continues_it(reference, t
     "signum, group, moment",
     [
         (signal.SIGTERM, False, "fitted.h5"),  # the compare stage's first output: fits running
-        # Ctrl-C at a terminal: the whole process group, the figure worker too, once it has
-        # written a figure (granflow.background_figures)
+        # Ctrl-C at a terminal: the whole process group, once the figure worker (in a group
+        # of its own, granflow.background_figures) has written a figure
         (signal.SIGINT, True, "figures/spin.png"),
     ],
     ids=["SIGTERM during the fits", "SIGINT to the group while the figures are written"],
