@@ -727,8 +727,7 @@ def covariance_noise_factors(jacobian: np.ndarray, white: Whitening) -> np.ndarr
     # many decades (a tiny LAMMPS flow made them singular to working precision)
     norms = np.linalg.norm(X, axis=0)
     X = X / np.where(norms > 0, norms, 1.0)
-    C = white.covariance
-    n, nb = C.shape[0], white.n_blocks
+    n, nb = white.covariance.shape[0], white.n_blocks
     if nb < 3 or n / nb < 1e-3:  # so many blocks that the estimate's noise is negligible
         return np.ones(X.shape[1])
     rng = np.random.default_rng(0)
@@ -740,16 +739,23 @@ def covariance_noise_factors(jacobian: np.ndarray, white: Whitening) -> np.ndarr
     done = 0
     while done < NOISE_SAMPLES:
         k = min(chunk, NOISE_SAMPLES - done)
-        t, r = _noise_chunk(rng.standard_normal((k, nb, n)) @ L.T, X, C, nb)
+        t, r = _noise_chunk(rng.standard_normal((k, nb, n)) @ L.T, X, L, nb)
         true_var += t
         reported += r
         done += k
     return np.maximum(true_var / reported, 1.0)
 
 
-def _noise_chunk(draws: np.ndarray, X: np.ndarray, C: np.ndarray, nb: int):
-    """Σ over the draws of the estimator's actual and reported variances."""
-    n = C.shape[0]
+def _noise_chunk(draws: np.ndarray, X: np.ndarray, L: np.ndarray, nb: int):
+    """Σ over the draws of the estimator's actual and reported variances (``L``: the data
+    covariance's factor, C = L Lᵀ).
+
+    Each draw's estimator is computed in that draw's whitened coordinates, from an SVD of its
+    whitened design: A = (XᵀWX)⁻¹XᵀW = V S⁻¹ Uᵀ G⁻¹ with W = G⁻ᵀG⁻¹. Forming and inverting
+    XᵀWX instead squares the design's condition number: for a degenerate fit (10⁹, the
+    micropolar fit's α–β valley) that is 10¹⁸, and the factors were round-off, which moved
+    with the BLAS's thread count (docs/performance.md, "The fits' BLAS threads")."""
+    n = L.shape[0]
     draws = draws - draws.mean(axis=1, keepdims=True)
     samples = np.swapaxes(draws, 1, 2) @ draws / (nb - 1)
     d = np.sqrt(np.diagonal(samples, axis1=1, axis2=2))
@@ -760,22 +766,32 @@ def _noise_chunk(draws: np.ndarray, X: np.ndarray, C: np.ndarray, nb: int):
                   0.0, 1.0)  # fmt: skip
     shrunk = (1 - lam)[:, None, None] * R + lam[:, None, None] * np.eye(n)
     shrunk *= d[:, :, None] * d[:, None, :]
-    W = _stacked_inverse(shrunk)
-    XtW = X.T @ W  # (K, p, n)
-    M = _stacked_inverse(XtW @ X)
-    A = M @ XtW
-    true_var = ((A @ C) * A).sum(axis=(0, 2))
-    reported = np.diagonal(M, axis1=1, axis2=2).sum(axis=0)
+    root = _inverse_roots(shrunk)  # G⁻¹ of each draw's weights
+    U, s, Vt = np.linalg.svd(root @ X, full_matrices=False)
+    inv_s = _pseudo_inverse(s)
+    VS = np.swapaxes(Vt, 1, 2) * inv_s[:, None, :]  # V S⁻¹, (K, p, p)
+    A_L = VS @ (np.swapaxes(U, 1, 2) @ (root @ L))  # A L: its squares sum to diag(A C Aᵀ)
+    true_var = (A_L**2).sum(axis=(0, 2))
+    reported = (VS**2).sum(axis=(0, 2))  # diag((XᵀWX)⁻¹) = diag(V S⁻² Vᵀ)
     return true_var, reported
 
 
-def _stacked_inverse(a: np.ndarray) -> np.ndarray:
-    """Inverses of a stack of symmetric matrices; the pseudo-inverse where one of the draws is
-    singular (a draw is a resampled weighting: one degenerate draw must not end the fit)."""
+def _inverse_roots(a: np.ndarray) -> np.ndarray:
+    """G⁻¹ for each symmetric positive matrix of a stack, a = G Gᵀ (Cholesky); where one of
+    the draws is singular (a draw is a resampled weighting: one degenerate draw must not end
+    the fit), the pseudo-inverse root Λ^(-1/2) Qᵀ of every draw (a = Q Λ Qᵀ)."""
     try:
-        return np.linalg.inv(a)
+        return np.linalg.inv(np.linalg.cholesky(a))
     except np.linalg.LinAlgError:
-        return np.linalg.pinv(a, hermitian=True)
+        w, Q = np.linalg.eigh(a)
+        return _pseudo_inverse(np.sqrt(np.clip(w, 0.0, None)))[:, :, None] * np.swapaxes(Q, 1, 2)
+
+
+def _pseudo_inverse(s: np.ndarray) -> np.ndarray:
+    """1/s for each row of singular values (or roots of eigenvalues), 0 where one is below
+    the row's largest times the working precision times the size (numpy's pinv cutoff)."""
+    cutoff = s.max(axis=-1, keepdims=True) * np.finfo(float).eps * max(s.shape[-1], 1)
+    return np.where(s > cutoff, 1.0 / np.where(s > cutoff, s, 1.0), 0.0)
 
 
 def whitening(profiles, fields: Sequence[FieldData], mode: str = "full") -> Whitening:

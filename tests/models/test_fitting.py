@@ -258,6 +258,73 @@ def test_profile_limits_of_a_parabola_are_at_the_threshold():
     assert lo is None and hi == pytest.approx(1 + half, abs=1e-3)
 
 
+def _noise_factors_in_high_precision(jacobian, white, samples: int, digits: int = 60):
+    """covariance_noise_factors' definition computed directly in mpmath: for each Wishart draw
+    of the weights (the same float64 draws), A = (XᵀWX)⁻¹XᵀW from the normal matrix, the
+    ratio of Σ diag(A C Aᵀ) to Σ diag((XᵀWX)⁻¹). The factors are ratios per parameter, so the
+    columns need no equilibration here."""
+    import mpmath
+
+    L = white.factor
+    n, nb = L.shape[0], white.n_blocks
+    draws = np.random.default_rng(0).standard_normal((samples, nb, n)) @ L.T
+    with mpmath.workdps(digits):
+        Lm = mpmath.matrix(L.tolist())
+        X = Lm * mpmath.matrix(jacobian.tolist())
+        C = Lm * Lm.T
+        p = X.cols
+        true_var, reported = [mpmath.mpf(0)] * p, [mpmath.mpf(0)] * p
+        for draw in draws:
+            z = mpmath.matrix((draw - draw.mean(axis=0)).tolist())
+            S = (z.T * z) / (nb - 1)
+            d = [mpmath.sqrt(S[i, i]) for i in range(n)]
+            R = mpmath.matrix(n, n)
+            for i in range(n):
+                for j in range(n):
+                    R[i, j] = S[i, j] / (d[i] * d[j])
+            off = [R[i, j] ** 2 for i in range(n) for j in range(n) if i != j]
+            lam = sum((1 - r) ** 2 for r in off) / (nb - 1) / max(sum(off), mpmath.mpf(1e-300))
+            lam = min(max(lam, 0), 1)
+            shrunk = mpmath.matrix(n, n)
+            for i in range(n):
+                for j in range(n):
+                    shrunk[i, j] = ((1 - lam) * R[i, j] + lam * (i == j)) * d[i] * d[j]
+            W = shrunk**-1
+            M = (X.T * W * X) ** -1
+            A = M * X.T * W
+            V = A * C * A.T
+            for i in range(p):
+                true_var[i] += V[i, i]
+                reported[i] += M[i, i]
+        return np.array([max(float(t / r), 1.0) for t, r in zip(true_var, reported, strict=True)])
+
+
+def test_covariance_noise_factors_of_an_ill_conditioned_fit_match_a_60_digit_reference(
+    monkeypatch,
+):
+    """A design of condition number 10⁸ (the micropolar fit's α–β valley is 7×10⁸): its normal
+    matrix is 10¹⁶, past double precision, and the factors computed from it were round-off
+    (740 against 1 with one BLAS thread or two, docs/performance.md); from each draw's SVD
+    they match the definition computed in 60 digits."""
+    from granflow import fitting
+    from granflow.fitting import Whitening, covariance_noise_factors
+
+    monkeypatch.setattr(fitting, "NOISE_SAMPLES", 12)
+    rng = np.random.default_rng(3)
+    n, k = 7, 3
+    u, _ = np.linalg.qr(rng.standard_normal((n, k)))
+    v, _ = np.linalg.qr(rng.standard_normal((k, k)))
+    design = (u * np.array([1.0, 3e-3, 1e-8])) @ v.T
+    a = rng.standard_normal((n, n))
+    factor = np.linalg.cholesky(a @ a.T / n + np.eye(n))
+    white = Whitening("full", factor, n_blocks=5)
+    jacobian = np.linalg.solve(factor, design * np.array([3.0, 0.02, 50.0]))
+    factors = covariance_noise_factors(jacobian, white)
+    reference = _noise_factors_in_high_precision(jacobian, white, samples=12)
+    assert np.all(reference > 1.05)  # a noisy weighting: every factor is one to compare
+    np.testing.assert_allclose(factors, reference, rtol=1e-6)
+
+
 def test_covariance_noise_factors_of_a_nearly_degenerate_fit_are_finite():
     """8 layers, 6 parameters, singular values over 12 decades and columns over 14 (the design
     of a 60-disk LAMMPS flow's micropolar fit, which ended reproduce with LinAlgError): the
