@@ -784,12 +784,13 @@ def _inverse_roots(a: np.ndarray) -> np.ndarray:
         return np.linalg.inv(np.linalg.cholesky(a))
     except np.linalg.LinAlgError:
         w, Q = np.linalg.eigh(a)
-        return _pseudo_inverse(np.sqrt(np.clip(w, 0.0, None)))[:, :, None] * np.swapaxes(Q, 1, 2)
+        return np.sqrt(_pseudo_inverse(w))[:, :, None] * np.swapaxes(Q, 1, 2)
 
 
 def _pseudo_inverse(s: np.ndarray) -> np.ndarray:
-    """1/s for each row of singular values (or roots of eigenvalues), 0 where one is below
-    the row's largest times the working precision times the size (numpy's pinv cutoff)."""
+    """1/s for each row of singular values (or eigenvalues of a positive matrix), 0 where one
+    is below the row's largest times the working precision times the size (the rank cutoff
+    of numpy's ``matrix_rank``)."""
     cutoff = s.max(axis=-1, keepdims=True) * np.finfo(float).eps * max(s.shape[-1], 1)
     return np.where(s > cutoff, 1.0 / np.where(s > cutoff, s, 1.0), 0.0)
 

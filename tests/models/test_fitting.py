@@ -325,6 +325,27 @@ def test_covariance_noise_factors_of_an_ill_conditioned_fit_match_a_60_digit_ref
     np.testing.assert_allclose(factors, reference, rtol=1e-6)
 
 
+def test_a_singular_draw_of_the_weights_is_weighted_by_its_pseudo_inverse():
+    """Draws of the regularised covariance singular (rank 2 of 3: the zero eigenvalue comes
+    out of eigh as round-off, ±1e-16, positive in about half of them) beside a regular one:
+    every draw's weight root G⁻¹ then comes from eigh, and G⁻ᵀG⁻¹ is numpy's pseudo-inverse
+    of each (the weights a singular draw had before, by pinv), never 1/round-off."""
+    from granflow.fitting import _inverse_roots
+
+    rng = np.random.default_rng(2)
+    stack = []
+    for k in range(12):
+        q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        stack.append((q * [2.0, 0.5, 0.3 if k == 0 else 0.0]) @ q.T)
+    stack = np.stack(stack)
+    roots = _inverse_roots(stack)
+    for a, root in zip(stack, roots, strict=True):
+        cutoff = np.finfo(float).eps * 3  # relative, as the code's (matrix_rank's rule)
+        np.testing.assert_allclose(
+            root.T @ root, np.linalg.pinv(a, rcond=cutoff, hermitian=True), atol=1e-12
+        )
+
+
 def test_covariance_noise_factors_of_a_nearly_degenerate_fit_are_finite():
     """8 layers, 6 parameters, singular values over 12 decades and columns over 14 (the design
     of a 60-disk LAMMPS flow's micropolar fit, which ended reproduce with LinAlgError): the
