@@ -258,6 +258,33 @@ def test_profile_limits_of_a_parabola_are_at_the_threshold():
     assert lo is None and hi == pytest.approx(1 + half, abs=1e-3)
 
 
+@pytest.mark.parametrize("condition, rtol", [(1e4, 1e-7), (1e7, 1e-5), (1e9, 1e-3)])
+def test_the_errors_of_an_ill_conditioned_linear_fit_match_the_exact_covariance(condition, rtol):
+    """A linear model, r = A x − b, whose design has the condition number of the micropolar
+    fit's α–β valley (7×10⁸) and around it: the errors come from central differences and an
+    SVD, and must match √diag((AᵀA)⁻¹) computed in 50 digits (for a linear model the
+    differences have no truncation error, only round-off). Measured here: 4e-9, 1.4e-6 and
+    5.8e-5 off (the tolerances leave 7-27× for other machines); 1.6 % at 10¹¹, 43 % at 10¹²."""
+    import mpmath
+
+    from granflow.fitting import Parameter, fit
+
+    rng = np.random.default_rng(11)
+    n, k = 20, 3
+    u, _ = np.linalg.qr(rng.standard_normal((n, k)))
+    v, _ = np.linalg.qr(rng.standard_normal((k, k)))
+    A = (u * np.array([1.0, 0.1, 1.0 / condition])) @ v.T * np.array([2.0, 0.5, 30.0])
+    truth = np.array([1.0, -2.0, 0.5])
+    b = A @ truth + 1e-3 * rng.standard_normal(n)
+    start = [Parameter(f"x{i}", float(t) + 0.1) for i, t in enumerate(truth)]
+    result = fit(lambda x: A @ x - b, start, n)
+    with mpmath.workdps(50):
+        Am = mpmath.matrix(A.tolist())
+        exact = (Am.T * Am) ** -1
+        stderr = np.array([float(mpmath.sqrt(exact[i, i])) for i in range(k)])
+    np.testing.assert_allclose(np.sqrt(np.diag(result.covariance)), stderr, rtol=rtol)
+
+
 def _noise_factors_in_high_precision(jacobian, white, samples: int, digits: int = 60):
     """covariance_noise_factors' definition computed directly in mpmath: for each Wishart draw
     of the weights (the same float64 draws), A = (XᵀWX)⁻¹XᵀW from the normal matrix, the
