@@ -89,6 +89,13 @@ class Parameter:
         return self.lower, self.upper
 
 
+#: the condition number past which the covariance's weakest direction is round-off: the
+#: errors of a linear fit, from the central differences and the SVD, against the exact
+#: covariance (tests/models/test_fitting.py, docs/models.md) were 2.6e-4 off at 3.4e9, 1.6 %
+#: at 3.4e10 and 43 % at 1.9e11
+ROUND_OFF_CONDITION = 1e10
+
+
 @dataclass
 class LeastSquaresResult:
     """The outcome of :func:`fit`; arrays follow ``names`` order, in natural units."""
@@ -194,6 +201,12 @@ class LeastSquaresResult:
                 f"the fit is ill-conditioned (condition number {cond:.3g} of the scaled "
                 f"Jacobian): the data barely change along {' '.join(terms)} "
                 "(relative changes of the parameters)"
+                + (
+                    "; at this condition (past 1e10) the errors along it are not reliable: "
+                    "round-off in the derivatives (docs/models.md)"
+                    if cond > ROUND_OFF_CONDITION
+                    else ""
+                )
             )
         for name, value, err, positive in zip(
             self.names, self.values, self.stderr, self.positive, strict=False

@@ -283,6 +283,22 @@ def test_the_errors_of_an_ill_conditioned_linear_fit_match_the_exact_covariance(
         exact = (Am.T * Am) ** -1
         stderr = np.array([float(mpmath.sqrt(exact[i, i])) for i in range(k)])
     np.testing.assert_allclose(np.sqrt(np.diag(result.covariance)), stderr, rtol=rtol)
+    assert "not reliable" not in " ".join(result.identifiability_warnings())
+
+
+def test_errors_past_the_round_off_condition_are_called_unreliable():
+    """At a condition number of 10¹² the linear fit's errors are 43 % off the exact ones
+    (the test above): the warning says so."""
+    from granflow.fitting import ROUND_OFF_CONDITION, Parameter, fit
+
+    rng = np.random.default_rng(11)
+    u, _ = np.linalg.qr(rng.standard_normal((20, 3)))
+    v, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    A = (u * np.array([1.0, 0.1, 1e-12])) @ v.T
+    result = fit(lambda x: A @ x - A @ np.ones(3), [Parameter(f"x{i}", 1.1) for i in range(3)], 20)
+    assert result.condition_number > ROUND_OFF_CONDITION
+    warned = " ".join(result.identifiability_warnings())
+    assert "ill-conditioned" in warned and "not reliable: round-off" in warned
 
 
 def _noise_factors_in_high_precision(jacobian, white, samples: int, digits: int = 60):
