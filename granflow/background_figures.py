@@ -52,7 +52,8 @@ Write = Callable[[Any, Path, float], None]
 
 
 def usable_cpus() -> int:
-    """The CPUs this process may run on (its affinity where the system has one)."""
+    """The CPUs this process may run on (its affinity where the system has one; also how
+    many scenes ``granflow compile`` compiles side by side)."""
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1
@@ -73,8 +74,9 @@ def read_frame(stream: BinaryIO) -> bytes | None:
     head = stream.read(_LENGTH.size)
     if len(head) < _LENGTH.size:
         return None
-    payload = stream.read(_LENGTH.unpack(head)[0])
-    return payload if len(payload) == _LENGTH.unpack(head)[0] else None
+    (length,) = _LENGTH.unpack(head)
+    payload = stream.read(length)
+    return payload if len(payload) == length else None
 
 
 @dataclass

@@ -22,12 +22,13 @@ def command(scenes: tuple[Path, ...]) -> None:
     """Compile the kernels SCENES need (default: the presets of `granflow reproduce`), so that
     their first run does not wait; kernels already in the cache are only loaded. Several
     scenes compile side by side, one process per core."""
+    from granflow.background_figures import usable_cpus
     from granflow.reproduce.pipeline import PRESETS, preset_path
 
     paths = list(scenes) or [preset_path(name) for name in PRESETS]
     for path in paths:  # every file valid before any compile
         scene_as_run(path)
-    workers = min(len(paths), _cores())
+    workers = min(len(paths), usable_cpus())
     with progress_bar("compile") as progress:
         if workers == 1:
             for path in paths:
@@ -52,14 +53,6 @@ def warm_scene(path: Path, progress) -> str:
     if spans.compiled:
         return f"compiled in {spans.seconds:.3g} s"
     return "kernels already in the cache"
-
-
-def _cores() -> int:
-    import os
-
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1  # (None where the count is unknown)
 
 
 def _warm_side_by_side(paths: list[Path], workers: int, progress):
