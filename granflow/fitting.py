@@ -202,8 +202,8 @@ class LeastSquaresResult:
                 f"Jacobian): the data barely change along {' '.join(terms)} "
                 "(relative changes of the parameters)"
                 + (
-                    "; at this condition (past 1e10) the errors along it are not reliable: "
-                    "round-off in the derivatives (docs/models.md)"
+                    f"; at this condition (past {ROUND_OFF_CONDITION:g}) the errors along it "
+                    "are not reliable: round-off in the derivatives (docs/models.md)"
                     if cond > ROUND_OFF_CONDITION
                     else ""
                 )
