@@ -17,13 +17,9 @@ from granflow.errors import ConfigError
 from .conftest import particles, scene
 
 
-def test_the_list_is_rebuilt_when_two_particles_have_truly_moved_apart_by_the_skin():
-    # one disk in free flight along x, far from the other, at rest: the list must be rebuilt
-    # before the two have moved apart by the skin (a pair that was a skin away could touch
-    # then), and need not be before (kick.displacements measures the moves from their common
-    # drift). The speed bound of the loop, sqrt(2) max |v_k|, overestimates the flier's speed
-    # by sqrt(2), and the largest move alone would rebuild at every half skin: the true moves
-    # decide.
+def test_the_list_is_rebuilt_when_a_particle_has_truly_moved_half_the_skin():
+    # one disk in free flight along x, far from the other: the speed bound of the loop,
+    # sqrt(2) max |v_k|, overestimates its speed by sqrt(2); the true displacement decides
     skin = 0.3
     # (at y = 5, far from the wall at 0 and the lid at 20: tests/dem/test_physics.py's kernel)
     cfg = scene(["normal_contact", "flat_wall", "lid", "periodic_x"], numerics={"skin": skin})
@@ -32,9 +28,9 @@ def test_the_list_is_rebuilt_when_two_particles_have_truly_moved_apart_by_the_sk
     steps = round(30.0 / sim.dt)  # 30 sigma of flight
     sim.advance(steps)
     rebuilds = sim.state.totals.rebuilds - start
-    # at least one a skin apart (30 / 0.3 = 100); each check measures from the drift found at
-    # the one before, so a list may end a little early, but never at half a skin (200)
-    assert 30.0 / skin - 1 <= rebuilds <= 1.1 * 30.0 / skin
+    # a rebuild each time it has moved skin / 2 since the last: 30 / 0.15 = 200 (the bound
+    # alone would give sqrt(2) times more, 283)
+    assert rebuilds == pytest.approx(30.0 / (skin / 2), abs=2)
     assert sim.state.x[0, 0] == pytest.approx(10.0 + steps * sim.dt, abs=1e-9)
 
 
@@ -50,10 +46,10 @@ def _head_on(drift: float, skin: float):
 
 
 def test_a_drifting_pair_is_listed_before_it_touches():
-    """The list's criterion measures the moves from the flow's common drift in x
-    (kick.displacements): two disks closing head-on at 1 sigma/tau while both drift at
+    """Two disks closing head-on at 1 sigma/tau from a skin beyond reach while both drift at
     50 sigma/tau (so the largest move passes half the skin 25 times before they touch) must
-    be listed before they do. They then collide as without the drift (Galilean invariance;
+    be listed before they do, whatever the list's criterion counts (it must never count the
+    drift against their approach). They then collide as without the drift (Galilean invariance;
     a list built late would let them overlap without force first, and part faster than they
     came), and part at e_n times their approach speed."""
     skin = 0.1

@@ -33,10 +33,8 @@ from .marks import mark
 
 #: buckets of gap: bucket 0 holds the particles admitted at the build (within reach, or
 #: holding a spring), bucket b >= 1 the gaps in [(b - 1) w, b w), w = skin / (N_BUCKETS - 2),
-#: the last one every larger gap (admitted once the band and the bound together pass a
-#: skin: the band is at most half a skin; the bound, on the moves since the list build,
-#: passes half a skin only in a drifting flow, whose list the loop keeps longer: kick.py's
-#: ``displacements``)
+#: the last one every larger gap (at most a skin apart: the band and the bound are half a
+#: skin each, so the last bucket is admitted only when both are near it)
 N_BUCKETS = 16
 #: the relative margin on each gap for the rounding of its computation and of the pass's own
 _ROUNDING = 1e-9

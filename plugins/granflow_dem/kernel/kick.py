@@ -218,33 +218,15 @@ def bits_to_speed(top):
 
 
 @njit(**INNER_FLAGS)
-def displacements(n_flow, x, x_build, cx):
-    """(max_i |d_i - (cx, 0)|, the middle of the range of the d_i's x), the d_i the moves of
-    the flowing particles since the list was built; one pass.
-
-    The list holds every pair within reach + skin at the build. For any vector c,
-    |d_i - d_j| <= |d_i - c| + |d_j - c|, so while max_i |d_i - c| is at most half the skin no
-    pair has come nearer by more than the skin and the list holds every pair within reach,
-    as it does while the largest move (c = 0) is. c has no y part, so no particle has come
-    nearer a boundary in y by more than that bound either (the boundary pass's list). A flow
-    down a slope drifts in x, layer by layer: measured from the middle of the moves' range,
-    the bound grows as fast as the shear, where the largest move grows with the fastest
-    layer (the paper preset's steady flow: a third fewer list builds). The time loop measures
-    from the middle found at its last check; a fixed particle in the list (which does not move)
-    makes it measure from c = 0, the moves themselves."""
-    lo = math.inf
-    hi = -math.inf
+def largest_displacement(n_flow, x, x_build):
+    """The largest distance any flowing particle has moved since the list was built."""
     moved2 = 0.0
     for i in range(n_flow):
         ddx = x[i, 0] - x_build[i, 0]
-        lo = lo if lo < ddx else ddx
-        hi = hi if hi > ddx else ddx
-        ddx -= cx
         ddy = x[i, 1] - x_build[i, 1]
         d2 = ddx * ddx + ddy * ddy
         moved2 = moved2 if moved2 > d2 else d2
-    middle = 0.5 * (lo + hi) if n_flow > 0 else 0.0
-    return math.sqrt(moved2), middle
+    return math.sqrt(moved2)
 
 
 @njit(**INNER_FLAGS)

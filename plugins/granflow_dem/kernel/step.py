@@ -42,9 +42,9 @@ from .flags import (
 )
 from .kick import (
     bits_to_speed,
-    displacements,
     kick_drift,
     kick_pass,
+    largest_displacement,
     make_workspace,
     speed_bound,
     spin_kick,
@@ -71,8 +71,7 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     replaces every per-particle check, and the force passes. The full-step velocity is
     v(t - dt/2) + dt/2 a(t) (Simulation.velocities()). ``arrays.f``/``tq`` hold the current
     forces on entry and on return. The neighbour list is rebuilt in here, after the drift,
-    whenever a particle may have moved more than half the skin since the last build, measured
-    from the flow's common drift in x (kick.displacements).
+    whenever a particle may have moved more than half the skin since the last build.
     """
     dt = params.dt
     half_skin2 = (0.5 * params.skin) ** 2
@@ -122,16 +121,11 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # speed bounds: |v_i| <= sqrt(2) max_k |v_k| over the components (an upper bound that
     # only widens screens; exact speeds are computed when a limit comes near)
     speed_old = speed_bound(work.v_bits, work.n_components)
-    # How far any particle may have moved since the list was built, and from the flow's
-    # common drift in x (kick.displacements: ``moved_rel`` bounds the moves less (cx, 0), the
-    # list's criterion; ``moved`` the moves themselves, the admission's): the true distances
-    # now, then each grown by each step's bound on the longest step, so the loop needs no
-    # per-particle distance test (a rebuild never changes a force: pairs beyond reach add
-    # nothing, and the list is sorted). Fixed particles in the list do not drift: cx = 0.
-    drift = arrays.x.shape[0] == n_flow
-    moved, cx = displacements(n_flow, arrays.x, arrays.x_build, 0.0) if CONTACT else (0.0, 0.0)
-    cx = cx if drift else 0.0
-    moved_rel = displacements(n_flow, arrays.x, arrays.x_build, cx)[0] if CONTACT else 0.0
+    # how far any particle may have moved since the list was built: the true distance now,
+    # then grown by each step's bound on the longest step, so the loop needs no per-particle
+    # distance test (a rebuild never changes a force: pairs beyond reach add nothing, and the
+    # list is sorted)
+    moved = largest_displacement(n_flow, arrays.x, arrays.x_build) if CONTACT else 0.0
     speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
     band = 0.5 * params.skin
     dissipated = totals.dissipated
@@ -190,7 +184,6 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 bad = worst_speed(n_flow, arrays.v)
                 break
         moved += dt * speed_new
-        moved_rel += dt * speed_new
         if ONSET:
             # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
             # (capped at half the skin, the margin of the list and of the base / wall screens).
@@ -200,23 +193,17 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
             bound = 1.5 * speed_new + 0.5 * speed_old
             band = min(dt * bound, 0.5 * params.skin)
         speed_old = speed_new
-        if CONTACT and moved_rel * moved_rel > half_skin2:
-            # the bound says some particle may have moved half the skin from the drift; the
-            # true moves since the build decide (they cost a hundredth of a rebuild), measured
-            # from the drift of the last check, which also gives the next one's
-            moved_rel, cx_next = displacements(n_flow, arrays.x, arrays.x_build, cx)
-            if not drift:
-                moved = moved_rel  # (cx = 0: the moves themselves)
-            cx = cx_next if drift else 0.0
-            if moved_rel * moved_rel > half_skin2:
+        if CONTACT and moved * moved > half_skin2:
+            # the bound says some particle may have moved half the skin; the true largest
+            # displacement since the build decides (it costs a hundredth of a rebuild)
+            moved = largest_displacement(n_flow, arrays.x, arrays.x_build)
+            if moved * moved > half_skin2:
                 pairs, ok = rebuild(arrays, bodies, pairs, params)
                 if not ok:
                     status = FAR_AWAY
                     break
                 rebuilds += 1
                 moved = 0.0
-                moved_rel = 0.0
-                cx = 0.0
                 if BOUNDARY_LIST:
                     n_listed = _list_near_boundaries(arrays, bodies, params, work)
                 if LISTED:
