@@ -190,6 +190,12 @@ def main(argv: list[str] | None = None) -> int:
 
     folder = Path(tempfile.mkdtemp(prefix="granflow-startup-"))
     cmds = commands(folder)
+    unknown = sorted(set(args.only) - set(cmds))
+    if unknown:
+        shutil.rmtree(folder)
+        parser.error(
+            f"--only {', '.join(unknown)}: not a command timed here; one of {', '.join(cmds)}"
+        )
     names = args.only or list(cmds)
     versions = {"tree": environment(None)}
     versions.update({rev: environment(revision_sources(rev)) for rev in args.rev})
