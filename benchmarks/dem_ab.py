@@ -27,12 +27,15 @@ so its row is the cost of the measurement, and its positions must be "same" too.
 ``--stress-every K`` (repeatable) adds the tree integrating the sums over every K-th step
 (``profile.contact_stress_interval``), taken after every round likewise.
 
-Caveat, measured (docs/performance.md, "The kernel in parts"): with the split kernel the
-working tree's engine ran 6-9 % faster than a revision's copy of the same code (``--rev HEAD``:
-1.067; 1.174 on 2026-12-17). Compare both placements (each version as the tree and as a
-revision) before trusting a ratio nearer 1 than that, or give two or more ``--rev``: each
-later one's speed-up over the first is printed too, both sides imported as revisions
-(``--rev HEAD~1 --rev HEAD``: a commit against its parent).
+Caveat, measured (docs/performance.md, "The kernel in parts" and "One engine a process"):
+the working tree's engine runs 6-17 % faster than a revision's copy of the same code
+(``--rev HEAD``: 1.067; 1.174 on 2026-12-17), because it is loaded first: an engine loaded
+after another engine's copy runs ~15 % slower, whichever it is. A run loads one engine, so
+the tree's row is a run's speed and the revisions' rows are not. Give two or more ``--rev``:
+each later one's speed-up over the first is printed too, both sides imported as revisions
+(``--rev HEAD~1 --rev HEAD``: a commit against its parent), and run both build orders (the
+one built later runs 1-3 % faster); benchmarks/dem_ab_processes.py then says whether the
+verdict holds with each version alone in its process, as in a run.
 """
 
 from __future__ import annotations
