@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from dem_ab import paper_preset, scene  # this folder
+from dem_ab import _median_interval, paper_preset, scene  # this folder
 from dem_revision import simulation_class  # this folder
 
 HERE = Path(__file__).resolve().parent
@@ -75,7 +75,9 @@ def child(args) -> None:
     """One process, one engine: restore the warm state, time the rounds, print JSON."""
     if args.preload:  # another engine first, stepped (as dem_ab.py's tree is for its revisions)
         other, other_config = engine(args.preload)
-        first = other(other_config.model_validate(scene_data(args)), seed=args.seed, source="x")
+        first = other(
+            other_config.model_validate(scene_data(args)), seed=args.seed, source=__file__
+        )
         first.advance(10)
     simulation, config = engine(args.child)
     sim = simulation(config.model_validate(scene_data(args)), seed=args.seed, source=__file__)
@@ -117,12 +119,6 @@ def run_child(args, rev: str, state: Path) -> dict:
     if done.returncode != 0:
         raise SystemExit(f"the process of {rev} failed:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
-
-
-def _median_interval(speed: np.ndarray, rng) -> tuple[float, float, float]:
-    boot = np.median(rng.choice(speed, (2000, speed.size)), axis=1)
-    lo, hi = np.percentile(boot, [5, 95])
-    return float(np.median(speed)), float(lo), float(hi)
 
 
 def report(args, results: dict[str, list[dict]]) -> None:
