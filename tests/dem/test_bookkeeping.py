@@ -47,11 +47,11 @@ def _head_on(drift: float, skin: float):
 
 def test_a_drifting_pair_is_listed_before_it_touches():
     """Two disks closing head-on at 1 sigma/tau from a skin beyond reach while both drift at
-    50 sigma/tau (so the largest move passes half the skin 25 times before they touch) must
-    be listed before they do, whatever the list's criterion counts (it must never count the
-    drift against their approach). They then collide as without the drift (Galilean invariance;
-    a list built late would let them overlap without force first, and part faster than they
-    came), and part at e_n times their approach speed."""
+    50 sigma/tau (the largest move passes half the skin ~100 times before they touch) must be
+    listed before they touch, whichever moves the loop's rebuild criterion measures. They then
+    collide as without the drift (Galilean invariance; a list built late would let them
+    overlap without force first, and part faster than they came), and part at e_n times
+    their approach speed."""
     skin = 0.1
     still = _head_on(0.0, skin)
     drifting = _head_on(50.0, skin)
