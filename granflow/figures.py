@@ -325,6 +325,11 @@ def write_formats(fig, stem: Path, dpi: float = DPI) -> list[Path]:
         write_now(fig, stem, dpi)
     else:
         worker.submit(write_now, fig, stem, dpi)
+    return _paths(stem)
+
+
+def _paths(stem: Path) -> list[Path]:
+    """``stem`` with each suffix of FORMATS, in that order."""
     return [stem.with_name(f"{stem.name}.{fmt}") for fmt in FORMATS]
 
 
@@ -342,8 +347,8 @@ def write_now(fig, stem: Path, dpi: float = DPI) -> None:
         engine.execute(fig)
         fig.dpi = dpi_before
         fig.set_layout_engine(None)
-    for fmt in FORMATS:
-        with atomic_output(stem.with_name(f"{stem.name}.{fmt}")) as tmp:
+    for fmt, path in zip(FORMATS, _paths(stem), strict=True):
+        with atomic_output(path) as tmp:
             fig.savefig(tmp, format=fmt, dpi=dpi)
 
 
