@@ -47,12 +47,14 @@ from .pairs import NO_END, pair_forces
 
 @njit(**NUMBA_FLAGS)
 def base(reps, arrays, bodies, params, forces, sample, visit):
-    """The boundary pass over the particles listed near the base at the last list build."""
+    """The boundary pass over the particles listed near the base at the last list build
+    (``sample.due`` inf: none passed over)."""
     n_listed = near_boundaries(arrays.x_build, bodies.radius, params, visit)
     acc = 0.0
+    readings = (np.full(params.n_flow, -np.inf), np.empty(params.n_flow, np.int64))
     for _ in range(reps):
         t, _, _ = external_forces(
-            arrays, bodies, params, forces, sample, 0, params.n_flow, visit, n_listed
+            arrays, bodies, params, forces, sample, 0, params.n_flow, visit, n_listed, readings
         )
         acc += t.elastic
     return acc
@@ -83,12 +85,12 @@ def base_screen(reps, arrays, bodies, params):
 
 @njit(**NUMBA_FLAGS)
 def pairs(reps, arrays, bodies, pairs, params, forces, sample):
-    """The pair pass over every list pair."""
+    """The pair pass over every list pair (``sample.due`` inf: none passed over)."""
     acc = 0.0
+    readings = (np.full(pairs.i.size, -np.inf), np.empty(pairs.i.size, np.int64))
+    rows = (0, pairs.i.size)
     for _ in range(reps):
-        t = pair_forces(
-            arrays, bodies, pairs, params, forces, sample, (0, pairs.i.size), (0, NO_END)
-        )
+        t = pair_forces(arrays, bodies, pairs, params, forces, sample, rows, (0, NO_END), readings)
         acc += t.elastic
     return acc
 
@@ -183,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     # forces, over and over, would speed them up and send them through the base)
     kick_f = scratch._replace(f_old=np.zeros_like(arrays.f), tq_old=np.zeros_like(arrays.tq))
     band = 0.5 * params.dt * float(np.sqrt(2.0) * np.abs(s.v[:n]).max()) * 2.0
-    sample = Sample(0.5 * params.dt, params.dt, min(band, 0.5 * params.skin))
+    sample = Sample(0.5 * params.dt, params.dt, min(band, 0.5 * params.skin), 0.0, np.inf)
     visit = np.empty(n, np.int32)
     span = params.kick_block
     with tempfile.TemporaryDirectory() as tmp:

@@ -59,6 +59,7 @@ Params = namedtuple(
         "clip_normal_force",
         "lammps_damping",
         "skin",  # Verlet skin, sigma
+        "largest_radius",  # of any particle, flowing or fixed (the readings' bounds, pairs.py)
         "max_speed",  # a speed above this stops the run (not finite / runaway)
         "kick_block",  # velocity components per block of the kick-drift loops (even)
         "base_x0",  # x of base disk 0
@@ -83,8 +84,21 @@ Params = namedtuple(
 
 #: one force evaluation: the dashpots' velocities are predicted ``pred`` ahead (dt/2 in a step,
 #: 0 when priming the forces of the initial state), the springs grow over ``spring_dt`` (dt,
-#: or 0), and ``band`` bounds dt |v_n| / 2 of every contact (the ONSET band's reach)
-Sample = namedtuple("Sample", ["pred", "spring_dt", "band"], module=__name__)
+#: or 0), and ``band`` bounds dt |v_n| / 2 of every contact (the ONSET band's reach);
+#: ``clock`` is the time loop's displacement clock now and ``due`` the reading from which a
+#: list pair's reading is due, with half the onset band and a rounding slack (a boundary's
+#: adds the other half: kernel/boundaries.py); inf: every pair and particle is read
+Sample = namedtuple("Sample", ["pred", "spring_dt", "band", "clock", "due"], module=__name__)
+
+#: the one-thread loop's readings of the displacement clock: for each list pair and each
+#: flowing particle, the reading before which it cannot come within a screen (of a pair's
+#: contact, of a boundary); -inf: due now (kernel/pairs.py, kernel/boundaries.py); and for
+#: each, scratch for the indices of those due at a step (int64, as long)
+Readings = namedtuple(
+    "Readings",
+    ["pair_due", "pair_picked", "particle_due", "particle_picked"],
+    module=__name__,
+)
 
 #: the force buffers of a step: the forces and torques of the current positions (the kick
 #: and the predicted velocities read them) and the ones the force passes write, each with its

@@ -349,6 +349,7 @@ class Simulation:
             clip_normal_force=cfg.contact.clip_normal_force,
             lammps_damping=cfg.contact.damping_convention == "lammps",
             skin=cfg.numerics.skin,
+            largest_radius=float(self.radius.max()) if self.radius.size else 0.0,
             max_speed=cfg.numerics.max_speed,
             kick_block=kick_block(self.n_flow),
             base_x0=b.x0 if b is not None else 0.0,

@@ -72,6 +72,7 @@ def counts_per_step(convention: str, tmp_path) -> float:
 
 @pytest.mark.parametrize("convention", ["per_pair", "lammps"])
 def test_a_serial_step_counts_fewer_references_than_the_hand_inlined_loop(convention, tmp_path):
-    # 12 a step in both conventions (2026-12-18; 14 before the speed bound's register cast),
-    # all of them the neighbour list's (docs/dem.md); the hand-inlined loop before the split: 44
+    # 20 a step in both conventions (2026-12-18), all of them the neighbour list's and the
+    # clock's readings' (8; 12 before them, 14 before the speed bound's register cast;
+    # docs/dem.md); the hand-inlined loop before the split: 44
     assert counts_per_step(convention, tmp_path) <= 30

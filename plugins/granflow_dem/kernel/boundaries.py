@@ -32,6 +32,7 @@ from .flags import (
     WALL,
 )
 from .marks import mark
+from .pairs import gap_bound
 from .stress import add_contact, add_flat_contact
 
 #: a neighbour list and a boundary: the boundary pass visits (one thread), or screens
@@ -42,13 +43,21 @@ LISTED = BOUNDARY_LIST and not THREADS
 
 
 @njit(inline="always")
-def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_listed):
+def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_listed, readings):
     """Forces of the regular base, the flat wall and the lid on the flowing particles
     lo <= i < hi, added to ``forces.f_new`` / ``tq_new`` (each particle whose force is
     written is marked in ``forces.mark_new`` in a SPARSE_FORCES kernel). ``visit``: the
     particles that may be near a boundary, ``n_listed`` of them (``near_boundaries``): with
     THREADS at ``visit[n_flow:]``, the first n_flow entries scratch for the particles to
     visit; LISTED at ``visit[:n_listed]`` (lo = 0, hi = n_flow); otherwise unused.
+    LISTED (one thread, a neighbour list): ``readings`` = (due_at, picked), ``due_at[i]``
+    the displacement clock's reading before which particle i cannot come within a
+    boundary's screen, as the pair pass's readings (kernel/pairs.py; a boundary is fixed, so
+    a gap closes at the clock's rate, not twice it): of the listed particles, those due are
+    picked first (into ``picked``), the others not read, and one found out of reach gets a
+    new reading from its gap (``_boundary_gap``; the clock's rounding slack needs the bound
+    on the coordinates that a list build renews). THREADS kernels screen instead
+    (``_screen``).
     Returns (Tally, status, the particle behind a non-OK status)."""
     # every array out of its tuples here, once, and the per-particle helpers below take
     # numbers, not arrays: numba counts a reference (an atomic add, and a subtract later)
@@ -78,20 +87,25 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
     acc = (0.0, 0.0, 0.0, 0.0, 0, 0.0)  # fx, fy, torque (per particle); elastic, contacts, ...
     status = OK
     bad = -1
+    clock = sample.clock
+    due_at, picked = readings  # LISTED (else stand-ins)
+    span = _base_span(params)
+    # (sample.due has half the band a pair's gap needs: a boundary's gap needs all of it)
+    due = sample.due + 0.5 * band if ONSET else sample.due
     if THREADS:
         near = (near_base, near_wall, near_lid)
         n_visit = _screen(
             x, rad, base_j, wall_xi, lid_xi, params, band, near, lo, hi, visit, n_listed
         )
     elif LISTED:
-        n_visit = n_listed
+        n_visit = _picked_listed(visit, n_listed, due_at, picked, due)
     else:
         n_visit = hi - lo
     for k in range(n_visit):
         if THREADS:
             i = lo + visit[lo + k]
         elif LISTED:
-            i = visit[k]
+            i = picked[k]
         else:
             i = lo + k
         yi = x[i, 1]
@@ -104,6 +118,8 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
         if LID:
             near = near or yi + ri > near_lid
         if not near:
+            if LISTED:
+                due_at[i] = clock + _vertical_gap(yi, ri, params)
             continue
         # can anything touch it this step (or be within the dashpot's onset band)? Most
         # particles near the base are not: they pay this test only, not the predictions below
@@ -125,6 +141,8 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
                     wall_xi[i] = 0.0
                 if LID:
                     lid_xi[i] = 0.0
+            if LISTED:
+                due_at[i] = clock + _boundary_gap(x[i, 0], yi, ri, params, inv_spacing, span)
             continue
         spin = (0.0, 0.0, 0.0)
         if ROTATION:
@@ -223,6 +241,55 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
         if SPARSE_FORCES:
             mark(mark_new, i)
     return Tally(acc[3], acc[4], acc[5]), status, bad
+
+
+@njit(inline="always")
+def _picked_listed(visit, n_listed, due_at, picked, due):
+    """Of the listed particles visit[:n_listed], those whose reading is due, in the same
+    order, into ``picked``; returns how many (branch free, as pairs.picked_due)."""
+    n = 0
+    for k in range(n_listed):
+        i = visit[k]
+        picked[n] = i
+        n += not due_at[i] >= due
+    return n
+
+
+@njit(inline="always")
+def _base_span(params):
+    """gap_bound's span for the base and its reciprocal: two of the largest reaches and two
+    skins, about the d + R of a particle the pass reads near the base (beyond it the bound
+    takes span - 2 R: it holds for any span)."""
+    span = 2.0 * (params.largest_radius + params.base_radius + params.skin)
+    return span, 1.0 / span
+
+
+@njit(inline="always")
+def _vertical_gap(yi, ri, params):
+    """A lower bound on the gap between a particle and the nearest of the base, wall and
+    lid: their heights alone (every base disk's centre is at base_y)."""
+    gap = math.inf
+    if BASE:
+        gap = min(gap, yi - params.base_y - ri - params.base_radius)
+    if WALL:
+        gap = min(gap, yi - ri - params.wall_y)
+    if LID:
+        gap = min(gap, params.lid_y - yi - ri)
+    return gap
+
+
+@njit(inline="always")
+def _boundary_gap(xi, yi, ri, params, inv_spacing, span):
+    """A lower bound on the gap between a particle and the nearest of the base, wall and
+    lid, the base's from its nearest disk (nearest_base_dx: a lower bound past the ends of a
+    bounded base; kernel/pairs.gap_bound with ``span``, _base_span)."""
+    gap = _vertical_gap(yi, ri, params)
+    if BASE:
+        dxn = nearest_base_dx(xi, params, inv_spacing)
+        dyb = yi - params.base_y
+        disk = gap_bound(dxn * dxn + dyb * dyb, ri + params.base_radius, span)
+        gap = min(gap, disk) if WALL or LID else disk
+    return gap
 
 
 @njit(inline="always")

@@ -5,7 +5,7 @@ import math
 import numpy as np
 from numba import njit
 
-from granflow_dem._flags import INNER_FLAGS
+from granflow_dem._flags import LLVM_INLINED_FLAGS
 from granflow_dem._kernels import minimum_image
 from granflow_dem._layout import Tally
 
@@ -27,11 +27,21 @@ from .stress import add_contact
 NO_END = np.int64(2**62)
 
 
-@njit(**INNER_FLAGS)
-def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
+# forceinline: LLVM inlined it into serial_step by its own judgement until the pass grew the
+# readings; called, it cost the step numba's reference counts of every array it takes (perf,
+# MN01 `lammps`: NRT_incref and NRT_decref 10 % of the samples instead of 3 %)
+@njit(**LLVM_INLINED_FLAGS)
+def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners, readings):
     """Forces of the list entries rows[0] <= p < rows[1], added to ``forces.f_new`` /
     ``tq_new`` (each particle whose force is written is marked in ``forces.mark_new`` in a
     SPARSE_FORCES kernel). Returns the Tally.
+
+    One thread (not THREADS): ``readings`` = (due_at, picked): ``due_at[p]`` is the
+    displacement clock's reading (``sample.clock``) before which pair p cannot come within
+    its screen; the pairs whose reading is due (``sample.due``) are picked first, into
+    ``picked`` (``picked_due``), the others not read at all, and a pair screened and found
+    apart gets a new reading from its gap (``gap_bound``). THREADS kernels screen every pair
+    of their rows (``readings`` unused).
 
     With THREADS only the pairs whose j lies in [partners[0], partners[1]) are taken (the
     threaded step splits the list between threads by the particles each may write);
@@ -69,7 +79,15 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
     elastic = 0.0
     dissipated = 0.0
     contacts = 0
-    for p in range(rows[0], rows[1]):
+    clock = sample.clock
+    span = list_span(params)  # (span, 1 / span)
+    due_at, picked = readings
+    if THREADS:
+        n_read = rows[1] - rows[0]
+    else:
+        n_read = picked_due(due_at, picked, rows[0], rows[1], sample.due)
+    for k in range(n_read):
+        p = rows[0] + k if THREADS else picked[k]
         i = np.uint32(pair_i[p])  # unsigned: no negative-index wraparound on every access
         j = np.uint32(pair_j[p])
         if THREADS:
@@ -86,6 +104,8 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
             if FRICTION:
                 if pair_xi[p] != 0.0:
                     pair_xi[p] = 0.0  # contact ended: its history goes with it
+            if not THREADS:
+                due_at[p] = clock + 0.5 * gap_bound(r2, reach, span)
             continue
         r = math.sqrt(r2)
         if r > 0.0:
@@ -159,6 +179,43 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners):
         if delta > 0.0:
             contacts += 1
     return Tally(elastic, contacts, dissipated)
+
+
+@njit(inline="always")
+def picked_due(due_at, picked, lo, hi, due):
+    """The indices lo <= p < hi whose reading is due (not due_at[p] >= due: a NaN is due),
+    in increasing order into ``picked``; returns how many. Branch free: which pairs are due
+    changes from step to step (a tenth of them at a step in MN01), and a branch on it was
+    mispredicted about once a due pair."""
+    n = 0
+    for p in range(lo, hi):
+        picked[n] = p  # (kept only when due)
+        n += not due_at[p] >= due
+    return n
+
+
+@njit(inline="always")
+def list_span(params):
+    """A bound on r + reach of every list pair, and its reciprocal (gap_bound): a pair was
+    within reach + skin at the list build, and no particle has moved half a skin since, so
+    r <= reach + 2 skin."""
+    span = 4.0 * params.largest_radius + 2.0 * params.skin
+    return span, 1.0 / span
+
+
+@njit(inline="always")
+def gap_bound(r2, reach, span):
+    """A lower bound on the gap r - reach of two disks r = sqrt(r2) apart, without the square
+    root (on the loop's path: it cost the pair pass a tenth of its time): r - reach =
+    (r2 - reach^2) / (r + reach), at least (r2 - reach^2) / span while r + reach <= span,
+    and more than span - 2 reach beyond it, so the smaller of the two is a bound whatever
+    ``span`` (> 2 reach; with its reciprocal, a product in the loop, not a quotient) is;
+    the nearer span is to r + reach, the closer to the gap.
+
+    A pair's reading is clock + gap / 2: the clock adds each step's bound on how far any
+    particle moved, so a pair's distance closes by at most twice what it adds (a screen band
+    is half of it again: run_steps adds it to ``due``)."""
+    return min((r2 - reach * reach) * span[1], span[0] - 2.0 * reach)
 
 
 @njit(inline="always")

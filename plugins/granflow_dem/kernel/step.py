@@ -18,6 +18,7 @@ from granflow_dem._layout import (
     TOO_FAST,
     Forces,
     Pairs,
+    Readings,
     Sample,
     StepResult,
     Tally,
@@ -126,6 +127,16 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # distance test (a rebuild never changes a force: pairs beyond reach add nothing, and the
     # list is sorted)
     moved = largest_displacement(n_flow, arrays.x, arrays.x_build) if CONTACT else 0.0
+    # One thread: the displacement clock, each step's bound on how far any particle moved
+    # added up (never corrected down, as ``moved`` is), from which each list pair keeps the
+    # reading before which it cannot come within reach, and so does each flowing particle for
+    # the boundaries (``readings``, kernel/pairs.py and kernel/boundaries.py): they are read
+    # only when due. Every reading is due at the start of a call, a pair's after each list
+    # build too. ``coordinates``: a bound on every coordinate, for the rounding
+    # slack the clock adds (_rounding_slack).
+    clock = 0.0
+    readings = new_readings(pairs.i.size, n_flow, None)
+    coordinates = _largest_coordinate(arrays.x) + params.skin
     speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
     band = 0.5 * params.skin
     dissipated = totals.dissipated
@@ -184,6 +195,7 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 bad = worst_speed(n_flow, arrays.v)
                 break
         moved += dt * speed_new
+        clock += dt * speed_new + _rounding_slack(coordinates, clock)
         if ONSET:
             # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
             # (capped at half the skin, the margin of the list and of the base / wall screens).
@@ -204,12 +216,16 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                     break
                 rebuilds += 1
                 moved = 0.0
+                readings = new_readings(pairs.i.size, n_flow, readings)
+                coordinates = _largest_coordinate(arrays.x) + params.skin
                 if BOUNDARY_LIST:
                     n_listed = _list_near_boundaries(arrays, bodies, params, work)
                 if LISTED:
                     due = sort_listed(near, arrays, bodies.radius, params, visit, n_listed)
                     n_near = 0
-        sample = Sample(0.5 * dt, dt, band)
+        # a pair is screened from the reading at which a gap of the screen band could close
+        screen_due = clock + (0.5 * band if ONSET else 0.0) + _rounding_slack(coordinates, clock)
+        sample = Sample(0.5 * dt, dt, band, clock, screen_due)
         # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
         # samples, the last step of the call, or every stress_every-th step (integrated)
         if integrated:
@@ -253,15 +269,15 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 n_near, due = admit(near, reach, params.skin)
             if CONTACT_STRESS and measure:
                 tally, status, bad = serial_step(
-                    arrays, bodies, pairs, params, measured, sample, near_order, n_near
+                    arrays, bodies, pairs, params, measured, sample, near_order, n_near, readings
                 )
             elif cur == 0:
                 tally, status, bad = serial_step(
-                    arrays, bodies, pairs, params, even, sample, near_order, n_near
+                    arrays, bodies, pairs, params, even, sample, near_order, n_near, readings
                 )
             else:
                 tally, status, bad = serial_step(
-                    arrays, bodies, pairs, params, odd, sample, near_order, n_near
+                    arrays, bodies, pairs, params, odd, sample, near_order, n_near, readings
                 )
         cur = new
         dissipated += tally.dissipated
@@ -284,6 +300,39 @@ def _list_near_boundaries(arrays, bodies, params, work):
     n_listed = near_boundaries(arrays.x_build, bodies.radius, params, work.visit)
     work.listed_count[0] = n_listed
     return n_listed
+
+
+@njit(inline="always")
+def new_readings(n_pairs, n_flow, kept):
+    """Readings all due, with their scratch, for a list of ``n_pairs``; the particles' kept
+    from ``kept`` (a list build changes the pairs only), unless it is None."""
+    pair_due = np.full(n_pairs, -math.inf)
+    pair_picked = np.empty(n_pairs, np.int64)
+    if kept is None:
+        return Readings(
+            pair_due, pair_picked, np.full(n_flow, -math.inf), np.empty(n_flow, np.int64)
+        )
+    return Readings(pair_due, pair_picked, kept.particle_due, kept.particle_picked)
+
+
+@njit(**INNER_FLAGS)
+def _largest_coordinate(x):
+    """The largest |coordinate| of any particle (a NaN coordinate's pairs and particles are
+    read at every step anyway: a NaN reading is always due)."""
+    big = 0.0
+    for i in range(x.shape[0]):
+        big = max(big, abs(x[i, 0]), abs(x[i, 1]))
+    return big
+
+
+@njit(inline="always")
+def _rounding_slack(coordinates, clock):
+    """What a step's rounding may add beyond the displacement clock's bound, and a distance's
+    rounding beyond a pair's reading: a drift x + dt v is rounded by up to half an ulp of x,
+    a distance by a few ulps of the coordinates, the clock's sum by an ulp of itself.
+    2^-46 is 64 ulps of each (``coordinates`` bounds every |coordinate| until the next list
+    build: no particle moves half a skin before it)."""
+    return 2.0**-46 * (coordinates + clock)
 
 
 @njit(**INNER_FLAGS)
@@ -319,22 +368,35 @@ def _check_speeds(v, n_flow, vmax2, half_skin2, dt):
 
 
 @njit(**NUMBA_FLAGS)
-def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed):
+def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed, readings):
     """The force passes of a step on one thread: boundaries, then every pair of the list
-    (``visit``, ``n_listed``: the boundary pass's particles, external_forces). Returns
-    (Tally, status, the particle behind a non-OK status).
+    (``visit``, ``n_listed``: the boundary pass's particles, external_forces; ``readings``:
+    the particles' and the pairs' readings of the displacement clock, external_forces and
+    pair_forces). Returns (Tally, status, the particle behind a non-OK status).
 
-    The boundary pass is inlined here (``inline="always"``) and the pair pass inlined by LLVM,
-    so this kernel calls no other: numba then drops the reference counts of the ~30 arrays it
-    is handed, which would cost two atomic operations each per step (3 % at N = 10^3)."""
+    The boundary pass is inlined here (``inline="always"``) and the pair pass by LLVM
+    (``forceinline``), so this kernel calls no other: numba then drops the reference counts
+    of the ~30 arrays it is handed, which would cost two atomic operations each per step (3 %
+    at N = 10^3)."""
     elastic = 0.0
     contacts = 0
     dissipated = 0.0
     status = OK
     bad = -1
+    # (out of the tuple once: see pair_forces)
+    pair_due, pair_picked, particle_due, particle_picked = readings
     if BASE or WALL or LID:
         t, st, b = external_forces(
-            arrays, bodies, params, forces, sample, 0, params.n_flow, visit, n_listed
+            arrays,
+            bodies,
+            params,
+            forces,
+            sample,
+            0,
+            params.n_flow,
+            visit,
+            n_listed,
+            (particle_due, particle_picked),
         )
         elastic += t.elastic
         contacts += t.contacts
@@ -343,9 +405,9 @@ def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed):
             status = st
             bad = b
     if CONTACT:
-        t = pair_forces(
-            arrays, bodies, pairs, params, forces, sample, (0, pairs.i.size), (0, NO_END)
-        )
+        rows = (0, pairs.i.size)
+        of_pairs = (pair_due, pair_picked)
+        t = pair_forces(arrays, bodies, pairs, params, forces, sample, rows, (0, NO_END), of_pairs)
         elastic += t.elastic
         contacts += t.contacts
         dissipated += t.dissipated
@@ -368,7 +430,11 @@ def threaded_step(arrays, bodies, pairs, params, forces, dense_old, sample, work
     """
     half = params.n_flow // 2 // 64 * 64
     n_lo = np.searchsorted(pairs.i, half)  # pairs with i < half
-    cross = pair_forces(arrays, bodies, pairs, params, forces, sample, (0, n_lo), (half, NO_END))
+    # (stand-ins for the readings, which a THREADS step does not read)
+    unread = (pairs.xi, pairs.i)
+    cross = pair_forces(
+        arrays, bodies, pairs, params, forces, sample, (0, n_lo), (half, NO_END), unread
+    )
     part_e = np.zeros(2)
     part_c = np.zeros(2, np.int64)
     part_d = np.zeros(2)
@@ -424,11 +490,13 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
     status = OK
     bad = -1
     top = np.int64(0)
+    unread = (pairs.xi, pairs.i)  # (stand-ins for the readings, as in threaded_step)
     for b0 in range(i0, i1, FUSED_BLOCK):
         b1 = min(b0 + FUSED_BLOCK, i1)
         if BASE or WALL or LID:
+            listed = work.listed_count[0]
             t1, st1, bad1 = external_forces(
-                arrays, bodies, params, forces, sample, b0, b1, work.visit, work.listed_count[0]
+                arrays, bodies, params, forces, sample, b0, b1, work.visit, listed, unread
             )
             elastic += t1.elastic
             contacts += t1.contacts
@@ -437,7 +505,7 @@ def _part(t, half, n_lo, arrays, bodies, pairs, params, forces, dense_old, sampl
                 status = st1
                 bad = bad1
         q = p + np.searchsorted(pairs.i[p:p_end], b1)  # the block's rows end at q
-        t2 = pair_forces(arrays, bodies, pairs, params, forces, sample, (p, q), (0, j_hi))
+        t2 = pair_forces(arrays, bodies, pairs, params, forces, sample, (p, q), (0, j_hi), unread)
         p = q
         elastic += t2.elastic
         contacts += t2.contacts
@@ -507,12 +575,20 @@ def prime_forces(arrays, bodies, pairs, params):
     marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
     sums = zeroed_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
     forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, sums, 0)
-    sample = Sample(0.0, 0.0, 0.5 * params.skin)  # the widest onset band the screens allow
+    # the widest onset band the screens allow; every pair screened (due from -inf up to inf)
+    sample = Sample(0.0, 0.0, 0.5 * params.skin, 0.0, math.inf)
     # every particle listed for the boundary pass, where the workspace of run_steps has the
     # list (THREADS: after n_flow entries of scratch; boundaries.near_boundaries)
     listed = np.arange(n_flow, dtype=np.int32)
     visit = np.concatenate((np.zeros(n_flow, np.int32), listed)) if THREADS else listed
-    tally, _, _ = serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_flow)
+    # (numpy's: new_readings, called from Python, would compile afresh in every process)
+    n_pairs = pairs.i.size
+    due_pairs, due_particles = np.full(n_pairs, -np.inf), np.full(n_flow, -np.inf)
+    scratch = np.empty(n_pairs, np.int64), np.empty(n_flow, np.int64)
+    readings = Readings(due_pairs, scratch[0], due_particles, scratch[1])
+    tally, _, _ = serial_step(
+        arrays, bodies, pairs, params, forces, sample, visit, n_flow, readings
+    )
     return tally.elastic, tally.contacts, sums
 
 
