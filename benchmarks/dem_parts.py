@@ -19,7 +19,11 @@ force passes add into scratch buffers.
 
 Timed by this thread's CPU time, rounds alternating between the probes; the median round in
 microseconds per call (per step), and per particle. A pass timed alone runs with its arrays in
-cache, so the parts add up to a little less than the whole step.
+cache. The base and pair probes read every listed particle and every list pair (their
+displacement-clock readings all due, ``sample.due`` = inf), where the time loop reads only
+those its readings call for (docs/dem.md; ~42 of ~426 pairs a step in MN01's young flow):
+since the readings (twenty-second session) these two parts are the passes without them,
+and the parts add up to more than the whole step.
 """
 
 from __future__ import annotations
