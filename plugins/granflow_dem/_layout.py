@@ -93,7 +93,7 @@ Sample = namedtuple("Sample", ["pred", "spring_dt", "band", "clock", "due"], mod
 #: the one-thread loop's readings of the displacement clock: for each list pair and each
 #: flowing particle, the reading before which it cannot come within a screen (of a pair's
 #: contact, of a boundary); -inf: due now (kernel/pairs.py, kernel/boundaries.py); and for
-#: each, scratch for the indices of those due at a step (int64, as long)
+#: each, scratch of the same length for the indices of those due at a step (int64)
 Readings = namedtuple(
     "Readings",
     ["pair_due", "pair_picked", "particle_due", "particle_picked"],

@@ -136,7 +136,7 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     # slack the clock adds (_rounding_slack).
     clock = 0.0
     readings = new_readings(pairs.i.size, n_flow, None)
-    coordinates = _largest_coordinate(arrays.x) + params.skin
+    coordinates = _coordinate_bound(arrays.x, params.skin)
     speed_check = min(math.sqrt(vmax2), math.sqrt(half_skin2) / dt if CONTACT else math.inf)
     band = 0.5 * params.skin
     dissipated = totals.dissipated
@@ -195,7 +195,9 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 bad = worst_speed(n_flow, arrays.v)
                 break
         moved += dt * speed_new
-        clock += dt * speed_new + _rounding_slack(coordinates, clock)
+        # (one slack for the step: its drift's rounding, and the distances' of its screens)
+        slack = _rounding_slack(coordinates, clock)
+        clock += dt * speed_new + slack
         if ONSET:
             # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
             # (capped at half the skin, the margin of the list and of the base / wall screens).
@@ -217,14 +219,14 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 rebuilds += 1
                 moved = 0.0
                 readings = new_readings(pairs.i.size, n_flow, readings)
-                coordinates = _largest_coordinate(arrays.x) + params.skin
+                coordinates = _coordinate_bound(arrays.x, params.skin)
                 if BOUNDARY_LIST:
                     n_listed = _list_near_boundaries(arrays, bodies, params, work)
                 if LISTED:
                     due = sort_listed(near, arrays, bodies.radius, params, visit, n_listed)
                     n_near = 0
         # a pair is screened from the reading at which a gap of the screen band could close
-        screen_due = clock + (0.5 * band if ONSET else 0.0) + _rounding_slack(coordinates, clock)
+        screen_due = clock + (0.5 * band if ONSET else 0.0) + slack
         sample = Sample(0.5 * dt, dt, band, clock, screen_due)
         # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
         # samples, the last step of the call, or every stress_every-th step (integrated)
@@ -316,13 +318,15 @@ def new_readings(n_pairs, n_flow, kept):
 
 
 @njit(**INNER_FLAGS)
-def _largest_coordinate(x):
-    """The largest |coordinate| of any particle (a NaN coordinate's pairs and particles are
-    read at every step anyway: a NaN reading is always due)."""
+def _coordinate_bound(x, skin):
+    """A bound on every |coordinate| until the next list build: the largest now, plus a skin
+    (no particle moves half a skin from where it was at the build before the next one). A
+    NaN coordinate's pairs and particles are read at every step anyway: a NaN reading is
+    always due."""
     big = 0.0
     for i in range(x.shape[0]):
         big = max(big, abs(x[i, 0]), abs(x[i, 1]))
-    return big
+    return big + skin
 
 
 @njit(inline="always")
