@@ -105,7 +105,7 @@ def external_forces(arrays, bodies, params, forces, sample, lo, hi, visit, n_lis
         if THREADS:
             i = lo + visit[lo + k]
         elif LISTED:
-            i = picked[k]
+            i = np.uint32(picked[k])  # unsigned: no negative-index wraparound on each access
         else:
             i = lo + k
         yi = x[i, 1]
@@ -249,7 +249,7 @@ def _picked_listed(visit, n_listed, due_at, picked, due):
     order, into ``picked``; returns how many (branch free, as pairs.picked_due)."""
     n = 0
     for k in range(n_listed):
-        i = visit[k]
+        i = np.uint32(visit[k])  # unsigned: no negative-index wraparound (as in pair_forces)
         picked[n] = i
         n += not due_at[i] >= due
     return n

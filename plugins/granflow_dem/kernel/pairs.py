@@ -87,7 +87,7 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners, r
     else:
         n_read = picked_due(due_at, picked, rows[0], rows[1], sample.due)
     for k in range(n_read):
-        p = rows[0] + k if THREADS else picked[k]
+        p = rows[0] + k if THREADS else np.uint32(picked[k])  # (unsigned, as i and j)
         i = np.uint32(pair_i[p])  # unsigned: no negative-index wraparound on every access
         j = np.uint32(pair_j[p])
         if THREADS:
