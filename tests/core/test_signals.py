@@ -150,7 +150,10 @@ def interrupt_and_resume(uninterrupted, folder: Path, moment: Moment) -> tuple[s
         subprocess.run(process.proc.args, check=True, timeout=600, capture_output=True)
         assert_same_run(whole, out, resumes=0)
     elif landed == "as the run ended":
-        assert "holds the complete run" in line or "is complete" in line, line
+        # the run's own line, or, when the signal came after the command had returned,
+        # granflow.entry's documented one ("... as granflow ended", the same exit status)
+        said = ("holds the complete run", "is complete", "as granflow ended")
+        assert any(s in line for s in said), line
         assert_same_run(whole, out, resumes=0)
     else:
         resumed = subprocess.run(hint_command(line), timeout=600, capture_output=True, text=True)
