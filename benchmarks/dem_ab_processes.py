@@ -150,19 +150,26 @@ def report(args, results: dict[str, list[dict]]) -> None:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    """The versions and the warm scene, as this script and dem_counts.py take them."""
     parser.add_argument(
         "--rev", action="append", default=[], help=f"git revision, or {TREE!r} (repeatable)"
     )
     parser.add_argument("--n", type=int, default=1000, help="flowing disks (L = 1.002 N)")
     parser.add_argument("--convention", choices=("per-pair", "lammps"), default="lammps")
     parser.add_argument("--preset", action="store_true", help="the paper preset instead")
-    parser.add_argument("--warm", type=int, default=None, help="steps before timing")
+    parser.add_argument(
+        "--warm", type=int, default=None, help="steps before timing (default 10^7 preset, 10^5)"
+    )
+    parser.add_argument("--seed", type=int, default=1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    add_scene_arguments(parser)
     parser.add_argument("--steps", type=int, default=None, help="steps per round")
     parser.add_argument("--rounds", type=int, default=30)
     parser.add_argument("--processes", type=int, default=8, help="processes per version")
-    parser.add_argument("--seed", type=int, default=1)
     parser.add_argument(
         "--preload",
         help="in every process, first import this engine (a revision, or 'tree') and take 10 "

@@ -511,6 +511,13 @@ def main(argv: list[str] | None = None) -> int:
         f"{l_rate * scene.n_flow / 1e6:.2f} M flowing-particle-steps/s"
     )
     print("  LAMMPS, first replica: " + lm.format_timing(l_timing, scene.n_flow))
+    print(
+        "  per replica, steps/s (granflow, LAMMPS): "
+        + "; ".join(
+            f"{t.steps_per_second:,.0f}, {r.timing.steps_per_second:,.0f}"
+            for (t, _, _), r in zip(g_runs, l_runs, strict=True)
+        )
+    )
     ratio = g_rate / l_rate
     cpu_ratio = g_cpu_rate / l_cpu_rate
     print(f"  ratio granflow / LAMMPS = {ratio:.2f}x (wall clock)")
