@@ -8,8 +8,9 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 import time
-from signal import SIGINT, SIGKILL
+from signal import SIGCONT, SIGINT, SIGKILL, SIGSTOP
 
 import numpy as np
 import pytest
@@ -65,14 +66,38 @@ def test_a_figure_of_the_worker_is_the_same_png_as_one_written_in_place(tmp_path
     assert worker.process.returncode == 0
 
 
+def continue_once_none_waits(worker) -> None:
+    """SIGCONT to a stopped worker once no figure waits for it (the block's end has taken the
+    rest); sent in any case, so that a failure cannot leave the block waiting for it."""
+    try:
+        wait_until(lambda: not worker.waiting)
+    finally:
+        os.kill(worker.process.pid, SIGCONT)
+
+
 def test_every_figure_is_in_place_when_the_block_ends_some_written_here(tmp_path):
+    """The block's end writes here, newest first, the figures the worker has not taken, then
+    waits for the one it has. The worker is held (a real SIGSTOP) once it has had the first,
+    so that at least four of the six are left to this process whatever the machine's speed,
+    and let go (SIGCONT) once the block's end has taken them."""
     with background_figures(True) as worker:
-        for k in range(6):
-            write_formats(figure(k), tmp_path / f"f{k}")
+        write_formats(figure(0), tmp_path / "f0")
+        wait_until(lambda: worker.jobs[0].state != "waiting")
+        os.kill(worker.process.pid, SIGSTOP)
+        release = threading.Thread(target=continue_once_none_waits, args=(worker,))
+        try:
+            for k in range(1, 6):
+                write_formats(figure(k), tmp_path / f"f{k}")
+        finally:
+            release.start()
+    release.join()
     assert names(tmp_path) == sorted(f"f{k}.{fmt}" for k in range(6) for fmt in FORMATS)
     states = [job.state for job in worker.jobs]
-    assert set(states) <= {"done", "here"} and states[0] == "done", states
-    assert "here" in states, states  # six handed over at once: the block's end writes some
+    # the worker's are the oldest: the first, and the second if it had finished the first
+    # before it was stopped; the rest were written here
+    by_worker = states.count("done")
+    assert 1 <= by_worker <= 2 and states == ["done"] * by_worker + ["here"] * (6 - by_worker)
+    assert worker.process.returncode == 0
 
 
 def test_an_error_of_the_worker_is_raised_here_after_the_other_figures(tmp_path):
