@@ -71,6 +71,17 @@ def warm_state(args, path: Path) -> None:
     path.write_bytes(pickle.dumps(saved))
 
 
+def restored(args, rev: str, state: str | Path):
+    """``rev``'s Simulation of the scene, restored to the warm state pickled at ``state``."""
+    simulation, config = engine(rev)
+    sim = simulation(config.model_validate(scene_data(args)), seed=args.seed, source=__file__)
+    saved = pickle.loads(Path(state).read_bytes())
+    totals = type(sim.state.totals)(*saved["totals"])
+    arrays = {name: arr.copy() for name, arr in saved["arrays"].items()}
+    sim.restore(type(sim.state)(saved["step"], totals=totals, **arrays))
+    return sim
+
+
 def child(args) -> None:
     """One process, one engine: restore the warm state, time the rounds, print JSON."""
     if args.preload:  # another engine first, stepped (as dem_ab.py's tree is for its revisions)
@@ -79,13 +90,7 @@ def child(args) -> None:
             other_config.model_validate(scene_data(args)), seed=args.seed, source=__file__
         )
         first.advance(10)
-    simulation, config = engine(args.child)
-    sim = simulation(config.model_validate(scene_data(args)), seed=args.seed, source=__file__)
-    saved = pickle.loads(Path(args.state).read_bytes())
-    state_class = type(sim.state)
-    totals = type(sim.state.totals)(*saved["totals"])
-    arrays = {name: arr.copy() for name, arr in saved["arrays"].items()}
-    sim.restore(state_class(saved["step"], totals=totals, **arrays))
+    sim = restored(args, args.child, args.state)
     sim.advance(args.steps)  # loads the time loop's kernel: not timed
     a = np.linspace(0.0, 1.0, REFERENCE_SIZE)
     reference(a)

@@ -33,18 +33,19 @@ import argparse
 import bisect
 import collections
 import hashlib
+import itertools
 import os
-import pickle
 import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-from dem_ab_processes import add_scene_arguments, engine, scene_data, warm_state  # this folder
+from dem_ab_processes import add_scene_arguments, restored, warm_state  # this folder
 
 HERE = Path(__file__).resolve().parent
 EVENTS = ("Ir", "Bc", "Bcm")
+_RUNS = itertools.count()
 
 
 def child(args) -> None:
@@ -52,12 +53,7 @@ def child(args) -> None:
     compiled functions' addresses to ``--functions-file`` and the positions' hash to stdout."""
     from dem_perf import loaded_functions, short
 
-    simulation, config = engine(args.child)
-    sim = simulation(config.model_validate(scene_data(args)), seed=args.seed, source=__file__)
-    saved = pickle.loads(Path(args.state).read_bytes())
-    totals = type(sim.state.totals)(*saved["totals"])
-    arrays = {name: arr.copy() for name, arr in saved["arrays"].items()}
-    sim.restore(type(sim.state)(saved["step"], totals=totals, **arrays))
+    sim = restored(args, args.child, args.state)
     sim.advance(1)
     if args.steps:
         sim.advance(args.steps)
@@ -80,8 +76,9 @@ def host_cpu() -> dict[str, str]:
 def run_child(args, rev: str, state: Path, steps: int, folder: Path, *, counted: bool = True):
     """One child, under callgrind when ``counted``; returns (its callgrind file, its function
     table, the positions' hash)."""
-    out = folder / f"callgrind.{len(list(folder.iterdir()))}"
-    table = out.with_suffix(".functions")
+    number = next(_RUNS)  # (each run its own files, read before the next one starts)
+    out = folder / f"callgrind.{number}"
+    table = folder / f"functions.{number}"
     valgrind = [
         "valgrind",
         "--tool=callgrind",
