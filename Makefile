@@ -10,7 +10,9 @@ PLUGIN_PACKAGES := $(wildcard plugins/*/__init__.py)
 .PHONY: install demo test test-slow test-portable lint format bench clean
 
 # The scenes whose kernels an install compiles ahead of time (`granflow compile`), so that the
-# first `granflow reproduce` or `granflow simulate examples/mn01.toml` does not wait for numba:
+# first `granflow reproduce` or `granflow simulate examples/mn01.toml` does not wait for numba,
+# and builds as extension modules, so that their runs start without importing numba
+# (plugins/granflow_dem/ahead.py; docs/performance.md, "Start-up"):
 # the embedded preset's effect set, with the contact stress measured as the reproduction runs it,
 # and the benchmark scene's (docs/performance.md).
 COMPILE_SCENES := granflow/presets/mn01_paper.toml examples/mn01.toml

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import pickle
 import subprocess
 import sys
@@ -44,6 +45,9 @@ from dem_revision import simulation_class  # this folder
 HERE = Path(__file__).resolve().parent
 #: the working tree's engine, as a ``--rev``
 TREE = "tree"
+#: the working tree's engine with its kernels built ahead of time (granflow_dem.ahead): its
+#: first, untimed process builds them for the scene if they are not built yet
+TREE_AOT = "tree-aot"
 #: numpy only: a reference that shares nothing with the engines but the machine
 REFERENCE_SIZE = 20_000
 
@@ -54,7 +58,7 @@ def reference(a: np.ndarray) -> float:
 
 
 def engine(rev: str):
-    return simulation_class(None if rev == TREE else rev)
+    return simulation_class(None if rev in (TREE, TREE_AOT) else rev)
 
 
 def scene_data(args) -> dict:
@@ -92,6 +96,14 @@ def child(args) -> None:
         first.advance(10)
     sim = restored(args, args.child, args.state)
     sim.advance(args.steps)  # loads the time loop's kernel: not timed
+    if args.child == TREE_AOT:
+        from granflow_dem.ahead import AheadKernels
+        from granflow_dem.specialise import build_ahead_of_time
+
+        if not isinstance(sim.kernels, AheadKernels):
+            if args.rounds > 1:
+                raise SystemExit("tree-aot: the kernels were not built ahead of time")
+            build_ahead_of_time(sim.kernels, sim.flags)  # (the untimed first process)
     a = np.linspace(0.0, 1.0, REFERENCE_SIZE)
     reference(a)
     steps, refs = [], []
@@ -120,7 +132,8 @@ def run_child(args, rev: str, state: Path) -> dict:
         command += ["--preload", args.preload]
     if args.preset:
         command.append("--preset")
-    done = subprocess.run(command, capture_output=True, text=True, cwd=HERE)
+    env = {**os.environ, "GRANFLOW_AOT": "1" if rev == TREE_AOT else "0"}
+    done = subprocess.run(command, capture_output=True, text=True, cwd=HERE, env=env)
     if done.returncode != 0:
         raise SystemExit(f"the process of {rev} failed:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -158,7 +171,10 @@ def report(args, results: dict[str, list[dict]]) -> None:
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """The versions and the warm scene, as this script and dem_counts.py take them."""
     parser.add_argument(
-        "--rev", action="append", default=[], help=f"git revision, or {TREE!r} (repeatable)"
+        "--rev",
+        action="append",
+        default=[],
+        help=f"git revision, {TREE!r}, or {TREE_AOT!r} (built ahead of time; repeatable)",
     )
     parser.add_argument("--n", type=int, default=1000, help="flowing disks (L = 1.002 N)")
     parser.add_argument("--convention", choices=("per-pair", "lammps"), default="lammps")

@@ -7,12 +7,17 @@ revision's, everything it imports from the core (``granflow``) is the working tr
 specialised kernels go to the same kernel cache under names of their own (their sources
 differ), so both versions can be stepped side by side (benchmarks/dem_ab.py) or compiled
 from an empty cache (benchmarks/dem_scaling.py --compile --rev).
+
+Every version here runs its JIT kernels (``GRANFLOW_AOT=0`` unless set): a revision's copy
+has no kernels built ahead of time (granflow_dem.ahead), so the working tree's must not use
+its own either, or an A/B would compare the two builds as well as the two versions.
 """
 
 from __future__ import annotations
 
 import importlib
 import io
+import os
 import re
 import subprocess
 import sys
@@ -21,6 +26,7 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
+os.environ.setdefault("GRANFLOW_AOT", "0")
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = "plugins/granflow_dem"
 _NAME = re.compile(r"\bgranflow_dem\b")

@@ -122,6 +122,9 @@ class GranflowTiming:
     setup_seconds: float  # Simulation(...) + a first step: kernels compiled or loaded
     n_particles: int
     cpu_seconds: float  # CPU time of this thread inside Simulation.advance
+    #: "built ahead of time" where `granflow compile` built this kernel (granflow_dem.ahead),
+    #: else "JIT"; the same numbers either way
+    kernels: str = "JIT"
 
     @property
     def steps_per_second(self) -> float:
@@ -144,17 +147,25 @@ def frame_columns(frame) -> lm.DumpFrame:
     )
 
 
-def run_granflow(scene: lm.Scene, plan: lm.RunPlan, workdir: Path, *, onset: bool = False):
-    """Run the scene in granflow's engine; return (timing, profiles, describe())."""
-    from granflow_dem import Simulation
+def run_granflow(
+    scene: lm.Scene, plan: lm.RunPlan, workdir: Path, *, onset: bool = False, ahead: bool = False
+):
+    """Run the scene in granflow's engine; return (timing, profiles, describe()). ``ahead``:
+    build its kernels ahead of time first where they are not (what ``granflow compile`` of
+    the scene does), so that the run uses that build."""
+    from granflow_dem import Simulation, specialise
 
     particle_file = lm.flow_particles_csv(scene, workdir / "mn01_flow.csv")
     config = granflow_config(scene, particle_file, onset=onset)
     # numba compiles (or loads from its cache) part of the time loop on the first advance():
     # pay that on a throwaway copy, timed as set-up, so the loop time is the loop's
     start = time.perf_counter()
-    Simulation(config, seed=scene.seed, source="benchmarks/dem_vs_lammps.py").advance(1)
+    first = Simulation(config, seed=scene.seed, source="benchmarks/dem_vs_lammps.py")
+    first.advance(1)
     setup = time.perf_counter() - start
+    if ahead and not isinstance(first.kernels, specialise.AheadKernels):
+        specialise.build_ahead_of_time(first.kernels, first.flags)
+        specialise._loaded.clear()  # (the next Simulation finds the build)
     sim = Simulation(config, seed=scene.seed, source="benchmarks/dem_vs_lammps.py")
     if abs(sim.dt - scene.dt) > 1e-12 * scene.dt:
         raise RuntimeError(f"granflow chose dt = {sim.dt}, LAMMPS runs {scene.dt}")
@@ -184,7 +195,8 @@ def run_granflow(scene: lm.Scene, plan: lm.RunPlan, workdir: Path, *, onset: boo
         dt=scene.dt,
         window=plan.window,
     )
-    timing = GranflowTiming(n_total, loop, setup, sim.n_flow + scene.n_base, cpu)
+    built = "built ahead of time" if isinstance(sim.kernels, specialise.AheadKernels) else "JIT"
+    timing = GranflowTiming(n_total, loop, setup, sim.n_flow + scene.n_base, cpu, built)
     return timing, profiles, sim.describe()
 
 
@@ -397,6 +409,13 @@ def main(argv: list[str] | None = None) -> int:
         help="particle-frames a layer needs in every replica on both sides to be compared",
     )
     parser.add_argument(
+        "--ahead-of-time",
+        dest="ahead",
+        action="store_true",
+        help="build granflow's kernels ahead of time first, as `granflow compile` would "
+        "(else the run uses them only where they were built)",
+    )
+    parser.add_argument(
         "--onset-quadrature",
         action="store_true",
         help="keep granflow's onset quadrature on (LAMMPS has none)",
@@ -456,7 +475,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.control:
                 g_runs.append(lm.run_mn01(replica_scene(scene, args.replicas + r), plan, sub / "b"))
             else:
-                g_runs.append(run_granflow(rep, plan, sub, onset=args.onset_quadrature))
+                g_runs.append(
+                    run_granflow(rep, plan, sub, onset=args.onset_quadrature, ahead=args.ahead)
+                )
             l_runs.append(lm.run_mn01(rep, plan, sub))
     load_after = os.getloadavg()[0]
     print(f"load average after: {load_after:.2f}")
@@ -504,7 +525,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  granflow: {g_steps} steps in {g_loop:.2f} s: {g_rate:,.0f} steps/s, "
         f"{g_rate * scene.n_flow / 1e6:.2f} M flowing-particle-steps/s; set-up per replica "
-        f"(kernel compile or cache load) {setups} s"
+        f"(kernel compile or cache load) {setups} s; kernels "
+        + ", ".join(sorted({t.kernels for t, _, _ in g_runs}))
     )
     print(
         f"  LAMMPS:   {l_steps} steps in {l_loop:.2f} s: {l_rate:,.0f} steps/s, "

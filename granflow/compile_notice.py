@@ -11,9 +11,12 @@ draws it (docs/performance.md, "First runs compile").
 from __future__ import annotations
 
 import contextlib
+import importlib.abc
+import importlib.util
+import sys
 import time
-from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING, NamedTuple
 
 from granflow.progress import ProgressCallback, ProgressEvent, report
 
@@ -46,20 +49,78 @@ def compile_notice(
     top-level module name; the DEM engine's generated kernel modules share that prefix) is
     reported to ``progress`` as the task :func:`compile_task` of ``engine.compiles(config)``:
     running while numba compiles, complete when it is done. Yields the spans (compiled count,
-    seconds), or None when nobody listens or the engine compiles nothing."""
+    seconds), or None when nobody listens or the engine compiles nothing.
+
+    numba is not imported for it: a run whose kernels were built ahead of time never imports
+    numba. The listener is registered when numba is imported, if it is (``_when_imported``)."""
     what = engine.compiles(config)
     if progress is None or what is None:
         yield None
         return
-    from numba.core import event  # the engine imports numba anyway
-
     package = type(engine).__module__.partition(".")[0]
-    listener = _listener_class()(progress, compile_task(what), package)
-    event.register("numba:compile", listener)
+    spans = _CompileSpans(progress, compile_task(what), package)
+    registered = []
+
+    def register() -> None:
+        from numba.core import event
+
+        listener = _listener_class()(spans)
+        event.register("numba:compile", listener)
+        registered.append((event, listener))
+
+    hook = _when_imported("numba", register)
     try:
-        yield listener
+        yield spans
     finally:
-        event.unregister("numba:compile", listener)
+        if hook in sys.meta_path:
+            sys.meta_path.remove(hook)
+        for event, listener in registered:
+            event.unregister("numba:compile", listener)
+
+
+class _AfterImport(importlib.abc.MetaPathFinder):
+    """Calls ``callback`` once the module ``name`` has been imported (a post-import hook):
+    it finds the module as the finders after it would, and runs the callback after the
+    module's own code."""
+
+    def __init__(self, name: str, callback: Callable[[], None]):
+        self.name = name
+        self.callback = callback
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname != self.name:
+            return None
+        sys.meta_path.remove(self)  # once; and so that the search below finds the real one
+        spec = importlib.util.find_spec(fullname)
+        if spec is None or spec.loader is None:
+            return spec
+        run_module = spec.loader.exec_module
+
+        def exec_module(module) -> None:
+            run_module(module)
+            self.callback()
+
+        spec.loader.exec_module = exec_module  # (this spec's own loader object)
+        return spec
+
+
+def _when_imported(name: str, callback: Callable[[], None]) -> _AfterImport | None:
+    """Call ``callback`` now if the module ``name`` is imported, else once it is; returns the
+    hook waiting for it (None if called now)."""
+    if name in sys.modules:
+        callback()
+        return None
+    hook = _AfterImport(name, callback)
+    sys.meta_path.insert(0, hook)
+    return hook
+
+
+class Warmed(NamedTuple):
+    """What :func:`warm_kernels` did: the compile spans (None when the engine compiles
+    nothing) and what the engine built ahead of time (``Stepper.build_ahead_of_time``)."""
+
+    spans: _CompileSpans | None
+    ahead: str | None
 
 
 def warm_kernels(
@@ -69,13 +130,14 @@ def warm_kernels(
     progress: ProgressCallback | None,
     *,
     contact_stress: bool = False,
-) -> _CompileSpans | None:
+) -> Warmed:
     """Start ``config`` in ``engine`` and take one step, so that every kernel its runs need is
-    compiled into the cache (or loaded from it) before a first run: ``granflow compile``.
-    ``contact_stress``: the runs measure the contact stress (``[profile] contact_stress``),
-    so the step measures it too (an engine compiles other kernels for that)."""
+    compiled into the cache (or loaded from it) before a first run, then let the engine build
+    what it can ahead of time: ``granflow compile``. ``contact_stress``: the runs measure the
+    contact stress (``[profile] contact_stress``), so the step measures it too (an engine
+    compiles other kernels for that)."""
     if engine.whole_run(config) or engine.compiles(config) is None:
-        return None
+        return Warmed(None, None)
     with compile_notice(progress or (lambda event: None), engine, config) as spans:
         measures = frozenset({"contact_stress"}) if contact_stress else frozenset()
         stepper = engine.start_measuring(config, seed, measures)
@@ -87,19 +149,28 @@ def warm_kernels(
             stepper.advance(1)
             stepper.frame()
             stepper.observables()
+            ahead = stepper.build_ahead_of_time()
         finally:
             stepper.close()
-    return spans
+    return Warmed(spans, ahead)
 
 
 def _listener_class():
-    """numba's listeners must subclass its ``Listener``: the class is made on first use, so that
-    importing this module does not import numba."""
+    """numba's listeners must subclass its ``Listener``: the class (which hands each event to
+    its :class:`_CompileSpans`) is made on first use, so that importing this module does not
+    import numba."""
     global _Listener
     if _Listener is None:
         from numba.core.event import Listener
 
-        _Listener = type("CompileListener", (_CompileSpans, Listener), {})
+        def __init__(self, spans: _CompileSpans) -> None:
+            self.spans = spans
+
+        def notify(self, event) -> None:
+            self.spans.notify(event)
+
+        methods = {"__init__": __init__, "notify": notify, "on_start": notify, "on_end": notify}
+        _Listener = type("CompileListener", (Listener,), methods)
     return _Listener
 
 

@@ -155,6 +155,12 @@ class Stepper:
         handles signals between calls, never inside one)."""
         raise NotImplementedError
 
+    def build_ahead_of_time(self) -> str | None:
+        """Build for later runs of this scene what the engine can compile ahead of time,
+        beyond the kernel cache its first run fills (``granflow compile`` calls it after its
+        step); what happened, in a few words, or None where the engine builds nothing."""
+        return None
+
     def frame(self) -> Frame:
         """A snapshot of every particle now (flowing and fixed, the same particles in the same
         order every time); arrays the driver may keep, never views the next step changes."""

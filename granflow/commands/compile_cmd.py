@@ -3,7 +3,9 @@
 numba compiles an engine's kernel on a scene's first run and caches it, once per effect set
 (docs/performance.md, "First runs compile"). This command pays that ahead of time: it starts
 each scene and takes one step, without writing anything; a preset of ``granflow reproduce``
-as the reproduction runs it, with the contact stress measured where the engine can. ``make
+as the reproduction runs it, with the contact stress measured where the engine can. Then the
+engine builds what it can ahead of time (``Stepper.build_ahead_of_time``: the built-in engine
+builds its kernels as an extension module, so that a run starts without numba). ``make
 install`` runs it for the embedded presets and ``examples/mn01.toml``.
 """
 
@@ -45,14 +47,15 @@ def warm_scene(path: Path, progress) -> str:
 
     scene = scene_as_run(path)
     measured = scene.profile is not None and scene.profile.contact_stress
-    spans = warm_kernels(
+    spans, ahead = warm_kernels(
         scene.engine_cls(), scene.engine_cfg, scene.run.seed, progress, contact_stress=measured
     )
     if spans is None:
         return f"the {scene.engine_cls.name} engine compiles nothing"
+    done = "kernels already in the cache"
     if spans.compiled:
-        return f"compiled in {spans.seconds:.3g} s"
-    return "kernels already in the cache"
+        done = f"compiled in {spans.seconds:.3g} s"
+    return done if ahead is None else f"{done}; {ahead}"
 
 
 def _warm_side_by_side(paths: list[Path], workers: int, progress):

@@ -126,6 +126,15 @@ class DEMStepper(Stepper):
     def advance(self, n_steps: int) -> None:
         self.sim.advance(n_steps)
 
+    def build_ahead_of_time(self) -> str:
+        from granflow_dem import ahead
+        from granflow_dem.specialise import build_ahead_of_time
+
+        try:
+            return build_ahead_of_time(self.sim.kernels, self.sim.flags)
+        except ahead.Unavailable as why:
+            return f"not built ahead of time ({why}): its runs load numba"
+
     def frame(self) -> Frame:
         return self.sim.frame()
 

@@ -34,6 +34,7 @@ from granflow_dem import reorder
 from granflow_dem._layout import MAX_LAYERS, Bodies, Pairs, Params
 from granflow_dem.config import SceneConfig
 from granflow_dem.effects import OWNER, STATE, KernelFlags, kernel_flags
+from granflow_dem.priming import prime_forces
 from granflow_dem.specialise import kernels_for
 from granflow_dem.state import Start, State, allocate, compact_base_slots, names_for
 
@@ -298,13 +299,13 @@ class Simulation:
     def _thread_count(self, source: str) -> int:
         """numerics.threads for a threaded (large) scene, else 1; checked against numba's
         limit (NUMBA_NUM_THREADS)."""
+        if not self.flags.threads:
+            return 1  # (before numba's import: a serial kernel built ahead of time needs none)
         import numba
 
         from granflow.errors import ConfigError
 
         wanted = self.config.numerics.threads
-        if not self.flags.threads:
-            return 1
         limit = numba.config.NUMBA_NUM_THREADS
         if wanted > limit:
             raise ConfigError(
@@ -396,8 +397,8 @@ class Simulation:
             if not ok:
                 raise NumericalError(_status_message(L.FAR_AWAY, -1, self))
             s.set_pairs(pairs)
-        elastic, contacts, sums = k.prime_forces(
-            s.kernel_arrays(), self.bodies, s.pairs(), self.params
+        elastic, contacts, sums = prime_forces(
+            k, self.flags, s.kernel_arrays(), self.bodies, s.pairs(), self.params
         )
         s.totals = s.totals._replace(elastic=elastic, contacts=contacts)
         self._keep_sums(sums)
@@ -622,9 +623,8 @@ class Simulation:
                 copies[spec.name] = np.full_like(copies[spec.name], spec.start)
         listed = s.pairs()
         pairs = Pairs(listed.i, listed.j, np.zeros_like(listed.xi))  # (pair_xi starts at 0)
-        _, _, sums = self.kernels.prime_forces(
-            type(s.kernel_arrays())(**copies), self.bodies, pairs, self.params
-        )
+        arrays = type(s.kernel_arrays())(**copies)
+        _, _, sums = prime_forces(self.kernels, self.flags, arrays, self.bodies, pairs, self.params)
         self._keep_sums(sums)
 
     # ------------------------------------------------------------------ looking

@@ -26,6 +26,9 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from granflow_dem import ahead
+from granflow_dem.ahead import AheadKernels
+
 _HERE = Path(__file__).parent
 #: this package's name (granflow_dem; another one for another revision's copy, dem_ab.py)
 _PACKAGE = __name__.rpartition(".")[0]
@@ -108,24 +111,45 @@ def _package_imports(text: str) -> list[Path]:
 _loaded: dict[tuple, ModuleType] = {}
 
 
-def kernels_for(flags, template: Path = TEMPLATE) -> ModuleType:
-    """The specialised kernel module for ``flags`` (``run_steps``, ``prime_forces``, ...).
+def kernels_for(flags, template: Path = TEMPLATE) -> ModuleType | AheadKernels:
+    """The specialised kernel module for ``flags`` (``run_steps``, ``rebuild``, ...): built
+    ahead of time where ``granflow compile`` built it for this machine (granflow_dem.ahead),
+    else the JIT's.
 
     ``template``: another kernel template folder to copy instead of this package's (tests
     compile variants of it beside the installed one)."""
     key = (flags, Path(template).resolve())
     if key in _loaded:
         return _loaded[key]
-    from granflow.numba_loading import install
-
-    install()  # the cached machine code loads without numba's registry refresh
     sources = specialised_sources(flags, Path(template))
+    name = kernel_name(flags, sources)
+    kernels = None
+    if not flags.threads:
+        kernels = ahead.load(f"{name}.step", lambda: _jit_kernels(name, sources))
+    if kernels is None:
+        kernels = _jit_kernels(name, sources)
+    _loaded[key] = kernels
+    return kernels
+
+
+def kernel_name(flags, sources: dict[str, str]) -> str:
+    """The name of the copy: the flags and a hash of everything its machine code is made of."""
     digest = hashlib.sha256()
     for name, text in sorted(sources.items()):
         digest.update(f"{name}\0{text}\0".encode())
     for path in imported_modules(sources):
         digest.update(f"{path.name}\0{path.read_text()}\0".encode())
-    name = f"{_PACKAGE}_kernel_{flags.key()}_{digest.hexdigest()[:12]}"
+    return f"{_PACKAGE}_kernel_{flags.key()}_{digest.hexdigest()[:12]}"
+
+
+def _jit_kernels(name: str, sources: dict[str, str]) -> ModuleType:
+    """The copy ``name`` written to the kernel cache and imported (numba loads or compiles its
+    machine code on first call)."""
+    if f"{name}.step" in sys.modules:
+        return sys.modules[f"{name}.step"]
+    from granflow.numba_loading import install
+
+    install()  # the cached machine code loads without numba's registry refresh
     folder = cache_dir() / name
     folder.mkdir(parents=True, exist_ok=True)
     for file_name, text in sources.items():
@@ -136,9 +160,18 @@ def kernels_for(flags, template: Path = TEMPLATE) -> ModuleType:
     package = importlib.util.module_from_spec(spec)
     sys.modules[name] = package
     spec.loader.exec_module(package)
-    module = importlib.import_module(f"{name}.step")
-    _loaded[key] = module
-    return module
+    return importlib.import_module(f"{name}.step")
+
+
+def build_ahead_of_time(kernels, flags) -> str:
+    """Build ``kernels`` (what :func:`kernels_for` gave for ``flags`` to a simulation that has
+    run) ahead of time for this machine (granflow_dem.ahead); what happened, in words. Raises
+    ``ahead.Unavailable`` with the reason where it cannot."""
+    if isinstance(kernels, AheadKernels):
+        return "built ahead of time already"
+    if flags.threads:  # numba's ahead-of-time compiler has no parallel loops
+        raise ahead.Unavailable("a threaded kernel")
+    return ahead.build(kernels, kernels.__name__)
 
 
 def _write_if_changed(path: Path, text: str) -> None:

@@ -83,6 +83,44 @@ def test_compiles_of_other_packages_are_not_the_engines(engine_file, tmp_path):
     assert events == []
 
 
+NOT_YET_IMPORTED = """
+import importlib.util, sys
+from granflow.compile_notice import compile_notice
+assert "numba" not in sys.modules
+spec = importlib.util.spec_from_file_location(sys.argv[2], sys.argv[1])
+events = []
+
+class Engine:  # (compile_notice asks an engine only what it compiles and its module)
+    def compiles(self, config):
+        return "the test kernel"
+
+Engine.__module__ = sys.argv[2]
+with compile_notice(events.append, Engine(), None) as spans:
+    assert "numba" not in sys.modules  # the notice imports nothing
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[sys.argv[2]] = module
+    spec.loader.exec_module(module)  # imports numba
+    assert module.triple(2.0) == 6.0
+assert spans.compiled == 1, spans.compiled
+print(len(events))
+"""
+
+
+def test_a_compile_is_announced_when_numba_is_imported_inside_the_block(engine_file):
+    """A run whose kernels were built ahead of time never imports numba, so the notice does
+    not import it either: it listens from the moment numba is imported, if it is."""
+    import subprocess
+
+    path, package = engine_file
+    done = subprocess.run(
+        [sys.executable, "-c", NOT_YET_IMPORTED, str(path), f"{package}_late"],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["2"]  # running (0 of 1) and done (1 of 1)
+
+
 def test_nothing_is_listened_to_without_a_listener_or_a_compiling_engine(engine_file):
     path, package = engine_file
     engine = load(path, f"{package}_engine")
@@ -151,7 +189,10 @@ def test_granflow_compile_of_several_scenes_reports_each_in_the_order_given(tmp_
     lines = [line.split(": ", 1) for line in done.stderr.splitlines() if ".toml: " in line]
     assert [name for name, _ in lines] == ["mn01.toml", "copy_of_mn01.toml"]
     for _, state in lines:
-        assert state == "kernels already in the cache" or state.startswith("compiled in ")
+        cache, _, ahead = state.partition("; ")
+        assert cache == "kernels already in the cache" or cache.startswith("compiled in ")
+        # (granflow_dem.ahead; tests/core/test_ahead.py)
+        assert ahead.startswith(("built ahead of time", "not built ahead of time")), state
 
 
 def test_granflow_compile_checks_every_scene_before_it_compiles_any(tmp_path):

@@ -4,61 +4,28 @@ internals are not the ones the shortcut was written against."""
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from granflow import numba_loading
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "mn01.toml"
-
-RUN = """
-import json, sys
-from granflow.cli import main
-try:
-    main(sys.argv[1:])
-except SystemExit as exc:
-    assert exc.code in (0, None), exc.code
-print(json.dumps("numba.np.arraymath" in sys.modules), file=sys.stderr)
-"""
+from .mn01_runs import datasets, short_scene, simulate
 
 
 def run(tmp_path: Path, name: str, refresh: bool) -> tuple[Path, bool]:
     """MN01 for 101 steps with frames (its kernels are compiled at install); whether numba's
     lowering registry (the refresh's imports) was loaded."""
-    text = EXAMPLE.read_text().split("\n[profile]")[0].replace("t_end = 1500.0", "t_end = 0.01")
-    text = text.replace("frame_interval = 0.0", "frame_interval = 0.005")
-    scene = tmp_path / "short.toml"
-    scene.write_text(text)
+    scene = short_scene(tmp_path, t_end=0.01, frame_interval=0.005)
     out = tmp_path / f"{name}.h5"
     env = dict(os.environ)
     env.pop("GRANFLOW_NUMBA_REFRESH", None)
+    env["GRANFLOW_AOT"] = "0"  # the JIT's cached kernels, not those built ahead of time
     if refresh:
         env["GRANFLOW_NUMBA_REFRESH"] = "1"
-    args = ["-q", "simulate", str(scene), "-o", str(out)]
-    done = subprocess.run(
-        [sys.executable, "-c", RUN, *args], env=env, capture_output=True, text=True
-    )
-    assert done.returncode == 0, done.stderr
-    return out, json.loads(done.stderr.strip().splitlines()[-1])
-
-
-def datasets(path: Path) -> dict[str, np.ndarray]:
-    found: dict[str, np.ndarray] = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(
-            lambda name, obj: (
-                found.__setitem__(name, obj[()])
-                if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiu"
-                else None
-            )
-        )
-    return found
+    registry = "numba.np.arraymath"
+    return out, registry in simulate(scene, out, env, (registry,))
 
 
 def test_cached_kernels_load_without_the_refresh_and_give_the_same_run(tmp_path):

@@ -14,7 +14,8 @@ Modules, from the inside out:
 - ``pairs``: the disk-disk contacts of the Verlet list;
 - ``kick``: the kick-drift loops, the speed bound, the force marks;
 - ``step``: the time loop (``run_steps``: a kick pass, then a serial or a threaded step),
-  ``rebuild`` and ``prime_forces`` (in Python, around the loop's compiled ``serial_step``).
+  ``rebuild``, and ``serial_step`` and ``zeroed_sums`` for the initial state's forces
+  (granflow_dem.priming, in Python around them).
 
 Integrator: velocity Verlet (kick-drift-kick, second order, symplectic for the conservative
 forces). Dissipative forces need the velocity at the end of the step, which velocity Verlet

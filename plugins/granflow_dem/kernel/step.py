@@ -1,6 +1,6 @@
 """The time loop: ``run_steps`` (a kick pass, then a serial or a threaded step), the kernel
-``rebuild`` and ``prime_forces`` (the forces of the initial state, a Python function around the
-loop's own compiled ``serial_step``)."""
+``rebuild``, and ``serial_step`` and ``zeroed_sums`` for the forces of the initial state
+(granflow_dem.priming, a Python function around them)."""
 
 import math
 
@@ -561,43 +561,8 @@ def rebuild(arrays, bodies, pairs, params):
     return Pairs(new_i, new_j, new_xi), ok
 
 
-def prime_forces(arrays, bodies, pairs, params):
-    """Forces and torques of the current state (before the first step), springs unchanged.
-    Returns (elastic energy, contacts, the contact sums: CONTACT_STRESS, else None).
-
-    A Python function around the step loop's own ``serial_step``, handed buffers of the types
-    ``run_steps`` hands it (the sums array with CONTACT_STRESS, else None), so it runs the
-    machine code the loop compiles or loads anyway: a compiled prime of its own would compile
-    the force passes once more for every effect set (docs/performance.md, "The test suite's
-    compiles"). Its cost is one call, once per run."""
-    f = arrays.f
-    tq = arrays.tq
-    f[:, :] = 0.0
-    if FRICTION and ROTATION:
-        tq[:] = 0.0
-    n_flow = params.n_flow
-    marks = np.zeros((n_flow + 63) // 64, np.uint64)  # (not needed here)
-    sums = zeroed_sums(arrays.x, bodies.radius, params) if CONTACT_STRESS else None
-    forces = Forces(np.zeros_like(f), np.zeros_like(tq), f, tq, marks, marks, sums, 0)
-    # the widest onset band the screens allow; every pair screened (due from -inf up to inf)
-    sample = Sample(0.0, 0.0, 0.5 * params.skin, 0.0, math.inf)
-    # every particle listed for the boundary pass, where the workspace of run_steps has the
-    # list (THREADS: after n_flow entries of scratch; boundaries.near_boundaries)
-    listed = np.arange(n_flow, dtype=np.int32)
-    visit = np.concatenate((np.zeros(n_flow, np.int32), listed)) if THREADS else listed
-    # (numpy's: new_readings, called from Python, would compile afresh in every process)
-    n_pairs = pairs.i.size
-    due_pairs, due_particles = np.full(n_pairs, -np.inf), np.full(n_flow, -np.inf)
-    scratch = np.empty(n_pairs, np.int64), np.empty(n_flow, np.int64)
-    readings = Readings(due_pairs, scratch[0], due_particles, scratch[1])
-    tally, _, _ = serial_step(
-        arrays, bodies, pairs, params, forces, sample, visit, n_flow, readings
-    )
-    return tally.elastic, tally.contacts, sums
-
-
 @njit(**NUMBA_FLAGS)
 def zeroed_sums(x, rad, params):
-    """``new_sums`` for Python callers (prime_forces): a cached kernel, where ``new_sums``,
+    """``new_sums`` for Python callers (granflow_dem.priming): a cached kernel, where ``new_sums``,
     inlined into the loop, would compile afresh in every process that calls it from Python."""
     return new_sums(x, rad, params)
