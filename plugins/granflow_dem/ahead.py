@@ -95,8 +95,14 @@ def machine() -> str | None:
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
 
 
+#: how a build is made here (its exports, the settings of _as_the_jit): a new number when that
+#: changes, so that older builds are not loaded
+BUILD_FORMAT = 2
+
+
 def module_name(kernel_name: str, machine_hash: str) -> str:
-    digest = hashlib.sha256(f"{kernel_name}\0{machine_hash}".encode()).hexdigest()
+    key = f"{kernel_name}\0{machine_hash}\0{BUILD_FORMAT}"
+    digest = hashlib.sha256(key.encode()).hexdigest()
     return f"granflow_aot_{digest[:20]}"
 
 
@@ -308,7 +314,7 @@ def _compile(cc, exports: dict, output: Path) -> None:
     cc.target_cpu = "host"
     for function_name, (dispatcher, signature) in exports.items():
         cc.export(function_name, signature)(_trampoline(function_name, dispatcher))
-    with _host_features(), open(os.devnull, "w") as quiet:
+    with _as_the_jit(), open(os.devnull, "w") as quiet:
         try:
             with contextlib.redirect_stdout(quiet):
                 cc.compile()
@@ -337,20 +343,37 @@ def _trampoline(function_name: str, dispatcher) -> Callable:
 
 
 @contextlib.contextmanager
-def _host_features():
-    """numba's ahead-of-time code generator takes the CPU model's default features; the JIT
-    takes the host's, which a virtual machine may have fewer of. Build with the host's."""
+def _as_the_jit():
+    """Two of the JIT's settings that numba's ahead-of-time compiler does not take, set on it
+    for the build (internal hooks, checked to exist, else no build):
+
+    - the host's CPU features: its code generator takes the CPU model's default features,
+      the JIT the host's, which a virtual machine may have fewer of;
+    - the GIL released while a kernel runs (the kernels' ``nogil``): its exported wrappers
+      hold it, so threads of one process (a Dask worker's) would step one at a time."""
     from numba.core import codegen
+    from numba.pycc import compiler
 
     aot = getattr(codegen, "AOTCPUCodegen", None)
-    if aot is None or not hasattr(aot, "_customize_tm_features"):
-        raise Unavailable("this numba's ahead-of-time code generator is not the one expected")
-    original = aot._customize_tm_features
+    flags = getattr(compiler, "Flags", None)
+    if aot is None or not hasattr(aot, "_customize_tm_features") or flags is None:
+        raise Unavailable("this numba's ahead-of-time compiler is not the one expected")
+    if not hasattr(flags(), "release_gil"):
+        raise Unavailable("this numba's compiler flags have no release_gil")
+
+    class Releasing(flags):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.release_gil = True
+
+    features = aot._customize_tm_features
     aot._customize_tm_features = lambda self: self._get_host_cpu_features()
+    compiler.Flags = Releasing
     try:
         yield
     finally:
-        aot._customize_tm_features = original
+        aot._customize_tm_features = features
+        compiler.Flags = flags
 
 
 def _write_atomically(path: Path, text: str) -> None:

@@ -204,3 +204,30 @@ def test_without_a_c_compiler_nothing_is_built_and_the_reason_is_given(
     assert "\n" not in str(why.value)
     assert list((tmp_path / "built").glob("*.json")) == []
     assert ahead.load(sim.kernels.__name__, lambda: None) is None
+
+
+def test_a_kernel_built_ahead_of_time_lets_other_threads_run(built, monkeypatch):
+    """As the JIT's kernels (``nogil``), the build releases the GIL while it steps, so two
+    runs in threads of one process (a Dask worker's) step side by side. This thread keeps
+    running while another takes 100 000 steps in one kernel call: the longest it waits
+    between two of its iterations is a small part of the call (a held GIL would stop it for
+    the whole call)."""
+    import threading
+    import time
+
+    monkeypatch.setenv("GRANFLOW_AOT", "1")
+    sim, _ = kernels_and_arguments(built)
+    assert isinstance(sim.kernels, AheadKernels)
+    sim.advance(1)
+    stepper = threading.Thread(target=sim.advance, args=(100_000,))
+    longest = 0.0
+    start = last = time.perf_counter()
+    stepper.start()
+    while stepper.is_alive():
+        now = time.perf_counter()
+        longest = max(longest, now - last)
+        last = now
+    stepper.join()
+    took = time.perf_counter() - start
+    assert sim.state.step == 100_001
+    assert longest < 0.25 * took, (longest, took)
