@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import re
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
@@ -93,6 +94,22 @@ def _create_temporary(final: Path) -> Path:
         os.close(fd)
         return tmp
     raise FileExistsError(errno.EEXIST, "no free temporary name", str(final))
+
+
+def remove_temporaries(final: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files :func:`atomic_output` makes for ``final`` (the names
+    ``_create_temporary`` gives): for a writer that was killed before it could (a figure
+    worker's SIGKILL), and only then, as they are any live writer's too. Returns them."""
+    final = _as_path(final)
+    pattern = re.compile(rf"\.{re.escape(final.name)}\.[0-9a-f]{{8}}\.tmp")
+    removed = []
+    with contextlib.suppress(FileNotFoundError):
+        for entry in os.scandir(final.parent):
+            if pattern.fullmatch(entry.name):
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed
 
 
 def make_temporary_dir(parent: Path, prefix: str) -> Path:

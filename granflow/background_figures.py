@@ -155,10 +155,21 @@ class FigureWorker:
                 self.changed.wait()
         for job in self.jobs:
             if job.state == "lost":
+                _remove_partial_files(job)
                 job.state, job.error = "here", _write_here(job)
         errors = [job.error for job in self.jobs if job.error is not None]
         if errors:
             raise errors[0]
+
+
+def _remove_partial_files(job: Job) -> None:
+    """A worker killed while it wrote a figure leaves the temporary file of its atomic write
+    (granflow.atomic) beside the figure: removed, so the folder holds the figures alone."""
+    from granflow.atomic import remove_temporaries
+    from granflow.figures import figure_paths
+
+    for path in figure_paths(job.stem):
+        remove_temporaries(path)
 
 
 def _write_here(job: Job) -> BaseException | None:

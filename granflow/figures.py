@@ -325,10 +325,10 @@ def write_formats(fig, stem: Path, dpi: float = DPI) -> list[Path]:
         write_now(fig, stem, dpi)
     else:
         worker.submit(write_now, fig, stem, dpi)
-    return _paths(stem)
+    return figure_paths(stem)
 
 
-def _paths(stem: Path) -> list[Path]:
+def figure_paths(stem: Path) -> list[Path]:
     """``stem`` with each suffix of FORMATS, in that order."""
     return [stem.with_name(f"{stem.name}.{fmt}") for fmt in FORMATS]
 
@@ -347,7 +347,7 @@ def write_now(fig, stem: Path, dpi: float = DPI) -> None:
         engine.execute(fig)
         fig.dpi = dpi_before
         fig.set_layout_engine(None)
-    for fmt, path in zip(FORMATS, _paths(stem), strict=True):
+    for fmt, path in zip(FORMATS, figure_paths(stem), strict=True):
         with atomic_output(path) as tmp:
             fig.savefig(tmp, format=fmt, dpi=dpi)
 

@@ -4,7 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from granflow.atomic import atomic_output, check_output_dir, check_output_file
+from granflow.atomic import (
+    atomic_output,
+    check_output_dir,
+    check_output_file,
+    remove_temporaries,
+)
 from granflow.errors import OutputPathError
 
 
@@ -127,3 +132,21 @@ def test_output_directories(tmp_path):
 def test_atomic_output_itself_refuses_an_impossible_path(tmp_path):
     with pytest.raises(OutputPathError, match="cannot be written"), atomic_output("/proc/x.h5"):
         pass
+
+
+def test_the_temporaries_of_a_killed_writer_are_removed_and_nothing_else(tmp_path):
+    """What a writer killed inside ``atomic_output`` leaves, its temporary file (the name
+    ``atomic_output`` gives it: the one seen here), is removed; every other file stays."""
+    final = tmp_path / "f.png"
+    with atomic_output(final) as tmp:
+        tmp.write_bytes(b"whole")
+        orphan = tmp_path / f"{tmp.name[:-12]}0123abcd.tmp"  # ``.f.png.<8 hex>.tmp``
+    orphan.write_bytes(b"half")
+    others = [".f.png.0123abcz.tmp", ".f.pngx.0123abcd.tmp", ".g.png.0123abcd.tmp", "f.png.tmp"]
+    for name in others:
+        (tmp_path / name).write_bytes(b"")
+    assert orphan.name == ".f.png.0123abcd.tmp"
+    assert remove_temporaries(final) == [orphan]
+    assert not orphan.exists() and final.read_bytes() == b"whole"
+    assert all((tmp_path / name).exists() for name in others)
+    assert remove_temporaries(tmp_path / "no_such_folder" / "f.png") == []

@@ -113,17 +113,32 @@ def test_an_error_of_the_worker_is_raised_here_after_the_other_figures(tmp_path)
     assert names(tmp_path) == ["a_file", "g.pdf", "g.png"]
 
 
-@pytest.mark.parametrize("when", ["before the figures", "while writing one"])
+def half_written(folder) -> bool:
+    """Whether an atomic write's temporary file (granflow.atomic) is in ``folder``: looked
+    for without a pause, as a figure's file is open for tens of milliseconds."""
+    deadline = time.monotonic() + TIMEOUT
+    while not any(name.endswith(".tmp") for name in os.listdir(folder)):
+        assert time.monotonic() < deadline, "the worker never wrote a file"
+    return True
+
+
+@pytest.mark.parametrize(
+    "when", ["before the figures", "while writing one", "while a file is half written"]
+)
 def test_a_worker_killed_by_sigkill_loses_no_figure(tmp_path, when):
+    """Every figure is in place, and nothing else: a file the worker had half written when
+    it was killed (its temporary file) is removed, and the figure written here."""
     with background_figures(True) as worker:
         if when == "before the figures":
             os.kill(worker.process.pid, SIGKILL)
         for k in range(3):
             write_formats(figure(k), tmp_path / f"f{k}")
-        if when == "while writing one":
+        if when != "before the figures":
             wait_until(lambda: worker.jobs[0].state == "taken")
+            if when == "while a file is half written":
+                assert half_written(tmp_path)
             os.kill(worker.process.pid, SIGKILL)
-            wait_until(lambda: worker.jobs[0].state == "lost")
+            wait_until(lambda: any(job.state == "lost" for job in worker.jobs))
     assert names(tmp_path) == sorted(f"f{k}.{fmt}" for k in range(3) for fmt in FORMATS)
     assert worker.process.returncode == -SIGKILL
     reference = tmp_path / "reference"
