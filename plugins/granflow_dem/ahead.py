@@ -269,7 +269,7 @@ def build(kernels: ModuleType, kernel_name: str) -> str:
     called) ahead of time for this machine; what was built, in words. Raises
     :class:`Unavailable` with the reason where it cannot."""
     if not enabled():
-        raise Unavailable(f"turned off ({ENV}=0)")
+        raise Unavailable(f"turned off by {ENV}=0")
     machine_hash = machine()
     if machine_hash is None:
         raise Unavailable("this machine's CPU cannot be read (/proc/cpuinfo)")

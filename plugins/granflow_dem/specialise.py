@@ -12,6 +12,10 @@ template's files, and every module of this package that they import, directly or
 one another (found by reading their imports). numba's own cache checks only the time stamp
 of the file a function is in, and would not notice an edit of a kernel it calls from another
 file.
+
+Where ``granflow compile`` has built a copy ahead of time for this machine
+(granflow_dem.ahead), ``kernels_for`` hands out that build instead, without importing the copy
+or numba; the copy is imported if a function the build does not export is asked for.
 """
 
 from __future__ import annotations
