@@ -90,6 +90,7 @@ class Job:
     stem: Path
     dpi: float
     blob: bytes
+    outputs: tuple[Path, ...]  # the files it writes
     state: str = "waiting"
     error: BaseException | None = None
 
@@ -104,9 +105,11 @@ class FigureWorker:
     changed: threading.Condition = field(default_factory=threading.Condition)
     closing: bool = False
 
-    def submit(self, write: Write, fig, stem: Path, dpi: float) -> None:
-        """Hand ``fig`` to the worker, to be written as ``stem`` with every format."""
-        job = Job(write, fig, stem, dpi, pickle.dumps((write, pickle.dumps(fig), str(stem), dpi)))
+    def submit(self, write: Write, fig, stem: Path, dpi: float, outputs: list[Path]) -> None:
+        """Hand ``fig`` to the worker, to be written as ``stem`` with every format (the files
+        ``outputs``)."""
+        blob = pickle.dumps((write, pickle.dumps(fig), str(stem), dpi))
+        job = Job(write, fig, stem, dpi, blob, tuple(outputs))
         with self.changed:
             self.jobs.append(job)
             self.waiting.append(job)
@@ -166,9 +169,8 @@ def _remove_partial_files(job: Job) -> None:
     """A worker killed while it wrote a figure leaves the temporary file of its atomic write
     (granflow.atomic) beside the figure: removed, so the folder holds the figures alone."""
     from granflow.atomic import remove_temporaries
-    from granflow.figures import figure_paths
 
-    for path in figure_paths(job.stem):
+    for path in job.outputs:
         remove_temporaries(path)
 
 

@@ -324,7 +324,7 @@ def write_formats(fig, stem: Path, dpi: float = DPI) -> list[Path]:
     if worker is None:
         write_now(fig, stem, dpi)
     else:
-        worker.submit(write_now, fig, stem, dpi)
+        worker.submit(write_now, fig, stem, dpi, figure_paths(stem))
     return figure_paths(stem)
 
 
