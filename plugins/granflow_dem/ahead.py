@@ -4,8 +4,8 @@ A run that loads its kernels through numba pays numba's import and the kernels' 
 JIT cache, ~0.3 s of a 0.6 s start-up here (docs/performance.md, "Start-up"). ``granflow
 compile`` (and so ``make install``) therefore also builds each scene's kernel module as a
 CPython extension with numba's ahead-of-time compiler (``numba.pycc``): the functions that
-Python calls (:data:`EXPORTED`), with the argument types the JIT compiled them for, for this
-machine's CPU and its features, as the JIT would. A later run with the same kernel (the same
+Python calls (:data:`EXPORTED`), a version for each signature the JIT compiled of them, for
+this machine's CPU and its features, as the JIT would. A later run with the same kernel (the same
 flags and sources: the kernel's name, granflow_dem.specialise) imports that extension and
 never imports numba. The machine code comes from the same source and LLVM, and the numbers are
 the same to the bit (tests/core/test_ahead.py runs MN01 both ways).
@@ -17,8 +17,8 @@ What keeps it safe:
   numba's; anything else finds no extension and uses the JIT. Without /proc/cpuinfo (not
   Linux) nothing is built or loaded;
 - **the types**: an exported function does not check its arguments (a wrong type would read
-  memory wrongly), so each call is checked first against the types it was built for, and a
-  call that does not match goes to the JIT function instead, as numba's dispatcher would
+  memory wrongly), so each call is checked first against the types of each version built,
+  and a call that matches none goes to the JIT function instead, as numba's dispatcher would
   compile another version;
 - **everything else** a kernel module has (the kernels tests call) comes from the JIT module,
   imported on first use;
@@ -97,7 +97,7 @@ def machine() -> str | None:
 
 #: how a build is made here (its exports, the settings of _as_the_jit): a new number when that
 #: changes, so that older builds are not loaded
-BUILD_FORMAT = 2
+BUILD_FORMAT = 3
 
 
 def module_name(kernel_name: str, machine_hash: str) -> str:
@@ -153,24 +153,36 @@ def load(kernel_name: str, load_jit: Callable[[], ModuleType]) -> AheadKernels |
         return lambda *args: getattr(kernels.jit(), function_name)(*args)
 
     functions = {}
-    for function_name, types in built["functions"].items():
-        matches = _checker(types)
-        if matches is None:
-            return None
-        functions[function_name] = _checked(
-            getattr(extension, function_name), matches, jit_function(function_name)
-        )
+    for function_name, signatures in built["functions"].items():
+        versions = []
+        for k, types in enumerate(signatures):
+            matches = _checker(types)
+            if matches is None:
+                return None
+            versions.append((matches, getattr(extension, _export_name(function_name, k))))
+        functions[function_name] = _checked(versions, jit_function(function_name))
     kernels = AheadKernels(kernel_name, functions, load_jit)
     return kernels
 
 
-def _checked(built: Callable, matches: Callable, jit: Callable) -> Callable:
+def _export_name(function_name: str, k: int) -> str:
+    """The name of the build's ``k``-th version of ``function_name`` (one per signature the
+    JIT compiled: ``serial_step`` has two in a kernel that measures the contact stress, its
+    force buffers with the sums and without)."""
+    return f"{function_name}_v{k}"
+
+
+def _checked(versions: list[tuple[Callable, Callable]], jit: Callable) -> Callable:
+    """A function that calls the first of ``versions`` (a types check and the built function)
+    whose check the arguments pass, else ``jit``."""
+
     def call(*args):
-        if matches(args):
-            return built(*args)
+        for matches, built in versions:
+            if matches(args):
+                return built(*args)
         return jit(*args)
 
-    call.__wrapped__ = built
+    call.versions = versions
     return call
 
 
@@ -275,17 +287,17 @@ def build(kernels: ModuleType, kernel_name: str) -> str:
         raise Unavailable("this machine's CPU cannot be read (/proc/cpuinfo)")
     name = module_name(kernel_name, machine_hash)
     cc = _compiler(name)  # first: a missing tool chain is the likeliest reason
-    exports = {}
+    exports = {}  # every signature the JIT compiled of each function Python calls
     for function_name in EXPORTED:
         dispatcher = getattr(kernels, function_name, None)
-        signatures = getattr(dispatcher, "signatures", [])
-        if len(signatures) > 1:
-            raise Unavailable(f"{function_name} was compiled for {len(signatures)} signatures")
+        signatures = list(getattr(dispatcher, "signatures", []))
         if signatures:
-            exports[function_name] = (dispatcher, signatures[0])
+            exports[function_name] = (dispatcher, signatures)
     if "run_steps" not in exports:
         raise Unavailable("the time loop was not compiled in this process")
-    described = {fn: [_describe(t) for t in sig] for fn, (_, sig) in exports.items()}
+    described = {
+        fn: [[_describe(t) for t in sig] for sig in sigs] for fn, (_, sigs) in exports.items()
+    }
     where = folder()
     where.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=where) as tmp:
@@ -293,7 +305,8 @@ def build(kernels: ModuleType, kernel_name: str) -> str:
         os.replace(Path(tmp) / f"{name}{_SUFFIX}", where / f"{name}{_SUFFIX}")
     record = {"kernel": kernel_name, "functions": described}
     _write_atomically(where / f"{name}.json", json.dumps(record, indent=1))
-    return "built ahead of time (" + ", ".join(exports) + ")"
+    versions = [f"{fn} ×{len(sigs)}" if len(sigs) > 1 else fn for fn, (_, sigs) in exports.items()]
+    return "built ahead of time (" + ", ".join(versions) + ")"
 
 
 def _compiler(name: str):
@@ -312,8 +325,10 @@ def _compiler(name: str):
 def _compile(cc, exports: dict, output: Path) -> None:
     cc.output_dir = str(output)
     cc.target_cpu = "host"
-    for function_name, (dispatcher, signature) in exports.items():
-        cc.export(function_name, signature)(_trampoline(function_name, dispatcher))
+    for function_name, (dispatcher, signatures) in exports.items():
+        for k, signature in enumerate(signatures):
+            export = _export_name(function_name, k)
+            cc.export(export, signature)(_trampoline(export, dispatcher))
     with _as_the_jit(), open(os.devnull, "w") as quiet:
         try:
             with contextlib.redirect_stdout(quiet):

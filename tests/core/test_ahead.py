@@ -19,14 +19,10 @@ from granflow_dem.ahead import AheadKernels
 from .mn01_runs import short_scene, simulate
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    """MN01 for 0.5 tau (5000 steps: list builds, contacts starting and ending), frames every
-    0.1 tau, its kernel built ahead of time (``make install``'s ``granflow compile`` of
-    examples/mn01.toml has built it already; else here, ~10 s). Skipped, with the reason, on
-    a machine where it cannot be built (no C compiler): runs there use the JIT, which the
-    rest of the suite tests."""
-    scene = short_scene(tmp_path_factory.mktemp("ahead"), t_end=0.5, frame_interval=0.1)
+def compiled(scene: Path) -> Path:
+    """``scene`` after ``granflow compile`` of it: its kernel built ahead of time. Skipped,
+    with the reason, on a machine where it cannot be built (no C compiler): runs there use
+    the JIT, which the rest of the suite tests."""
     done = subprocess.run(
         [sys.executable, "-m", "granflow", "compile", str(scene)],
         capture_output=True,
@@ -34,11 +30,49 @@ def built(tmp_path_factory) -> Path:
         timeout=600,
     )
     assert done.returncode == 0, done.stderr
-    line = next(line for line in done.stderr.splitlines() if line.startswith("short.toml: "))
+    line = next(line for line in done.stderr.splitlines() if line.startswith(f"{scene.name}: "))
     if "not built ahead of time" in line:
         pytest.skip(line)
     assert "built ahead of time" in line, done.stderr
     return scene
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    """MN01 for 0.5 tau (5000 steps: list builds, contacts starting and ending), frames every
+    0.1 tau, its kernel built ahead of time (``make install``'s ``granflow compile`` of
+    examples/mn01.toml has built it already; else here, ~10 s)."""
+    return compiled(short_scene(tmp_path_factory.mktemp("ahead"), t_end=0.5, frame_interval=0.1))
+
+
+#: the run and profile of the preset's test scene: 0.5 tau, the contact stress profiled
+MEASURING = """
+[run]
+t_end = 0.5
+frame_interval = 0.25
+observable_interval = 0.1
+seed = 1
+
+[profile]
+sample_interval = 0.1
+layer_width = 1.0
+t_start = 0.0
+t_end = 0.5
+contact_stress = true
+"""
+
+
+@pytest.fixture(scope="module")
+def built_measuring(tmp_path_factory) -> Path:
+    """The paper preset for 0.5 tau with the contact stress profiled every 0.1 tau: the
+    kernel ``granflow reproduce`` runs (``make install`` builds it), whose ``serial_step``
+    the JIT compiles twice (its force buffers with the sums and without), so the build has
+    two versions of it."""
+    root = Path(__file__).resolve().parents[2]
+    text = (root / "granflow" / "presets" / "mn01_paper.toml").read_text()
+    scene = tmp_path_factory.mktemp("ahead_measuring") / "measuring.toml"
+    scene.write_text(text.split("\n[run]")[0] + MEASURING)
+    return compiled(scene)
 
 
 def run(scene: Path, out: Path, aot: str) -> bool:
@@ -56,7 +90,7 @@ def contents(path: Path) -> dict[str, object]:
         if name.startswith("provenance"):
             return
         for key, value in obj.attrs.items():
-            found[f"{name}@{key}"] = value
+            found[f"{name}@{key}"] = referenced(obj.file, value)
         if isinstance(obj, h5py.Dataset):
             found[name] = obj[()]
 
@@ -65,10 +99,40 @@ def contents(path: Path) -> dict[str, object]:
     return found
 
 
+def referenced(file: h5py.File, value):
+    """An attribute with its HDF5 object references (dimension scales') as the names of the
+    objects they refer to, which two files can share."""
+    if isinstance(value, np.ndarray) and value.dtype.hasobject:  # (REFERENCE_LIST: records)
+        return repr([referenced(file, item) for item in value.tolist()])
+    if isinstance(value, tuple):
+        return tuple(referenced(file, item) for item in value)
+    if isinstance(value, list):
+        return [referenced(file, item) for item in value]
+    if isinstance(value, h5py.Reference):
+        return file[value].name
+    return value
+
+
 def test_a_run_built_ahead_of_time_is_the_jits_to_the_bit_and_imports_no_numba(built, tmp_path):
-    assert not run(built, tmp_path / "ahead.h5", "1")
-    assert run(built, tmp_path / "jit.h5", "0")
-    a, b = contents(tmp_path / "ahead.h5"), contents(tmp_path / "jit.h5")
+    out = tmp_path / "run.h5"  # (one path for both: the run file records its own path)
+    assert not run(built, out, "1")
+    ahead_of_time = contents(out)
+    assert run(built, out, "0")
+    assert_same(ahead_of_time, contents(out))
+
+
+def test_a_run_measuring_the_contact_stress_on_the_build_is_the_jits_to_the_bit(
+    built_measuring, tmp_path
+):
+    out = tmp_path / "run.h5"
+    assert not run(built_measuring, out, "1")  # (the profiles need no numba either)
+    ahead_of_time = contents(out)
+    assert run(built_measuring, out, "0")
+    assert_same(ahead_of_time, contents(out))
+    assert any("stress" in name for name in ahead_of_time), sorted(ahead_of_time)
+
+
+def assert_same(a: dict[str, object], b: dict[str, object]) -> None:
     assert a.keys() == b.keys() and any("position" in k for k in a)
     for name in a:
         if isinstance(a[name], np.ndarray):
@@ -106,7 +170,8 @@ def test_the_types_check_takes_exactly_the_types_built_for(built, monkeypatch):
     sim, args = kernels_and_arguments(built)
     name = ahead.module_name(sim.kernels.__name__, ahead.machine())
     record = json.loads((ahead.folder() / f"{name}.json").read_text())
-    matches = ahead._checker(record["functions"]["run_steps"])
+    (types,) = record["functions"]["run_steps"]  # one version: one signature compiled
+    matches = ahead._checker(types)
     assert matches(args)
     n_steps, arrays, bodies, pairs, params, totals, sums = args
     x = arrays.x
@@ -143,12 +208,7 @@ def test_a_call_the_check_refuses_goes_to_the_jit(built, monkeypatch):
         called.append(args)
         return jit.rebuild(*args)
 
-    name = ahead.module_name(sim.kernels.__name__, ahead.machine())
-    record = json.loads((ahead.folder() / f"{name}.json").read_text())
-    rebuild = ahead._checked(
-        sim.kernels.rebuild.__wrapped__, ahead._checker(record["functions"]["rebuild"]),
-        jit_rebuild,
-    )  # fmt: skip
+    rebuild = ahead._checked(sim.kernels.rebuild.versions, jit_rebuild)
     by_build, ok = rebuild(arrays, bodies, pairs, params)
     assert ok and called == []
     frozen = arrays._replace(x_build=arrays.x_build.copy())
