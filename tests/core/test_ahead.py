@@ -228,9 +228,10 @@ def test_another_cpu_setting_finds_no_build(built, monkeypatch):
     monkeypatch.setenv("GRANFLOW_AOT", "1")
     sim, _ = kernels_and_arguments(built)
     assert ahead.load(sim.kernels.__name__, lambda: None) is not None
-    monkeypatch.setenv("NUMBA_CPU_NAME", "generic")
+    # another setting than this run's (make test-portable runs with NUMBA_CPU_NAME=generic)
+    other = "x86-64" if os.environ.get("NUMBA_CPU_NAME") == "generic" else "generic"
+    monkeypatch.setenv("NUMBA_CPU_NAME", other)
     assert ahead.load(sim.kernels.__name__, lambda: None) is None
-    monkeypatch.delenv("NUMBA_CPU_NAME")
     monkeypatch.setenv("GRANFLOW_AOT", "0")
     assert ahead.load(sim.kernels.__name__, lambda: None) is None
 
