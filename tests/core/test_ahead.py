@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import uuid
 from pathlib import Path
 
 import h5py
@@ -228,9 +229,9 @@ def test_another_cpu_setting_finds_no_build(built, monkeypatch):
     monkeypatch.setenv("GRANFLOW_AOT", "1")
     sim, _ = kernels_and_arguments(built)
     assert ahead.load(sim.kernels.__name__, lambda: None) is not None
-    # another setting than this run's (make test-portable runs with NUMBA_CPU_NAME=generic)
-    other = "x86-64" if os.environ.get("NUMBA_CPU_NAME") == "generic" else "generic"
-    monkeypatch.setenv("NUMBA_CPU_NAME", other)
+    # a setting nothing was built for (only hashed here: nothing is compiled for it); not
+    # "generic", which make test-portable runs with and may have built
+    monkeypatch.setenv("NUMBA_CPU_NAME", f"no-such-cpu-{uuid.uuid4().hex}")
     assert ahead.load(sim.kernels.__name__, lambda: None) is None
     monkeypatch.setenv("GRANFLOW_AOT", "0")
     assert ahead.load(sim.kernels.__name__, lambda: None) is None
