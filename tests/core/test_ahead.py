@@ -17,7 +17,7 @@ import pytest
 from granflow_dem import ahead
 from granflow_dem.ahead import AheadKernels
 
-from .mn01_runs import short_scene, simulate
+from .cli_runs import short_scene, simulate
 
 
 def compiled(scene: Path) -> Path:

@@ -11,7 +11,7 @@ import numpy as np
 
 from granflow import numba_loading
 
-from .mn01_runs import datasets, short_scene, simulate
+from .cli_runs import datasets, short_scene, simulate
 
 
 def run(tmp_path: Path, name: str, refresh: bool) -> tuple[Path, bool]:

@@ -4,17 +4,15 @@ has imported after the command are the cause of the time, and they are exact."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from . import cli_runs
+
 #: large libraries, each a tenth of a second or more of start-up
 HEAVY = ("numpy", "rich", "pydantic", "numba", "h5py", "scipy", "matplotlib", "dask", "lammps")
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE = ROOT / "examples" / "mn01.toml"
 #: the built-in plugins' packages (the DEM engine's among them)
 PLUGIN_PACKAGES = tuple(
     sorted(p.name for p in (ROOT / "plugins").iterdir() if (p / "__init__.py").is_file())
@@ -27,19 +25,7 @@ OTHER_COMMANDS = tuple(
 
 def imported_after(*args: str, names=(*HEAVY, "importlib.metadata")) -> set[str]:
     """The modules of ``names`` a fresh interpreter holds after ``granflow ARGS``."""
-    code = (
-        "import json, sys\n"
-        "from granflow.cli import main\n"
-        "try:\n"
-        f"    main({list(args)!r})\n"
-        "except SystemExit as exc:\n"
-        "    assert exc.code in (0, None), exc.code\n"
-        f"names = {list(names)!r}\n"
-        "print(json.dumps([m for m in names if m in sys.modules]), file=sys.stderr)\n"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    return set(json.loads(done.stderr.strip().splitlines()[-1]))
+    return cli_runs.imported_after(*args, names=names)
 
 
 @pytest.mark.parametrize("args", [["--help"], ["simulate", "--help"], ["--version"]])
@@ -88,9 +74,7 @@ def test_simulate_imports_its_engine_alone(tmp_path):
     provenance record names the engine's version from its entry point) nor the other
     commands, and with -q not rich (its one line is plain text). MN01 for 101 steps without
     profiles: its kernels are compiled at install."""
-    text = EXAMPLE.read_text().split("\n[profile]")[0].replace("t_end = 1500.0", "t_end = 0.01")
-    scene = tmp_path / "short.toml"
-    scene.write_text(text)
+    scene = cli_runs.short_scene(tmp_path, t_end=0.01)
     args = ["-q", "simulate", str(scene), "-o", str(tmp_path / "run.h5")]
     others = (*PLUGIN_PACKAGES, *OTHER_COMMANDS, "rich", "matplotlib", "dask", "lammps")
     assert imported_after(*args, names=others) == {"granflow_dem"}

@@ -1,6 +1,7 @@
-"""Short MN01 runs of ``granflow -q simulate`` in a fresh interpreter, for the tests of how the
-kernels load (test_numba_loading.py, test_ahead.py): what the run imported, and what it wrote.
-MN01's kernels are compiled (and built ahead of time) at install, so these runs only load them.
+"""``granflow`` commands in a fresh interpreter, for the tests of what a command imports and
+how the kernels load (test_startup.py, test_numba_loading.py, test_ahead.py): which modules
+it imported, and short MN01 runs. MN01's kernels are compiled (and built ahead of time) at
+install, so these runs only load them.
 """
 
 from __future__ import annotations
@@ -27,11 +28,25 @@ print(json.dumps([name for name in names if name in sys.modules]), file=sys.stde
 """
 
 
-def short_scene(folder: Path, t_end: float, frame_interval: float) -> Path:
-    """examples/mn01.toml without its profile window, to ``t_end``, frames every
-    ``frame_interval`` tau."""
+def imported_after(*args: str, names: tuple[str, ...], env: dict[str, str] | None = None):
+    """The modules of ``names`` a fresh interpreter holds after ``granflow ARGS`` (under
+    ``env``, else this process's environment)."""
+    done = subprocess.run(
+        [sys.executable, "-c", RUN, json.dumps(list(names)), *args],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    return set(json.loads(done.stderr.strip().splitlines()[-1]))
+
+
+def short_scene(folder: Path, t_end: float, frame_interval: float | None = None) -> Path:
+    """examples/mn01.toml without its profile window, to ``t_end``, with frames every
+    ``frame_interval`` tau (None: none, as the example)."""
     text = EXAMPLE.read_text().split("\n[profile]")[0].replace("t_end = 1500.0", f"t_end = {t_end}")
-    text = text.replace("frame_interval = 0.0", f"frame_interval = {frame_interval}")
+    if frame_interval is not None:
+        text = text.replace("frame_interval = 0.0", f"frame_interval = {frame_interval}")
     path = folder / "short.toml"
     path.write_text(text)
     return path
@@ -39,15 +54,7 @@ def short_scene(folder: Path, t_end: float, frame_interval: float) -> Path:
 
 def simulate(scene: Path, out: Path, env: dict[str, str], modules: tuple[str, ...]) -> set[str]:
     """``granflow -q simulate SCENE -o OUT`` under ``env``; which of ``modules`` it imported."""
-    args = ["-q", "simulate", str(scene), "-o", str(out)]
-    done = subprocess.run(
-        [sys.executable, "-c", RUN, json.dumps(modules), *args],
-        env=env,
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 0, done.stderr
-    return set(json.loads(done.stderr.strip().splitlines()[-1]))
+    return imported_after("-q", "simulate", str(scene), "-o", str(out), names=modules, env=env)
 
 
 def datasets(path: Path) -> dict[str, np.ndarray]:
