@@ -48,6 +48,8 @@ from types import ModuleType
 
 import numpy as np
 
+from granflow.atomic import atomic_output
+
 #: what Python calls in a kernel module (simulation.py, priming.py): each is exported when the
 #: JIT compiled it (``zeroed_sums`` only in a kernel that measures the contact stress)
 EXPORTED = ("run_steps", "rebuild", "serial_step", "zeroed_sums")
@@ -304,7 +306,8 @@ def build(kernels: ModuleType, kernel_name: str) -> str:
         _compile(cc, exports, Path(tmp))
         os.replace(Path(tmp) / f"{name}{_SUFFIX}", where / f"{name}{_SUFFIX}")
     record = {"kernel": kernel_name, "functions": described}
-    _write_atomically(where / f"{name}.json", json.dumps(record, indent=1))
+    with atomic_output(where / f"{name}.json") as tmp:  # (its presence says the build is whole)
+        tmp.write_text(json.dumps(record, indent=1))
     versions = [f"{fn} ×{len(sigs)}" if len(sigs) > 1 else fn for fn, (_, sigs) in exports.items()]
     return "built ahead of time (" + ", ".join(versions) + ")"
 
@@ -389,9 +392,3 @@ def _as_the_jit():
     finally:
         aot._customize_tm_features = features
         compiler.Flags = flags
-
-
-def _write_atomically(path: Path, text: str) -> None:
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
