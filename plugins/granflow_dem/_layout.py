@@ -132,7 +132,7 @@ Work = namedtuple(
         "n_components",  # 2 n_flow: the flowing particles' components come first
         "inv_m",  # 1/m per component; one block's worth when ``uniform_mass``
         "uniform_mass",
-        "g",  # gravity per component (period 2: one block's worth)
+        "g",  # gravity (g_x, g_y)
         "block",  # components per block of the kick
         "n_blocks",
         "block_top",  # each block's result: the max of |v_k|'s bits

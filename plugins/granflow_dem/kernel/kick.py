@@ -63,11 +63,6 @@ def make_workspace(arrays, bodies, params, span):
         for i in range(n_flow):
             inv_m2[2 * i] = inv_m[i]
             inv_m2[2 * i + 1] = inv_m[i]
-    # gravity per component repeats with period 2: one block's worth serves every block
-    g2 = np.empty(span)
-    for k in range(0, span, 2):
-        g2[k] = params.gx
-        g2[k + 1] = params.gy
     blk = params.kick_block
     n_blocks = (nf2 + blk - 1) // blk
     vf = arrays.v.reshape(-1)
@@ -78,7 +73,7 @@ def make_workspace(arrays, bodies, params, span):
         nf2,
         inv_m2,
         uniform_mass,
-        g2,
+        (params.gx, params.gy),
         blk,
         n_blocks,
         np.zeros(n_blocks, np.int64),
@@ -114,16 +109,19 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     m0 = 0 if uniform else k0
     mb = work.inv_m[m0 : m0 + (k1 - k0)]
     im0 = mb[0] if uniform and k1 > k0 else 0.0
-    g2 = work.g
+    gx, gy = work.g
     m = vb.size
     # the kick, the drift and the speed bound's max in one loop (the new velocity straight
     # from its register, its bits by a cast); with one mass, 1/m as a number, not an array
-    # (LLVM unswitches the loop on ``uniform``): three streams fewer, the same numbers
+    # (LLVM unswitches the loop on ``uniform``): three streams fewer, the same numbers.
+    # Gravity by the component's parity (k0 is even: blocks are), which LLVM vectorizes as a
+    # select between two constant vectors: an array of it per component was one more 16 kB
+    # stream at N = 10^3, in a loop bound by L2 (docs/performance.md)
     top = np.int64(0)
     for k in range(m):
         im = im0 if uniform else mb[k]
         if GRAVITY:
-            vn = vb[k] + dt * (fb[k] * im + g2[k])
+            vn = vb[k] + dt * (fb[k] * im + (gy if k & 1 else gx))
         else:
             vn = vb[k] + dt * (fb[k] * im)
         vb[k] = vn
