@@ -132,7 +132,8 @@ Work = namedtuple(
         "n_components",  # 2 n_flow: the flowing particles' components come first
         "inv_m",  # 1/m per component; one block's worth when ``uniform_mass``
         "uniform_mass",
-        "g",  # gravity (g_x, g_y)
+        "gx",  # gravity's components (numbers: a tuple of them is no argument of a parfor)
+        "gy",
         "block",  # components per block of the kick
         "n_blocks",
         "block_top",  # each block's result: the max of |v_k|'s bits

@@ -73,7 +73,8 @@ def make_workspace(arrays, bodies, params, span):
         nf2,
         inv_m2,
         uniform_mass,
-        (params.gx, params.gy),
+        params.gx,
+        params.gy,
         blk,
         n_blocks,
         np.zeros(n_blocks, np.int64),
@@ -109,7 +110,8 @@ def kick_drift(work, f_kick, f_zero, k0, k1, zero, dt):
     m0 = 0 if uniform else k0
     mb = work.inv_m[m0 : m0 + (k1 - k0)]
     im0 = mb[0] if uniform and k1 > k0 else 0.0
-    gx, gy = work.g
+    gx = work.gx
+    gy = work.gy
     m = vb.size
     # the kick, the drift and the speed bound's max in one loop (the new velocity straight
     # from its register, its bits by a cast); with one mass, 1/m as a number, not an array
