@@ -7,7 +7,8 @@ count ~7 ns, so the 98 counts a step of the first split kernel cost it 3-4 % aga
 hand-inlined loop (44 a step). This test counts them as numba's own debug output prints them
 (``NUMBA_DEBUG_NRT``, one line per operation) in a fresh process with empty caches, so the
 kernels are compiled with the printing in: the steps of a 101-step call less those of a
-1-step call, per step. Not a timing: the count is a property of the generated code.
+1-step call, per step. Not a timing: the count is a property of the generated code. A
+count above zero means an array's reference is counted on every step again.
 """
 
 from __future__ import annotations
@@ -71,8 +72,9 @@ def counts_per_step(convention: str, tmp_path) -> float:
 
 
 @pytest.mark.parametrize("convention", ["per_pair", "lammps"])
-def test_a_serial_step_counts_fewer_references_than_the_hand_inlined_loop(convention, tmp_path):
-    # 20 a step in both conventions (2026-12-18), all of them the neighbour list's and the
-    # clock's readings' (8; 12 before them, 14 before the speed bound's register cast;
-    # docs/dem.md); the hand-inlined loop before the split: 44
-    assert counts_per_step(convention, tmp_path) <= 30
+def test_a_serial_step_counts_no_references(convention, tmp_path):
+    # none since run_steps' two loops (twenty-fifth session, 2026-12-18): 20 a step before
+    # them, all of them the neighbour list's and the clock's readings', which the loop
+    # reassigned at a list build (docs/performance.md, "Gravity by parity, and the loop's two
+    # loops"); the hand-inlined loop before the kernel's split: 44
+    assert counts_per_step(convention, tmp_path) == 0

@@ -56,6 +56,9 @@ from .pairs import NO_END, pair_forces
 from .periodic import edge_reach, near_edges, wrap_near_edges
 from .stress import N_SUMS, for_part, grown_sums, measuring, new_sums
 
+#: what run_steps' outer loop makes before its inner loop resumes a step's forces
+_NOTHING, _NEW_LIST, _NEW_SUMS = 0, 1, 2
+
 
 @njit(**NUMBA_FLAGS)
 def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
@@ -166,77 +169,154 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     else:
         sums = None
     countdown = params.stress_every - params.stress_phase  # steps to the next measured one
-    for step in range(n_steps):
-        new = 1 - cur
-        if not kicked:
-            if cur == 0:
-                top = kick_pass(
-                    work, arrays, bodies, even, f_flat, f2_flat, dense[0], dense[1], params
-                )
-            else:
-                top = kick_pass(
-                    work, arrays, bodies, odd, f2_flat, f_flat, dense[1], dense[0], params
-                )
-            dense[new] = not SPARSE_FORCES
-        kicked = False
-        # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
-        speed_new = bits_to_speed(top)
-        if PERIODIC:
-            # the drift moved no particle more than dt speed_new; listed afresh when the
-            # list may be out of date (``not <=``: also after a NaN)
-            edge_moved += dt * speed_new
-            if not edge_moved <= edge_limit:
-                n_edge = near_edges(arrays.x, n_flow, params.length, 2.0 * edge_limit, edge)
-                edge_moved = 0.0
-            wrap_near_edges(arrays, params.length, edge, n_edge)
-        if speed_new >= speed_check:
-            status = _check_speeds(arrays.v, n_flow, vmax2, half_skin2, dt)
-            if status != OK:
-                bad = worst_speed(n_flow, arrays.v)
-                break
-        moved += dt * speed_new
-        # (one slack for the step: its drift's rounding, and the distances' of its screens)
-        slack = _rounding_slack(coordinates, clock)
-        clock += dt * speed_new + slack
-        if ONSET:
-            # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are screened
-            # (capped at half the skin, the margin of the list and of the base / wall screens).
-            # The predicted velocity v + dt/2 a = 1.5 v_new - 0.5 v_old is bounded by the
-            # fastest speeds after and before the kick, so no per-particle prediction is needed
-            # here; a looser bound only screens a few more pairs, it never changes a force.
-            bound = 1.5 * speed_new + 0.5 * speed_old
-            band = min(dt * bound, 0.5 * params.skin)
-        speed_old = speed_new
-        if CONTACT and moved * moved > half_skin2:
-            # the bound says some particle may have moved half the skin; the true largest
-            # displacement since the build decides (it costs a hundredth of a rebuild)
-            moved = largest_displacement(n_flow, arrays.x, arrays.x_build)
-            if moved * moved > half_skin2:
-                pairs, ok = rebuild(arrays, bodies, pairs, params)
-                if not ok:
-                    status = FAR_AWAY
+    # Two loops: the inner one steps while the list, its readings and the contact sums stay
+    # the arrays they are; it breaks, after a step's drift, when that step needs a new list
+    # or new (larger) contact sums, which the outer loop makes before the inner one resumes
+    # with the same step's forces. A tuple of arrays reassigned inside a loop costs numba two
+    # atomic reference counts per array on every pass of that loop, reassigned or not (20 a
+    # step, the list's and the readings'); reassigned in an outer loop, none.
+    need = _NOTHING  # what the outer loop makes before the inner one resumes
+    resume = False  # the step at `done` has had its kick, drift and checks
+    measure = False  # CONTACT_STRESS: the step at `done` is measured
+    measured = measuring(even, sums) if CONTACT_STRESS else None  # (made before each use)
+    new = 1 - cur
+    slack = 0.0
+    while True:
+        while done < n_steps:
+            step = done
+            if not resume:
+                new = 1 - cur
+                if not kicked:
+                    if cur == 0:
+                        top = kick_pass(
+                            work, arrays, bodies, even, f_flat, f2_flat, dense[0], dense[1], params
+                        )
+                    else:
+                        top = kick_pass(
+                            work, arrays, bodies, odd, f2_flat, f_flat, dense[1], dense[0], params
+                        )
+                    dense[new] = not SPARSE_FORCES
+                kicked = False
+                # sqrt(2) max_k |v_k| bounds every speed; inf for a NaN or infinite component
+                speed_new = bits_to_speed(top)
+                if PERIODIC:
+                    # the drift moved no particle more than dt speed_new; listed afresh when the
+                    # list may be out of date (``not <=``: also after a NaN)
+                    edge_moved += dt * speed_new
+                    if not edge_moved <= edge_limit:
+                        n_edge = near_edges(arrays.x, n_flow, params.length, 2.0 * edge_limit, edge)
+                        edge_moved = 0.0
+                    wrap_near_edges(arrays, params.length, edge, n_edge)
+                if speed_new >= speed_check:
+                    status = _check_speeds(arrays.v, n_flow, vmax2, half_skin2, dt)
+                    if status != OK:
+                        bad = worst_speed(n_flow, arrays.v)
+                        break
+                moved += dt * speed_new
+                # (one slack for the step: its drift's rounding, and the distances' of its
+                # screens)
+                slack = _rounding_slack(coordinates, clock)
+                clock += dt * speed_new + slack
+                if ONSET:
+                    # |v_n| dt / 2 <= dt max|v_pred| for any pair: only pairs that close are
+                    # screened (capped at half the skin, the margin of the list and of the base
+                    # / wall screens). The predicted velocity v + dt/2 a = 1.5 v_new - 0.5 v_old
+                    # is bounded by the fastest speeds after and before the kick, so no
+                    # per-particle prediction is needed here; a looser bound only screens a few
+                    # more pairs, it never changes a force.
+                    bound = 1.5 * speed_new + 0.5 * speed_old
+                    band = min(dt * bound, 0.5 * params.skin)
+                speed_old = speed_new
+                # measured (CONTACT_STRESS), with its own compiled copy of the passes: the
+                # state a run samples, the last step of the call, or every stress_every-th
+                # step (integrated)
+                if integrated:
+                    countdown -= 1
+                    measure = countdown == 0
+                    if measure:
+                        countdown = params.stress_every
+                else:
+                    measure = step == n_steps - 1
+                if CONTACT and moved * moved > half_skin2:
+                    # the bound says some particle may have moved half the skin; the true
+                    # largest displacement since the build decides (a hundredth of a rebuild)
+                    moved = largest_displacement(n_flow, arrays.x, arrays.x_build)
+                    if moved * moved > half_skin2:
+                        need = _NEW_LIST
+                        break
+                if CONTACT_STRESS and measure:
+                    need = _NEW_SUMS
                     break
-                rebuilds += 1
-                moved = 0.0
-                readings = new_readings(pairs.i.size, n_flow, readings)
-                coordinates = _coordinate_bound(arrays.x, params.skin)
-                if BOUNDARY_LIST:
-                    n_listed = _list_near_boundaries(arrays, bodies, params, work)
-                if LISTED:
-                    due = sort_listed(near, arrays, bodies.radius, params, visit, n_listed)
-                    n_near = 0
-        # a pair is screened from the reading at which a gap of the screen band could close
-        screen_due = clock + (0.5 * band if ONSET else 0.0) + slack
-        sample = Sample(0.5 * dt, dt, band, clock, screen_due)
-        # measured (CONTACT_STRESS), with its own compiled copy of the passes: the state a run
-        # samples, the last step of the call, or every stress_every-th step (integrated)
-        if integrated:
-            countdown -= 1
-            measure = countdown == 0
-            if measure:
-                countdown = params.stress_every
-        else:
-            measure = step == n_steps - 1
+            resume = False
+            # a pair is screened from the reading at which a gap of the screen band could close
+            screen_due = clock + (0.5 * band if ONSET else 0.0) + slack
+            sample = Sample(0.5 * dt, dt, band, clock, screen_due)
+            # (each kernel is called with `even` or `odd` by name: see above)
+            if THREADS:
+                fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
+                if CONTACT_STRESS and measure:
+                    tally, status, bad, top = threaded_step(
+                        arrays, bodies, pairs, params, measured, dense[cur], sample, work, fuse
+                    )
+                elif cur == 0:
+                    tally, status, bad, top = threaded_step(
+                        arrays, bodies, pairs, params, even, dense[0], sample, work, fuse
+                    )
+                else:
+                    tally, status, bad, top = threaded_step(
+                        arrays, bodies, pairs, params, odd, dense[1], sample, work, fuse
+                    )
+                if fuse and status == OK:
+                    kicked = True
+                    dense[cur] = not SPARSE_FORCES
+            else:
+                # the particles near a boundary the pass visits: those a gap may have closed for
+                reach = moved + (band if ONSET else 0.0)
+                if LISTED and reach > due:
+                    n_near, due = admit(near, reach, params.skin)
+                if CONTACT_STRESS and measure:
+                    tally, status, bad = serial_step(
+                        arrays,
+                        bodies,
+                        pairs,
+                        params,
+                        measured,
+                        sample,
+                        near_order,
+                        n_near,
+                        readings,
+                    )
+                elif cur == 0:
+                    tally, status, bad = serial_step(
+                        arrays, bodies, pairs, params, even, sample, near_order, n_near, readings
+                    )
+                else:
+                    tally, status, bad = serial_step(
+                        arrays, bodies, pairs, params, odd, sample, near_order, n_near, readings
+                    )
+            cur = new
+            dissipated += tally.dissipated
+            elastic = tally.elastic
+            contacts = tally.contacts
+            done += 1
+            if status != OK:
+                break
+        if need == _NOTHING:
+            break  # the call's steps are done, or a step failed
+        if need == _NEW_LIST:
+            pairs, ok = rebuild(arrays, bodies, pairs, params)
+            if not ok:
+                status = FAR_AWAY
+                break
+            rebuilds += 1
+            moved = 0.0
+            readings = new_readings(pairs.i.size, n_flow, readings)
+            coordinates = _coordinate_bound(arrays.x, params.skin)
+            if BOUNDARY_LIST:
+                n_listed = _list_near_boundaries(arrays, bodies, params, work)
+            if LISTED:
+                due = sort_listed(near, arrays, bodies.radius, params, visit, n_listed)
+                n_near = 0
         if CONTACT_STRESS and measure:
             if integrated:
                 sums = grown_sums(sums, arrays.x, bodies.radius, params)
@@ -246,48 +326,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                 status = LAYERS_FAR
                 break
             measured = measuring(even, sums) if cur == 0 else measuring(odd, sums)
-        # (each kernel is called with `even` or `odd` by name: see above)
-        if THREADS:
-            fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
-            if CONTACT_STRESS and measure:
-                tally, status, bad, top = threaded_step(
-                    arrays, bodies, pairs, params, measured, dense[cur], sample, work, fuse
-                )
-            elif cur == 0:
-                tally, status, bad, top = threaded_step(
-                    arrays, bodies, pairs, params, even, dense[0], sample, work, fuse
-                )
-            else:
-                tally, status, bad, top = threaded_step(
-                    arrays, bodies, pairs, params, odd, dense[1], sample, work, fuse
-                )
-            if fuse and status == OK:
-                kicked = True
-                dense[cur] = not SPARSE_FORCES
-        else:
-            # the particles near a boundary the pass visits: those a gap may have closed for
-            reach = moved + (band if ONSET else 0.0)
-            if LISTED and reach > due:
-                n_near, due = admit(near, reach, params.skin)
-            if CONTACT_STRESS and measure:
-                tally, status, bad = serial_step(
-                    arrays, bodies, pairs, params, measured, sample, near_order, n_near, readings
-                )
-            elif cur == 0:
-                tally, status, bad = serial_step(
-                    arrays, bodies, pairs, params, even, sample, near_order, n_near, readings
-                )
-            else:
-                tally, status, bad = serial_step(
-                    arrays, bodies, pairs, params, odd, sample, near_order, n_near, readings
-                )
-        cur = new
-        dissipated += tally.dissipated
-        elastic = tally.elastic
-        contacts = tally.contacts
-        done += 1
-        if status != OK:
-            break
+        need = _NOTHING
+        resume = True
     if done % 2 == 1:  # the current forces live in the scratch arrays: hand them back in f
         _copy_back(arrays, f2, tq2)
     totals = Totals(dissipated, elastic, contacts, rebuilds)
