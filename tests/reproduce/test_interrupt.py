@@ -23,10 +23,16 @@ from ..core.real_signals import (
 )
 from .test_pipeline import TINY  # the tiny preset of the pipeline's own tests
 
-# published copies every 0.3 s show how far the simulation is
+# published copies every 2 tau of simulated time show how far the simulation is. (Every 0.3 s
+# of wall time, as before, made the Ctrl-C test a race: the driver sizes its chunks for 0.5 s
+# of work, so the first copy came at the first profile sample, t = 20, ~0.3 s into a
+# simulation of ~0.6 s, and with a faster step the signal once landed after the simulation
+# had ended. At simulated times, a signal sent after the copy at t = 2 has 58 tau of the
+# simulation left, ~0.5 s here.)
 # (profile.contact_stress: as reproduce runs the preset with the built-in engine, so that the
 # reference run by `granflow simulate` is the same run)
-OVERRIDES = (*TINY, "run.checkpoint_wall_interval=0.3", "profile.contact_stress=true")
+CHECKPOINT_EVERY = 2.0
+OVERRIDES = (*TINY, f"run.checkpoint_interval={CHECKPOINT_EVERY}", "profile.contact_stress=true")
 SETS = [word for override in OVERRIDES for word in ("--set", override)]
 T_END = float(next(o for o in TINY if o.startswith("run.t_end=")).split("=")[1])
 
@@ -52,7 +58,7 @@ def test_ctrl_c_in_the_simulation_and_the_same_command_continues_it(reference, t
     out = tmp_path / "results"
     process = Process(reproduce(out))
     process.wait_for_handlers()
-    assert wait_for_checkpoint_time(out / "run.h5", 0.0, process) is not None
+    assert wait_for_checkpoint_time(out / "run.h5", CHECKPOINT_EVERY, process) is not None
     process.send(signal.SIGINT)
     outcome = process.finish()
     assert outcome.returncode == 130, outcome.stderr
