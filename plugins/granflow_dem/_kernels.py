@@ -86,13 +86,14 @@ def build_pairs(x, rad, n_flow, skin, length, periodic):
     # the output is allocated before the scan, which only counts the pairs past its end, and
     # is scanned again into arrays of the size counted (a flow has a few pairs a particle):
     # an array reassigned inside the scan would cost numba reference counting on every access
+    # (each one place longer than it holds: _pair's spare place)
     cap = 4 * n + 1024
-    found_i = np.empty(cap, np.int64)
-    found_j = np.empty(cap, np.int64)
+    found_i = np.empty(cap + 1, np.int64)
+    found_j = np.empty(cap + 1, np.int64)
     count = _scan(x, rad, box, cell, columns, found_i, found_j)
     if count > cap:
-        found_i = np.empty(count, np.int64)
-        found_j = np.empty(count, np.int64)
+        found_i = np.empty(count + 1, np.int64)
+        found_j = np.empty(count + 1, np.int64)
         _scan(x, rad, box, cell, columns, found_i, found_j)
     return _sorted_pairs(found_i, found_j, count, n_flow)
 
@@ -158,7 +159,8 @@ def _columns(x, ncx, x0, inv_cx, periodic):
 @njit(**INNER_FLAGS)
 def _scan(x, rad, box, window, columns, found_i, found_j):
     """The pairs (i, j), i < j, i flowing, within reach, each once and in no particular
-    order, into ``found_i`` / ``found_j`` as far as they go; returns how many there are.
+    order, into ``found_i`` / ``found_j`` as far as they go (but their last place, _pair's
+    spare); returns how many there are.
     ``box``: (n_flow, skin, length, periodic); ``columns``: ``_columns``' result.
 
     A pair within reach is within ``window`` (the largest reach, 2 rmax + skin: the column
@@ -212,11 +214,15 @@ def _pair(x, rad, box, a, b, count, found_i, found_j):
         dx = minimum_image(dx, length, half)
     dy = x[i, 1] - x[j, 1]
     reach = rad[i] + rad[j] + skin
-    if dx * dx + dy * dy < reach * reach:
-        if count < found_i.size:
-            found_i[count] = i
-            found_j[count] = j
-        count += 1
+    # written whether or not it is a pair, and counted only if it is: about one candidate in
+    # seven is, unpredictably, and the next one overwrites a candidate left uncounted. The
+    # arrays' last place is a spare one that takes every write past the others, so the pairs
+    # kept are never overwritten (a count past them says to scan again: build_pairs)
+    spare = found_i.size - 1
+    place = count if count < spare else spare
+    found_i[place] = i
+    found_j[place] = j
+    count += dx * dx + dy * dy < reach * reach
     return count
 
 

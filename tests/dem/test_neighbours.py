@@ -77,3 +77,21 @@ def test_build_pairs_with_more_pairs_than_its_first_allocation():
     got = list(zip(pi.tolist(), pj.tolist(), strict=True))
     assert len(got) == n * (n - 1) // 2 > 4 * n + 1024
     assert got == brute_force_pairs(x, rad, n, 4.0, 100.0, False)
+
+
+def test_build_pairs_with_exactly_as_many_pairs_as_its_first_allocation():
+    # 64 disks in a 3 x 3 patch (all 2016 pairs within reach at a skin of 4) and 184 more on a
+    # line 5.5 apart (candidates of one another, none a pair): 248 disks, so the scan's first
+    # arrays hold 4 n + 1024 = 2016 pairs, exactly as many as there are, and the candidates
+    # scanned after the last pair must not take its place
+    rng = np.random.default_rng(5)
+    cluster = rng.uniform(0.0, 3.0, (64, 2))
+    line = np.column_stack((20.0 + 5.5 * np.arange(184), np.zeros(184)))
+    x = np.concatenate((cluster, line))
+    n = x.shape[0]
+    rad = np.full(n, 0.5)
+    pi, pj, ok = build_pairs(x, rad, n, 4.0, 100.0, False)
+    assert ok
+    got = list(zip(pi.tolist(), pj.tolist(), strict=True))
+    assert len(got) == 64 * 63 // 2 == 4 * n + 1024
+    assert got == brute_force_pairs(x, rad, n, 4.0, 100.0, False)
