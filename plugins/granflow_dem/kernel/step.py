@@ -411,7 +411,13 @@ def _check_speeds(v, n_flow, vmax2, half_skin2, dt):
     return OK
 
 
-@njit(**NUMBA_FLAGS)
+# forceinline: LLVM inlines it into the time loop (its two or three calls there: `even`,
+# `odd`, `measured`). Called, each step copied its ~280 arguments (every field of every tuple
+# it takes) to the stack and read them back: the preset's step 1.049x and MN01 `lammps`
+# 1.024x faster inlined, the same positions, and the kernel compiles as fast
+# (docs/performance.md, "The force passes inlined into the loop"). Python's calls (priming)
+# go through its wrapper as before.
+@njit(**{**NUMBA_FLAGS, "forceinline": True})
 def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed, readings):
     """The force passes of a step on one thread: boundaries, then every pair of the list
     (``visit``, ``n_listed``: the boundary pass's particles, external_forces; ``readings``:
