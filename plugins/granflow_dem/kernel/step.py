@@ -101,7 +101,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
     tq2 = np.zeros_like(arrays.tq)
     # The buffers of the two parities of a step, made once, and each kernel called with one
     # of them by name: a tuple of arrays made, or chosen, in the loop costs numba two atomic
-    # reference counts per array per step (docs/dem.md, "The kernel's parts").
+    # reference counts per array per step (docs/dem.md, "The kernel's parts"). (The one
+    # exception: serial_step, inlined, takes the one chosen, at no count.)
     even = Forces(arrays.f, arrays.tq, f2, tq2, marks[0], marks[1], None, 0)
     odd = Forces(f2, tq2, arrays.f, arrays.tq, marks[1], marks[0], None, 0)
     # the force buffers as flat arrays for the kick, made once (a reshape in the kick pass
@@ -286,13 +287,21 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
                         n_near,
                         readings,
                     )
-                elif cur == 0:
-                    tally, status, bad = serial_step(
-                        arrays, bodies, pairs, params, even, sample, near_order, n_near, readings
-                    )
                 else:
+                    # one call for both parities, the buffers chosen: inlined (serial_step),
+                    # one copy of the passes instead of two (MN01 `lammps` 1.011-1.017x, and
+                    # built ahead of time 1.05x: docs/performance.md); the choice costs no
+                    # reference counts there (tests/dem/test_reference_counts.py)
                     tally, status, bad = serial_step(
-                        arrays, bodies, pairs, params, odd, sample, near_order, n_near, readings
+                        arrays,
+                        bodies,
+                        pairs,
+                        params,
+                        even if cur == 0 else odd,
+                        sample,
+                        near_order,
+                        n_near,
+                        readings,
                     )
             cur = new
             dissipated += tally.dissipated
@@ -411,12 +420,12 @@ def _check_speeds(v, n_flow, vmax2, half_skin2, dt):
     return OK
 
 
-# forceinline: LLVM inlines it into the time loop (its two or three calls there: `even`,
-# `odd`, `measured`). Called, each step copied its ~280 arguments (every field of every tuple
-# it takes) to the stack and read them back: the preset's step 1.049x and MN01 `lammps`
-# 1.024x faster inlined, the same positions, and the kernel compiles as fast
-# (docs/performance.md, "The force passes inlined into the loop"). Python's calls (priming)
-# go through its wrapper as before.
+# forceinline: LLVM inlines it into the time loop (its one call there, two with the measured
+# evaluation of CONTACT_STRESS). Called, each step copied its ~280 arguments (every field of
+# every tuple it takes) to the stack and read them back: the preset's step 1.049x and MN01
+# `lammps` 1.024x faster inlined, the same positions, and the kernel compiles as fast
+# (docs/performance.md, "The force passes inlined into the time loop"). Python's calls
+# (priming) go through its wrapper as before.
 @njit(**{**NUMBA_FLAGS, "forceinline": True})
 def serial_step(arrays, bodies, pairs, params, forces, sample, visit, n_listed, readings):
     """The force passes of a step on one thread: boundaries, then every pair of the list
