@@ -114,3 +114,30 @@ def test_a_disk_between_the_wall_and_the_lid_is_read_in_time(convention):
     whole, stepped = _runs(WITH_PLANES, convention, x, v, 0.8, wall={"y": 0.0}, lid={"y": 2.4})
     _assert_same_bits(whole, stepped)
     assert whole.state.totals.dissipated > 0.0 and whole.velocities()[0, 1] < 0.0  # the lid
+
+
+@pytest.mark.parametrize("n", [0, 1, 63, 64, 65, 130, 200])
+def test_the_due_readings_are_picked_in_order_as_numpy_picks_them(n):
+    """The pick of due readings (a word of 64 tests at a time, its set bits walked) against
+    numpy's: in increasing order, a NaN due, across the words' edges and from an offset."""
+    from granflow_dem.kernel.boundaries import _picked_listed
+    from granflow_dem.kernel.pairs import picked_due
+
+    rng = np.random.default_rng(n)
+    due_at = rng.uniform(0.0, 2.0, n + 7)
+    due_at[rng.random(n + 7) < 0.1] = np.nan
+    due_at[rng.random(n + 7) < 0.1] = -np.inf
+    due = 1.0
+    is_due = ~(due_at >= due)
+    picked = np.full(n + 7, -1, np.int64)
+    count = picked_due(due_at, picked, 7, n + 7, due)
+    expected = 7 + np.flatnonzero(is_due[7:])
+    assert count == expected.size
+    np.testing.assert_array_equal(picked[:count], expected)
+
+    visit = rng.permutation(n + 7)[:n].astype(np.int32)  # listed particles, any order
+    picked = np.full(n + 7, -1, np.int64)
+    count = _picked_listed(visit, n, due_at, picked, due)
+    expected = visit[is_due[visit]]
+    assert count == expected.size
+    np.testing.assert_array_equal(picked[:count], expected)

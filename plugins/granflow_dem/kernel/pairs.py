@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.cpython.unsafe.numbers import trailing_zeros  # (numba's own, as kernel/marks.py)
 
 from granflow_dem._flags import LLVM_INLINED_FLAGS
 from granflow_dem._kernels import minimum_image
@@ -25,6 +26,8 @@ from .stress import add_contact
 
 #: the end of a ``partners`` range that takes every pair
 NO_END = np.int64(2**62)
+#: the readings tested into one word of bits (``picked_due``)
+WORD = 64
 
 
 # forceinline: LLVM inlined it into serial_step by its own judgement until the pass grew the
@@ -184,14 +187,42 @@ def pair_forces(arrays, bodies, pairs, params, forces, sample, rows, partners, r
 @njit(inline="always")
 def picked_due(due_at, picked, lo, hi, due):
     """The indices lo <= p < hi whose reading is due (not due_at[p] >= due: a NaN is due),
-    in increasing order into ``picked``; returns how many. Branch free: which pairs are due
-    changes from step to step (a tenth of them at a step in MN01), and a branch on it was
-    mispredicted about once a due pair."""
+    in increasing order into ``picked``; returns how many.
+
+    Which pairs are due changes from step to step (a tenth of them at a step in MN01), so
+    no branch asks it of each one: a branch was mispredicted about once a due pair. The
+    tests of 64 readings go into the bits of a word (``due_word``), whose set bits are then
+    walked in order. The loop before, which stored every index at the count's place and
+    added the test to the count (branch free too), took ~1.8x as long in a /tmp copy of both
+    (425 readings, a tenth due); in the step, MN01 `lammps` 1.017x (docs/performance.md)."""
     n = 0
-    for p in range(lo, hi):
-        picked[n] = p  # (kept only when due)
-        n += not due_at[p] >= due
+    for first in range(lo, hi, WORD):
+        bits = due_word(due_at, None, first, min(WORD, hi - first), due)
+        while bits != 0:
+            picked[n] = first + trailing_zeros(bits)
+            bits &= bits - np.uint64(1)
+            n += 1
     return n
+
+
+@njit(inline="always")
+def due_word(due_at, index, first, count, due):
+    """A word whose bit q is set when reading ``first + q`` (q < count <= WORD) is due
+    (``index``: of entry ``index[first + q]``, read as unsigned; None: of that entry). A
+    whole word is tested by a loop of WORD steps, which LLVM unrolls and vectorizes."""
+    if count == WORD:
+        return _due_bits(due_at, index, first, WORD, due)
+    return _due_bits(due_at, index, first, count, due)
+
+
+@njit(inline="always")
+def _due_bits(due_at, index, first, count, due):
+    """``due_word``'s bits, the tests of ``count`` readings from ``first``."""
+    bits = np.uint64(0)
+    for q in range(count):
+        k = first + q if index is None else np.uint32(index[first + q])
+        bits |= np.uint64(not due_at[k] >= due) << np.uint64(q)
+    return bits
 
 
 @njit(inline="always")
