@@ -252,7 +252,8 @@ def run_steps(n_steps, arrays, bodies, pairs, params, totals, carried):
             # a pair is screened from the reading at which a gap of the screen band could close
             screen_due = clock + (0.5 * band if ONSET else 0.0) + slack
             sample = Sample(0.5 * dt, dt, band, clock, screen_due)
-            # (each kernel is called with `even` or `odd` by name: see above)
+            # (the kick and threaded_step are called with `even` or `odd` by name, serial_step
+            # with the one chosen: see above)
             if THREADS:
                 fuse = step + 1 < n_steps  # not in the last step: it hands back f(t)
                 if CONTACT_STRESS and measure:
